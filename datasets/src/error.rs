@@ -1,0 +1,72 @@
+/// Why an object was refused. Each variant has a stable reason code (the `reason` column of
+/// `rejects`) and names the file and, where it can, the field at fault.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MeshError {
+    #[error("{file}: unreadable: {message}")]
+    Unreadable { file: String, message: String },
+    #[error("{file}: unsupported mesh format (extension {extension:?}; expected obj, stl or ply)")]
+    UnsupportedFormat { file: String, extension: String },
+    #[error("{file}: empty mesh ({what})")]
+    Empty { file: String, what: String },
+    #[error("{file}: non-finite coordinate at vertex {vertex} ({value})")]
+    NonFinite { file: String, vertex: usize, value: String },
+    #[error("{file}: triangle {triangle} uses vertex index {index}, but the mesh has {count} vertices")]
+    IndexOutOfRange { file: String, triangle: usize, index: i64, count: usize },
+    #[error("{file}: zero volume ({volume:.3e} m^3, below the minimum {min:.1e} m^3)")]
+    ZeroVolume { file: String, volume: f64, min: f64 },
+    #[error("{file}: absurd size: largest extent {extent:.4} m outside [{min}, {max}] m")]
+    AbsurdSize { file: String, extent: f64, min: f64, max: f64 },
+    #[error("{file}: metadata {field}: {message}")]
+    BadMetadata { file: String, field: String, message: String },
+}
+
+impl MeshError {
+    /// Stable snake_case code.
+    pub fn reason(&self) -> &'static str {
+        match self {
+            MeshError::Unreadable { .. } => "unreadable_file",
+            MeshError::UnsupportedFormat { .. } => "unsupported_format",
+            MeshError::Empty { .. } => "empty_mesh",
+            MeshError::NonFinite { .. } => "non_finite_coordinate",
+            MeshError::IndexOutOfRange { .. } => "index_out_of_range",
+            MeshError::ZeroVolume { .. } => "zero_volume",
+            MeshError::AbsurdSize { .. } => "absurd_size",
+            MeshError::BadMetadata { .. } => "bad_metadata",
+        }
+    }
+
+    pub fn file(&self) -> &str {
+        match self {
+            MeshError::Unreadable { file, .. }
+            | MeshError::UnsupportedFormat { file, .. }
+            | MeshError::Empty { file, .. }
+            | MeshError::NonFinite { file, .. }
+            | MeshError::IndexOutOfRange { file, .. }
+            | MeshError::ZeroVolume { file, .. }
+            | MeshError::AbsurdSize { file, .. }
+            | MeshError::BadMetadata { file, .. } => file,
+        }
+    }
+
+    /// The element or field at fault, where there is one.
+    pub fn field(&self) -> Option<String> {
+        match self {
+            MeshError::NonFinite { vertex, .. } => Some(format!("vertex {vertex}")),
+            MeshError::IndexOutOfRange { triangle, .. } => Some(format!("triangle {triangle}")),
+            MeshError::ZeroVolume { .. } => Some("volume".into()),
+            MeshError::AbsurdSize { .. } => Some("extents".into()),
+            MeshError::BadMetadata { field, .. } => Some(field.clone()),
+            MeshError::Empty { what, .. } => Some(what.clone()),
+            _ => None,
+        }
+    }
+}
+
+/// Errors of a whole object set (not of one object).
+#[derive(Debug, thiserror::Error)]
+pub enum SetError {
+    #[error("{path}: {message}")]
+    Folder { path: String, message: String },
+    #[error("{file}: {field}: {message}")]
+    Metadata { file: String, field: String, message: String },
+}

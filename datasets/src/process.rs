@@ -1,0 +1,464 @@
+//! Turning a raw mesh into a physics-ready object: validate, scale to metres, merge duplicate
+//! vertices, drop degenerate triangles, check watertightness and orientation, compute volume,
+//! mass and inertia (parry3d), recentre at the centre of mass, and decompose into convex parts
+//! (parry3d's VHACD; one part when the mesh is already convex).
+
+use std::collections::HashMap;
+
+use parry3d::mass_properties::MassProperties;
+use parry3d::math::Vector as Vec3;
+use parry3d::transformation::convex_hull;
+use parry3d::transformation::vhacd::{VHACD, VHACDParameters};
+use serde::{Deserialize, Serialize};
+
+use crate::error::MeshError;
+use crate::mesh::RawMesh;
+
+/// Processing parameters (from the `objects` stage's recipe table).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ProcessOptions {
+    /// Vertices closer than this (per axis, after scaling) are merged.
+    pub weld_tolerance: f64,
+    pub min_extent: f64,
+    pub max_extent: f64,
+    pub min_volume: f64,
+    /// Relative volume gap under which a mesh counts as convex and gets one hull.
+    pub convex_tolerance: f64,
+    pub hull_resolution: u32,
+    pub hull_max_parts: u32,
+    pub hull_concavity: f64,
+}
+
+impl Default for ProcessOptions {
+    fn default() -> Self {
+        ProcessOptions {
+            weld_tolerance: 1e-6,
+            min_extent: 0.005,
+            max_extent: 1.0,
+            min_volume: 1e-9,
+            convex_tolerance: 0.01,
+            hull_resolution: 64,
+            hull_max_parts: 16,
+            hull_concavity: 0.01,
+        }
+    }
+}
+
+/// Physical properties the caller supplies per object.
+#[derive(Debug, Clone, Copy)]
+pub struct Material {
+    /// Metres per source unit (units × scale).
+    pub scale: f64,
+    pub density: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Hull {
+    pub vertices: Vec<[f32; 3]>,
+    pub triangles: Vec<[u32; 3]>,
+    pub volume: f64,
+}
+
+/// A processed object, in its own frame (origin at the centre of mass, metres).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Processed {
+    pub input_vertices: usize,
+    pub input_triangles: usize,
+    pub vertices: Vec<[f32; 3]>,
+    pub triangles: Vec<[u32; 3]>,
+    pub merged_vertices: usize,
+    pub dropped_triangles: usize,
+    pub watertight: bool,
+    pub boundary_edges: usize,
+    pub non_manifold_edges: usize,
+    pub flipped: bool,
+    pub convex: bool,
+    pub volume: f64,
+    /// "mesh" or "convex_hull".
+    pub mass_source: &'static str,
+    pub mass: f64,
+    pub com_in_source: [f64; 3],
+    pub aabb_min: [f64; 3],
+    pub extents: [f64; 3],
+    /// Row-major, about the centre of mass.
+    pub inertia: [f64; 9],
+    pub hulls: Vec<Hull>,
+}
+
+pub fn process(file: &str, raw: &RawMesh, mat: Material, opts: &ProcessOptions) -> Result<Processed, MeshError> {
+    let f = || file.to_string();
+    if raw.vertices.is_empty() {
+        return Err(MeshError::Empty { file: f(), what: "no vertices".into() });
+    }
+    if raw.triangles.is_empty() {
+        return Err(MeshError::Empty { file: f(), what: "no triangles".into() });
+    }
+    for (i, v) in raw.vertices.iter().enumerate() {
+        if let Some(bad) = v.iter().find(|c| !c.is_finite()) {
+            return Err(MeshError::NonFinite { file: f(), vertex: i, value: bad.to_string() });
+        }
+    }
+    let n = raw.vertices.len();
+    for (t, tri) in raw.triangles.iter().enumerate() {
+        if let Some(&bad) = tri.iter().find(|&&i| i < 0 || i as usize >= n) {
+            return Err(MeshError::IndexOutOfRange { file: f(), triangle: t, index: bad, count: n });
+        }
+    }
+
+    // Scale, then weld on a grid of the tolerance (first vertex of a cell wins: deterministic).
+    let scaled: Vec<[f64; 3]> = raw.vertices.iter().map(|v| v.map(|c| c * mat.scale)).collect();
+    let tol = opts.weld_tolerance.max(f64::MIN_POSITIVE);
+    let mut cell_of: HashMap<[i64; 3], u32> = HashMap::with_capacity(n);
+    let mut remap = Vec::with_capacity(n);
+    let mut verts: Vec<[f64; 3]> = Vec::new();
+    for v in &scaled {
+        let cell = v.map(|c| (c / tol).round() as i64);
+        let idx = *cell_of.entry(cell).or_insert_with(|| {
+            verts.push(*v);
+            (verts.len() - 1) as u32
+        });
+        remap.push(idx);
+    }
+    let merged_vertices = n - verts.len();
+
+    // Drop degenerate (repeated index or near-zero area) and duplicate triangles.
+    let area_eps = tol * tol * 1e-3;
+    let mut seen: HashMap<[u32; 3], ()> = HashMap::new();
+    let mut tris: Vec<[u32; 3]> = Vec::with_capacity(raw.triangles.len());
+    for t in &raw.triangles {
+        let t = t.map(|i| remap[i as usize]);
+        if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
+            continue;
+        }
+        if 0.5 * norm(cross(sub(verts[t[1] as usize], verts[t[0] as usize]), sub(verts[t[2] as usize], verts[t[0] as usize]))) <= area_eps {
+            continue;
+        }
+        let mut s = t;
+        s.sort_unstable();
+        if seen.insert(s, ()).is_some() {
+            continue;
+        }
+        tris.push(t);
+    }
+    let dropped_triangles = raw.triangles.len() - tris.len();
+    if tris.is_empty() {
+        return Err(MeshError::Empty { file: f(), what: "no non-degenerate triangles".into() });
+    }
+    // Keep only vertices some triangle uses (compact, order-preserving).
+    let mut used = vec![u32::MAX; verts.len()];
+    let mut compact = Vec::new();
+    for t in tris.iter_mut() {
+        for i in t.iter_mut() {
+            if used[*i as usize] == u32::MAX {
+                used[*i as usize] = compact.len() as u32;
+                compact.push(verts[*i as usize]);
+            }
+            *i = used[*i as usize];
+        }
+    }
+    let unused = verts.len() - compact.len();
+    let verts = compact;
+
+    let (lo, hi) = aabb(&verts);
+    let largest = (0..3).map(|k| hi[k] - lo[k]).fold(0.0, f64::max);
+    if !(opts.min_extent..=opts.max_extent).contains(&largest) {
+        return Err(MeshError::AbsurdSize { file: f(), extent: largest, min: opts.min_extent, max: opts.max_extent });
+    }
+
+    // Topology: each undirected edge's uses, and whether two uses share a direction.
+    let mut edges: HashMap<(u32, u32), (u32, u32)> = HashMap::new();
+    for t in &tris {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            let e = edges.entry((a.min(b), a.max(b))).or_insert((0, 0));
+            e.0 += 1;
+            if a < b {
+                e.1 += 1;
+            }
+        }
+    }
+    let boundary_edges = edges.values().filter(|e| e.0 == 1).count();
+    let non_manifold_edges = edges.values().filter(|e| e.0 > 2 || (e.0 == 2 && e.1 != 1)).count();
+    let watertight = boundary_edges == 0 && non_manifold_edges == 0;
+
+    // Orientation: a closed mesh with negative signed volume is inside out.
+    let centre = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0, (lo[2] + hi[2]) / 2.0];
+    let signed = signed_volume(&verts, &tris, centre);
+    let flipped = signed < 0.0;
+    if flipped {
+        for t in tris.iter_mut() {
+            t.swap(1, 2);
+        }
+    }
+
+    // Work in f32 relative to the box centre (parry3d is f32; centring keeps precision).
+    let local: Vec<Vec3> = verts.iter().map(|v| to_vec3(sub(*v, centre))).collect();
+    let (hull_pts, hull_tris) = convex_hull(&local);
+    let hull_volume_total = signed_volume_f32(&hull_pts, &hull_tris).abs();
+    let mesh_volume = signed.abs();
+    let (volume, mass_source, mp) = if watertight {
+        (mesh_volume, "mesh", MassProperties::from_trimesh(mat.density as f32, &local, &tris))
+    } else {
+        (hull_volume_total, "convex_hull", MassProperties::from_trimesh(mat.density as f32, &hull_pts, &hull_tris))
+    };
+    if volume < opts.min_volume || mp.mass() <= 0.0 || !mp.mass().is_finite() {
+        return Err(MeshError::ZeroVolume { file: f(), volume, min: opts.min_volume });
+    }
+    let com_local = mp.local_com;
+    let com = [centre[0] + com_local.x as f64, centre[1] + com_local.y as f64, centre[2] + com_local.z as f64];
+    let inertia_m = mp.reconstruct_inertia_matrix();
+    let cols = inertia_m.to_cols_array();
+    // glam is column-major; the tensor is symmetric, but write it row-major explicitly.
+    let mut inertia = [0.0; 9];
+    for r in 0..3 {
+        for c in 0..3 {
+            inertia[r * 3 + c] = cols[c * 3 + r] as f64;
+        }
+    }
+
+    // Recentre at the centre of mass.
+    let object: Vec<[f64; 3]> = verts.iter().map(|v| sub(*v, com)).collect();
+    let (olo, ohi) = aabb(&object);
+    let vertices: Vec<[f32; 3]> = object.iter().map(|v| v.map(|c| c as f32)).collect();
+    let convex = watertight && (hull_volume_total - mesh_volume).abs() <= opts.convex_tolerance * hull_volume_total;
+    let shift = to_vec3(sub(com, centre));
+    let hulls = if convex {
+        vec![make_hull(hull_pts.iter().map(|p| *p - shift).collect(), hull_tris)]
+    } else {
+        let pts: Vec<Vec3> = vertices.iter().map(|v| Vec3::new(v[0], v[1], v[2])).collect();
+        let params = VHACDParameters {
+            resolution: opts.hull_resolution,
+            concavity: opts.hull_concavity as f32,
+            max_convex_hulls: opts.hull_max_parts,
+            ..Default::default()
+        };
+        let parts = VHACD::decompose(&params, &pts, &tris, false).compute_convex_hulls(4);
+        let parts: Vec<Hull> = parts
+            .into_iter()
+            .filter(|(p, t)| p.len() >= 4 && !t.is_empty())
+            .map(|(p, t)| make_hull(p, t))
+            .filter(|h| h.volume > 0.0)
+            .collect();
+        if parts.is_empty() {
+            let (p, t) = convex_hull(&pts);
+            vec![make_hull(p, t)]
+        } else {
+            parts
+        }
+    };
+    Ok(Processed {
+        input_vertices: n,
+        input_triangles: raw.triangles.len(),
+        merged_vertices: merged_vertices + unused,
+        dropped_triangles,
+        vertices,
+        triangles: tris,
+        watertight,
+        boundary_edges,
+        non_manifold_edges,
+        flipped,
+        convex,
+        volume,
+        mass_source,
+        mass: mp.mass() as f64,
+        com_in_source: com,
+        aabb_min: olo,
+        extents: [ohi[0] - olo[0], ohi[1] - olo[1], ohi[2] - olo[2]],
+        inertia,
+        hulls,
+    })
+}
+
+fn make_hull(points: Vec<Vec3>, tris: Vec<[u32; 3]>) -> Hull {
+    let volume = signed_volume_f32(&points, &tris).abs();
+    Hull { vertices: points.iter().map(|p| [p.x, p.y, p.z]).collect(), triangles: tris, volume }
+}
+
+fn to_vec3(v: [f64; 3]) -> Vec3 {
+    Vec3::new(v[0] as f32, v[1] as f32, v[2] as f32)
+}
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+}
+fn norm(a: [f64; 3]) -> f64 {
+    (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
+}
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn aabb(v: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in v {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    (lo, hi)
+}
+
+/// Signed volume (divergence theorem, tetrahedra from `origin`), f64.
+pub fn signed_volume(v: &[[f64; 3]], t: &[[u32; 3]], origin: [f64; 3]) -> f64 {
+    t.iter()
+        .map(|t| {
+            let a = sub(v[t[0] as usize], origin);
+            let b = sub(v[t[1] as usize], origin);
+            let c = sub(v[t[2] as usize], origin);
+            dot(a, cross(b, c)) / 6.0
+        })
+        .sum()
+}
+
+fn signed_volume_f32(v: &[Vec3], t: &[[u32; 3]]) -> f64 {
+    let v64: Vec<[f64; 3]> = v.iter().map(|p| [p.x as f64, p.y as f64, p.z as f64]).collect();
+    signed_volume(&v64, t, [0.0; 3])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A closed box as 8 vertices and 12 outward triangles.
+    pub fn boxed(hx: f64, hy: f64, hz: f64) -> RawMesh {
+        let v = (0..8)
+            .map(|i| [if i & 1 == 0 { -hx } else { hx }, if i & 2 == 0 { -hy } else { hy }, if i & 4 == 0 { -hz } else { hz }])
+            .collect();
+        let t = vec![
+            [0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
+            [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5],
+        ];
+        RawMesh { vertices: v, triangles: t }
+    }
+
+    fn mat() -> Material {
+        Material { scale: 1.0, density: 1000.0 }
+    }
+
+    #[test]
+    fn box_volume_mass_inertia_are_exact() {
+        let p = process("box", &boxed(0.02, 0.03, 0.05), mat(), &ProcessOptions::default()).unwrap();
+        let vol = 0.04 * 0.06 * 0.10;
+        assert!((p.volume - vol).abs() < 1e-9, "{}", p.volume);
+        assert!((p.mass - vol * 1000.0).abs() < 1e-6);
+        assert!(p.watertight && p.convex && !p.flipped);
+        assert_eq!(p.hulls.len(), 1);
+        // Ixx = m (b² + c²) / 12 with full side lengths b, c.
+        let m = p.mass;
+        let ixx = m * (0.06f64.powi(2) + 0.10f64.powi(2)) / 12.0;
+        assert!((p.inertia[0] - ixx).abs() / ixx < 1e-4, "{} vs {ixx}", p.inertia[0]);
+        assert!(p.inertia[1].abs() < 1e-9);
+        assert_eq!(p.extents.map(|e| (e * 1e4).round() / 1e4), [0.04, 0.06, 0.10]);
+    }
+
+    #[test]
+    fn com_recentres_an_offset_mesh() {
+        let mut raw = boxed(0.02, 0.02, 0.02);
+        for v in raw.vertices.iter_mut() {
+            v[0] += 0.5;
+            v[2] -= 0.25;
+        }
+        let p = process("box", &raw, mat(), &ProcessOptions::default()).unwrap();
+        assert!((p.com_in_source[0] - 0.5).abs() < 1e-6 && (p.com_in_source[2] + 0.25).abs() < 1e-6);
+        assert!((p.aabb_min[0] + 0.02).abs() < 1e-6);
+    }
+
+    #[test]
+    fn inside_out_mesh_is_flipped_and_open_mesh_is_reported() {
+        let mut raw = boxed(0.02, 0.02, 0.02);
+        for t in raw.triangles.iter_mut() {
+            t.swap(1, 2);
+        }
+        let p = process("box", &raw, mat(), &ProcessOptions::default()).unwrap();
+        assert!(p.flipped && p.watertight && p.volume > 0.0);
+        let mut open = boxed(0.02, 0.02, 0.02);
+        open.triangles.pop();
+        let p = process("box", &open, mat(), &ProcessOptions::default()).unwrap();
+        assert!(!p.watertight);
+        assert_eq!(p.boundary_edges, 3);
+        assert_eq!(p.mass_source, "convex_hull");
+    }
+
+    #[test]
+    fn duplicates_are_merged_and_degenerates_dropped() {
+        // Triangle soup: every triangle with its own three vertices, as STL stores them.
+        let b = boxed(0.02, 0.02, 0.02);
+        let mut soup = RawMesh::default();
+        for t in &b.triangles {
+            let base = soup.vertices.len() as i64;
+            for &i in t {
+                soup.vertices.push(b.vertices[i as usize]);
+            }
+            soup.triangles.push([base, base + 1, base + 2]);
+        }
+        soup.triangles.push([0, 0, 1]);
+        let p = process("soup", &soup, mat(), &ProcessOptions::default()).unwrap();
+        assert_eq!(p.vertices.len(), 8);
+        assert_eq!(p.merged_vertices, 36 - 8);
+        assert_eq!(p.dropped_triangles, 1);
+        assert!(p.watertight);
+    }
+
+    #[test]
+    fn each_bad_mesh_kind_has_its_reason() {
+        let o = ProcessOptions::default();
+        let reason = |raw: &RawMesh| process("f.stl", raw, mat(), &o).unwrap_err().reason();
+        assert_eq!(reason(&RawMesh::default()), "empty_mesh");
+        let mut nan = boxed(0.02, 0.02, 0.02);
+        nan.vertices[3][1] = f64::NAN;
+        assert_eq!(reason(&nan), "non_finite_coordinate");
+        let mut inf = boxed(0.02, 0.02, 0.02);
+        inf.vertices[0][0] = f64::INFINITY;
+        assert_eq!(reason(&inf), "non_finite_coordinate");
+        let mut oob = boxed(0.02, 0.02, 0.02);
+        oob.triangles[5][2] = 99;
+        let e = process("f.stl", &oob, mat(), &o).unwrap_err();
+        assert_eq!(e.reason(), "index_out_of_range");
+        assert_eq!(e.field().as_deref(), Some("triangle 5"));
+        // A flat square: closed, but no volume.
+        let flat = RawMesh {
+            vertices: vec![[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [0.05, 0.05, 0.0], [0.0, 0.05, 0.0]],
+            triangles: vec![[0, 1, 2], [0, 2, 3], [0, 2, 1], [0, 3, 2]],
+        };
+        assert_eq!(reason(&flat), "zero_volume");
+        assert_eq!(reason(&boxed(3.0, 3.0, 3.0)), "absurd_size");
+        assert_eq!(reason(&boxed(0.001, 0.001, 0.001)), "absurd_size");
+    }
+
+    #[test]
+    fn concave_mesh_gets_several_hulls_covering_its_volume() {
+        // An L made of two boxes sharing no faces is not a manifold; build a proper L prism.
+        let l = [[0.0, 0.0], [0.08, 0.0], [0.08, 0.02], [0.02, 0.02], [0.02, 0.08], [0.0, 0.08]];
+        let mut v = Vec::new();
+        for z in [0.0, 0.03] {
+            for p in l {
+                v.push([p[0], p[1], z]);
+            }
+        }
+        let mut t: Vec<[i64; 3]> = Vec::new();
+        // Caps (fan from a convex-safe split of the L: two quads).
+        for q in [[0, 1, 2, 3], [0, 3, 4, 5]] {
+            t.push([q[0], q[2], q[1]]);
+            t.push([q[0], q[3], q[2]]);
+            t.push([q[0] + 6, q[1] + 6, q[2] + 6]);
+            t.push([q[0] + 6, q[2] + 6, q[3] + 6]);
+        }
+        for i in 0..6 {
+            let j = (i + 1) % 6;
+            t.push([i, j, j + 6]);
+            t.push([i, j + 6, i + 6]);
+        }
+        let p = process("l", &RawMesh { vertices: v, triangles: t }, mat(), &ProcessOptions::default()).unwrap();
+        assert!(p.watertight, "boundary {} nm {}", p.boundary_edges, p.non_manifold_edges);
+        let vol = (0.08 * 0.02 + 0.02 * 0.06) * 0.03;
+        assert!((p.volume - vol).abs() < 1e-9);
+        assert!(!p.convex);
+        assert!(p.hulls.len() >= 2, "{} hulls", p.hulls.len());
+        let hv: f64 = p.hulls.iter().map(|h| h.volume).sum();
+        assert!(hv > 0.8 * vol && hv < 1.5 * vol, "hulls {hv} vs {vol}");
+    }
+}

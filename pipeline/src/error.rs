@@ -1,0 +1,66 @@
+use std::path::PathBuf;
+
+/// Everything the engine can fail with. Each variant names what it is about: the file, the key
+/// path, the stored object.
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    /// A recipe (or a `--set`) is malformed, names an unknown stage or parameter, or has a value
+    /// of the wrong type. `origin` is the file (or `--set`), `path` the key path.
+    #[error("{origin}: {path}: {message}")]
+    Recipe { origin: String, path: String, message: String },
+
+    /// The stage graph is invalid (cycle, missing input, unknown stage in `--until`).
+    #[error("invalid stage graph: {0}")]
+    Dag(String),
+
+    /// Reading or writing the store failed.
+    #[error("store {path}: {message}")]
+    Store { path: String, message: String },
+
+    /// A stored file could not be decoded.
+    #[error("{path}: {message}")]
+    Corrupt { path: String, message: String },
+
+    /// A stage could not plan or run a shard.
+    #[error("stage {stage}, shard {shard}: {message}")]
+    Stage { stage: String, shard: String, message: String },
+
+    /// Encoding a table failed.
+    #[error("table {table}: {message}")]
+    Encode { table: String, message: String },
+
+    /// A local file outside the store.
+    #[error("{}: {message}", path.display())]
+    File { path: PathBuf, message: String },
+
+    /// A named thing (tag, stage) does not exist or already exists.
+    #[error("{0}")]
+    Usage(String),
+}
+
+pub type Result<T, E = PipelineError> = std::result::Result<T, E>;
+
+impl PipelineError {
+    pub fn store(path: impl Into<String>, e: impl std::fmt::Display) -> Self {
+        PipelineError::Store { path: path.into(), message: e.to_string() }
+    }
+
+    /// True for errors that come from the user's input (exit code 2), not from running.
+    pub fn is_usage(&self) -> bool {
+        matches!(self, PipelineError::Recipe { .. } | PipelineError::Dag(_) | PipelineError::Usage(_))
+    }
+}
+
+/// The error a stage returns for a whole shard (per-item problems are rejects, not errors).
+/// Stages keep their own `thiserror` enums and convert into this at the boundary.
+#[derive(Debug, thiserror::Error)]
+#[error("{message}")]
+pub struct StageError {
+    pub message: String,
+}
+
+impl StageError {
+    pub fn new(message: impl Into<String>) -> Self {
+        StageError { message: message.into() }
+    }
+}

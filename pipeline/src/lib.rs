@@ -1,0 +1,25 @@
+//! graspforge's engine: stages as pure functions over logical shards, content-addressed
+//! Parquet shards in an object store, a create-only commit log, resume, status, verify, gc and
+//! tags. It knows nothing of grasps: stages plug in through [`stage::Stage`].
+
+pub mod dag;
+pub mod engine;
+pub mod error;
+pub mod faults;
+pub mod key;
+pub mod log;
+pub mod parquet_io;
+pub mod progress;
+pub mod recipe;
+pub mod stage;
+pub mod store;
+
+pub use engine::{Engine, RunOptions, RunReport};
+pub use error::{PipelineError, Result, StageError};
+pub use key::{ShardKey, derive_seed};
+pub use recipe::{Recipe, RecipeFile};
+pub use stage::{
+    DynStage, InputReader, ParamDoc, ParamProblem, PlanContext, Registry, Reject, ShardContext, ShardOutput,
+    ShardPlan, Stage, boxed,
+};
+pub use store::Store;

@@ -1,0 +1,167 @@
+//! The commit log: create-only numbered JSON entries under `_log/`, as delta-rs keeps.
+//!
+//! A writer appends entry N only after it has read every entry below N and found none that
+//! commits the same shard key; entry N is written with put-if-absent, so two writers cannot
+//! both create it. Hence: no shard key is ever committed twice, and no commit is lost (a
+//! writer that loses the race reads the winner's entry and tries N+1).
+
+use std::collections::{BTreeMap, HashMap};
+
+use bytes::Bytes;
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+use crate::error::{PipelineError, Result};
+use crate::key::{ShardKey, UpstreamKey};
+use crate::store::Store;
+
+pub const LOG_PREFIX: &str = "_log";
+pub const ENTRY_FORMAT: u32 = 1;
+
+pub fn entry_path(n: u64) -> String {
+    format!("{LOG_PREFIX}/{n:020}.json")
+}
+
+/// A file a commit makes visible.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CommittedFile {
+    pub table: String,
+    pub path: String,
+    pub size: u64,
+    pub blake3: String,
+    pub rows: u64,
+}
+
+/// Where a shard came from; not part of the key.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Provenance {
+    pub graspforge: String,
+    /// Versions of the numeric crates (rapier3d, parry3d, nalgebra...).
+    pub numerics: BTreeMap<String, String>,
+    /// Time spent computing and writing the shard.
+    pub wall_seconds: f64,
+    pub committed_unix: u64,
+    pub threads: usize,
+}
+
+/// One commit: one shard of one stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CommitEntry {
+    pub format: u32,
+    pub stage: String,
+    pub shard_id: String,
+    pub key: ShardKey,
+    pub stage_version: u32,
+    pub schemas: Vec<(String, u32)>,
+    pub params: Value,
+    pub seed: u64,
+    pub fingerprint: Option<String>,
+    pub upstream: Vec<UpstreamKey>,
+    pub files: Vec<CommittedFile>,
+    pub rejects: u64,
+    pub metrics: BTreeMap<String, f64>,
+    pub provenance: Provenance,
+}
+
+/// The outcome of a commit attempt.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CommitOutcome {
+    /// This call wrote entry `n`.
+    Committed(u64),
+    /// Another writer had already committed the same key, in entry `n`.
+    AlreadyCommitted(u64),
+}
+
+/// The log as read so far.
+#[derive(Debug, Default)]
+pub struct Log {
+    pub entries: Vec<(u64, CommitEntry)>,
+    by_key: HashMap<ShardKey, usize>,
+    next: u64,
+}
+
+impl Log {
+    /// Read every entry. Entries are numbered from 0 without gaps; a gap or an undecodable
+    /// entry is an error naming the file.
+    pub fn load(store: &Store) -> Result<Self> {
+        let mut log = Log::default();
+        log.refresh(store)?;
+        Ok(log)
+    }
+
+    /// Read entries from `next` on, until the first missing number.
+    pub fn refresh(&mut self, store: &Store) -> Result<()> {
+        loop {
+            let p = entry_path(self.next);
+            match store.get_opt(&p)? {
+                Some(b) => self.push(self.next, decode_entry(&p, &b)?),
+                None => break,
+            }
+        }
+        Ok(())
+    }
+
+    fn push(&mut self, n: u64, e: CommitEntry) {
+        self.by_key.entry(e.key).or_insert(self.entries.len());
+        self.entries.push((n, e));
+        self.next = n + 1;
+    }
+
+    pub fn get(&self, key: &ShardKey) -> Option<&CommitEntry> {
+        self.by_key.get(key).map(|&i| &self.entries[i].1)
+    }
+
+    pub fn contains(&self, key: &ShardKey) -> bool {
+        self.by_key.contains_key(key)
+    }
+
+    /// The latest entry for (stage, shard id), whatever its key.
+    pub fn latest_for(&self, stage: &str, shard_id: &str) -> Option<&CommitEntry> {
+        self.entries.iter().rev().map(|(_, e)| e).find(|e| e.stage == stage && e.shard_id == shard_id)
+    }
+
+    /// Append `entry` unless its key is already committed.
+    pub fn commit(&mut self, store: &Store, entry: CommitEntry) -> Result<CommitOutcome> {
+        let body = Bytes::from(serde_json::to_vec_pretty(&entry).expect("entries serialise"));
+        loop {
+            self.refresh(store)?;
+            if let Some(&i) = self.by_key.get(&entry.key) {
+                return Ok(CommitOutcome::AlreadyCommitted(self.entries[i].0));
+            }
+            let n = self.next;
+            if store.put_if_absent(&entry_path(n), body.clone())? {
+                self.push(n, entry);
+                return Ok(CommitOutcome::Committed(n));
+            }
+            // Lost the race for n: the refresh at the top reads the winner's entry.
+        }
+    }
+
+    /// Every file path any commit references.
+    pub fn referenced_files(&self) -> impl Iterator<Item = &CommittedFile> {
+        self.entries.iter().flat_map(|(_, e)| e.files.iter())
+    }
+
+    /// Entries whose keys were committed more than once (must always be empty).
+    pub fn duplicate_keys(&self) -> Vec<ShardKey> {
+        let mut seen = HashMap::new();
+        for (_, e) in &self.entries {
+            *seen.entry(e.key).or_insert(0usize) += 1;
+        }
+        let mut d: Vec<ShardKey> = seen.into_iter().filter(|(_, c)| *c > 1).map(|(k, _)| k).collect();
+        d.sort();
+        d
+    }
+}
+
+fn decode_entry(path: &str, b: &[u8]) -> Result<CommitEntry> {
+    let e: CommitEntry = serde_json::from_slice(b)
+        .map_err(|err| PipelineError::Corrupt { path: path.to_string(), message: format!("commit entry: {err}") })?;
+    if e.format != ENTRY_FORMAT {
+        return Err(PipelineError::Corrupt {
+            path: path.to_string(),
+            message: format!("commit entry format {} (this build reads {ENTRY_FORMAT})", e.format),
+        });
+    }
+    Ok(e)
+}

@@ -1,0 +1,239 @@
+//! What a stage is: a pure function from (parameters, seed, upstream shards, external inputs)
+//! to Arrow tables for one shard at a time. The engine alone stores, caches and commits.
+
+use std::any::Any;
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use arrow_array::RecordBatch;
+use graspforge_schemas::TableSchema;
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+use serde_json::Value;
+
+use crate::error::{PipelineError, Result, StageError};
+use crate::key::ShardKey;
+
+/// Documentation of one parameter (its default comes from the parameters' `Default`).
+#[derive(Debug, Clone, Serialize)]
+pub struct ParamDoc {
+    pub name: &'static str,
+    pub unit: &'static str,
+    pub doc: &'static str,
+}
+
+/// One logical shard a stage will produce, decided by `plan` before anything runs.
+#[derive(Debug, Clone)]
+pub struct ShardPlan {
+    /// Stable logical id (e.g. an object id, a scene number).
+    pub id: String,
+    /// Digest of external inputs (a mesh file's bytes); enters the key.
+    pub fingerprint: Option<String>,
+    /// Upstream shards this shard reads: (stage, shard id). Their keys enter this shard's key.
+    pub reads: Vec<(String, String)>,
+    /// Stage-private data for `run_shard` (a file path...). Not part of the key: whatever in it
+    /// matters must be covered by `fingerprint` or the parameters.
+    pub data: Value,
+}
+
+/// An upstream shard as planned, with its key.
+#[derive(Debug, Clone)]
+pub struct PlannedShard {
+    pub id: String,
+    pub key: ShardKey,
+}
+
+/// What `plan` sees.
+pub struct PlanContext<'a> {
+    pub recipe_seed: u64,
+    /// For every input stage, its planned shards in plan order.
+    pub upstream: &'a BTreeMap<String, Vec<PlannedShard>>,
+}
+
+/// Reads committed upstream tables for `run_shard`.
+pub trait InputReader: Sync {
+    fn read(&self, stage: &str, shard_id: &str, table: &str) -> Result<Vec<RecordBatch>, StageError>;
+}
+
+/// What `run_shard` sees.
+pub struct ShardContext<'a> {
+    pub recipe_seed: u64,
+    /// derive_seed(recipe seed, stage, shard id): the only source of this shard's randomness.
+    pub seed: u64,
+    pub inputs: &'a dyn InputReader,
+}
+
+/// An item a stage refused, with the reason.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Reject {
+    pub item: String,
+    pub file: Option<String>,
+    pub field: Option<String>,
+    /// Stable snake_case code, one per kind of failure.
+    pub reason: String,
+    pub detail: String,
+}
+
+/// A shard's result.
+#[derive(Debug, Default)]
+pub struct ShardOutput {
+    /// Batches per output table; every declared table is written, empty if absent here.
+    pub tables: BTreeMap<String, Vec<RecordBatch>>,
+    pub rejects: Vec<Reject>,
+    pub metrics: BTreeMap<String, f64>,
+}
+
+/// A parameter problem found by `Stage::check`, with the parameter's path inside the stage.
+#[derive(Debug, Clone)]
+pub struct ParamProblem {
+    pub path: String,
+    pub message: String,
+}
+
+/// A stage, with typed parameters.
+pub trait Stage: Send + Sync + 'static {
+    type Params: Serialize + DeserializeOwned + Default + Send + Sync + 'static;
+
+    fn name(&self) -> &'static str;
+    /// Bump whenever the stage's output for the same inputs changes.
+    fn version(&self) -> u32;
+    fn description(&self) -> &'static str;
+    /// Stages this one reads.
+    fn inputs(&self) -> Vec<&'static str> {
+        Vec::new()
+    }
+    /// Output tables (the engine adds `rejects`).
+    fn tables(&self) -> Vec<TableSchema>;
+    fn param_docs(&self) -> Vec<ParamDoc>;
+    /// Semantic checks beyond types (ranges, existence of a folder...).
+    fn check(&self, _params: &Self::Params) -> Result<(), ParamProblem> {
+        Ok(())
+    }
+    /// The parameters as they enter the key. Default: all of them. A stage may leave out a
+    /// parameter whose effect is fully covered by shard fingerprints (a folder's path).
+    fn key_params(&self, params: &Self::Params) -> Value {
+        serde_json::to_value(params).expect("parameters serialise")
+    }
+    fn plan(&self, params: &Self::Params, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError>;
+    fn run_shard(
+        &self,
+        params: &Self::Params,
+        shard: &ShardPlan,
+        ctx: &ShardContext,
+    ) -> Result<ShardOutput, StageError>;
+}
+
+/// Parsed parameters of some stage.
+pub type AnyParams = Arc<dyn Any + Send + Sync>;
+
+/// The object-safe face of a stage the engine works with.
+pub trait DynStage: Send + Sync {
+    fn name(&self) -> &'static str;
+    fn version(&self) -> u32;
+    fn description(&self) -> &'static str;
+    fn inputs(&self) -> Vec<&'static str>;
+    fn tables(&self) -> Vec<TableSchema>;
+    fn param_docs(&self) -> Vec<ParamDoc>;
+    /// Defaults as JSON.
+    fn default_params(&self) -> Value;
+    /// Parse a stage table from a recipe; errors name `origin` and the key path.
+    fn parse_params(&self, table: toml::Table, origin: &str, prefix: &str) -> Result<(AnyParams, Value)>;
+    fn key_params(&self, params: &AnyParams) -> Value;
+    fn plan(&self, params: &AnyParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError>;
+    fn run_shard(&self, params: &AnyParams, shard: &ShardPlan, ctx: &ShardContext)
+    -> Result<ShardOutput, StageError>;
+}
+
+struct Typed<S>(S);
+
+impl<S: Stage> Typed<S> {
+    fn params<'a>(&self, p: &'a AnyParams) -> &'a S::Params {
+        p.downcast_ref::<S::Params>().expect("parameters parsed by this stage")
+    }
+}
+
+impl<S: Stage> DynStage for Typed<S> {
+    fn name(&self) -> &'static str {
+        self.0.name()
+    }
+    fn version(&self) -> u32 {
+        self.0.version()
+    }
+    fn description(&self) -> &'static str {
+        self.0.description()
+    }
+    fn inputs(&self) -> Vec<&'static str> {
+        self.0.inputs()
+    }
+    fn tables(&self) -> Vec<TableSchema> {
+        self.0.tables()
+    }
+    fn param_docs(&self) -> Vec<ParamDoc> {
+        self.0.param_docs()
+    }
+    fn default_params(&self) -> Value {
+        serde_json::to_value(S::Params::default()).expect("parameters serialise")
+    }
+    fn parse_params(&self, table: toml::Table, origin: &str, prefix: &str) -> Result<(AnyParams, Value)> {
+        let value = toml::Value::Table(table);
+        let parsed: S::Params = serde_path_to_error::deserialize(value).map_err(|e| {
+            let inner = e.path().to_string();
+            let path = if inner == "." || inner.is_empty() { prefix.to_string() } else { format!("{prefix}.{inner}") };
+            PipelineError::Recipe { origin: origin.to_string(), path, message: e.into_inner().to_string() }
+        })?;
+        self.0.check(&parsed).map_err(|p| PipelineError::Recipe {
+            origin: origin.to_string(),
+            path: format!("{prefix}.{}", p.path),
+            message: p.message,
+        })?;
+        let json = serde_json::to_value(&parsed).expect("parameters serialise");
+        Ok((Arc::new(parsed), json))
+    }
+    fn key_params(&self, params: &AnyParams) -> Value {
+        self.0.key_params(self.params(params))
+    }
+    fn plan(&self, params: &AnyParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
+        self.0.plan(self.params(params), ctx)
+    }
+    fn run_shard(
+        &self,
+        params: &AnyParams,
+        shard: &ShardPlan,
+        ctx: &ShardContext,
+    ) -> Result<ShardOutput, StageError> {
+        self.0.run_shard(self.params(params), shard, ctx)
+    }
+}
+
+/// Box a typed stage for the registry.
+pub fn boxed<S: Stage>(s: S) -> Arc<dyn DynStage> {
+    Arc::new(Typed(s))
+}
+
+/// The set of stages a binary knows, in registration order.
+#[derive(Clone, Default)]
+pub struct Registry {
+    stages: Vec<Arc<dyn DynStage>>,
+    /// Versions of the numeric crates, recorded in every commit's provenance.
+    pub numerics: BTreeMap<String, String>,
+}
+
+impl Registry {
+    pub fn new() -> Self {
+        Self::default()
+    }
+    pub fn register(&mut self, s: Arc<dyn DynStage>) -> &mut Self {
+        assert!(self.get(s.name()).is_none(), "stage {} registered twice", s.name());
+        self.stages.push(s);
+        self
+    }
+    pub fn get(&self, name: &str) -> Option<&Arc<dyn DynStage>> {
+        self.stages.iter().find(|s| s.name() == name)
+    }
+    pub fn all(&self) -> &[Arc<dyn DynStage>] {
+        &self.stages
+    }
+    pub fn names(&self) -> Vec<&'static str> {
+        self.stages.iter().map(|s| s.name()).collect()
+    }
+}

@@ -1,0 +1,212 @@
+//! Every on-disk table's Arrow schema, with its version.
+//!
+//! A table's `version` is part of every shard key that writes it: change a column, bump the
+//! version, and every shard of that table is rebuilt. Field metadata carries the unit (`unit`)
+//! and a one-line description (`doc`); `docs/schemas.md` is rendered from this catalogue by
+//! `graspforge schemas` and a test keeps the two equal.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use arrow_schema::{DataType, Field, Schema, SchemaRef};
+
+/// One table: its name, schema version, Arrow schema, and what a row is.
+#[derive(Debug, Clone)]
+pub struct TableSchema {
+    pub name: &'static str,
+    pub version: u32,
+    pub schema: SchemaRef,
+    /// What one row is, and the table's key.
+    pub doc: &'static str,
+}
+
+/// A field with a unit and a description in its metadata.
+fn field(name: &str, dt: DataType, nullable: bool, unit: &str, doc: &str) -> Field {
+    let mut md = HashMap::new();
+    if !unit.is_empty() {
+        md.insert("unit".to_string(), unit.to_string());
+    }
+    md.insert("doc".to_string(), doc.to_string());
+    Field::new(name, dt, nullable).with_metadata(md)
+}
+
+/// `List<item: T>` with a non-null item, the layout every list column here uses.
+pub fn list_of(dt: DataType) -> DataType {
+    DataType::List(Arc::new(Field::new("item", dt, false)))
+}
+
+/// `FixedSizeList<item: T, n>` with a non-null item (vectors, matrices).
+pub fn fixed_list_of(dt: DataType, n: i32) -> DataType {
+    DataType::FixedSizeList(Arc::new(Field::new("item", dt, false)), n)
+}
+
+/// Tables the engine itself writes for every stage.
+pub mod engine {
+    use super::*;
+
+    pub const REJECTS: &str = "rejects";
+
+    /// Per-item failures of a shard: the run goes on, the reason is kept.
+    pub fn rejects() -> TableSchema {
+        TableSchema {
+            name: REJECTS,
+            version: 1,
+            doc: "One row per item a stage refused (a bad mesh, a failed drop...). Key: (stage, shard_id, item).",
+            schema: Arc::new(Schema::new(vec![
+                field("stage", DataType::Utf8, false, "", "stage that refused the item"),
+                field("shard_id", DataType::Utf8, false, "", "logical shard the item belongs to"),
+                field("item", DataType::Utf8, false, "", "id of the refused item"),
+                field("file", DataType::Utf8, true, "", "input file the item came from, if any"),
+                field("field", DataType::Utf8, true, "", "field or element at fault (e.g. `vertex 12`), if known"),
+                field("reason", DataType::Utf8, false, "", "stable reason code (snake_case), one per failure kind"),
+                field("detail", DataType::Utf8, false, "", "human-readable explanation"),
+            ])),
+        }
+    }
+}
+
+/// Tables of the `objects` stage.
+pub mod objects {
+    use super::*;
+
+    pub const OBJECTS: &str = "objects";
+    pub const OBJECT_MESHES: &str = "object_meshes";
+    pub const OBJECT_HULLS: &str = "object_hulls";
+
+    pub fn objects() -> TableSchema {
+        let f64v = |n| fixed_list_of(DataType::Float64, n);
+        TableSchema {
+            name: OBJECTS,
+            version: 1,
+            doc: "One row per accepted object. Key: object_id. The object frame has its origin at the centre of mass, axes as in the source file, metres.",
+            schema: Arc::new(Schema::new(vec![
+                field("object_id", DataType::Utf8, false, "", "stable id: the file's path in its folder without extension, or `builtin/<kind>-<n>`"),
+                field("name", DataType::Utf8, false, "", "display name (metadata `name`, else the id)"),
+                field("source", DataType::Utf8, false, "", "`folder` or `builtin`"),
+                field("file", DataType::Utf8, true, "", "path of the mesh file relative to the folder (null for builtin)"),
+                field("kind", DataType::Utf8, false, "", "`mesh` for files; the primitive kind for builtin objects"),
+                field("level", DataType::UInt8, false, "", "grasp difficulty level 1 (easy) to 4 (adversarial)"),
+                field("units", DataType::Utf8, false, "", "length unit of the source file (m, cm, mm, in)"),
+                field("scale", DataType::Float64, false, "m/unit", "factor applied to source coordinates to get metres (unit × metadata scale)"),
+                field("mesh_blake3", DataType::Utf8, false, "", "blake3 of the source bytes (or of the generator's spec for builtin)"),
+                field("input_vertices", DataType::UInt32, false, "", "vertices as read"),
+                field("input_triangles", DataType::UInt32, false, "", "triangles as read (polygons fan-triangulated)"),
+                field("vertices", DataType::UInt32, false, "", "vertices after merging duplicates"),
+                field("triangles", DataType::UInt32, false, "", "triangles after dropping degenerate ones"),
+                field("merged_vertices", DataType::UInt32, false, "", "vertices removed by merging"),
+                field("dropped_triangles", DataType::UInt32, false, "", "degenerate or duplicate triangles removed"),
+                field("watertight", DataType::Boolean, false, "", "every edge shared by exactly two consistently oriented triangles"),
+                field("boundary_edges", DataType::UInt32, false, "", "edges used by one triangle"),
+                field("non_manifold_edges", DataType::UInt32, false, "", "edges used by three or more triangles, or twice in the same direction"),
+                field("flipped", DataType::Boolean, false, "", "triangle winding was inverted (negative signed volume) and was flipped"),
+                field("convex", DataType::Boolean, false, "", "mesh volume within 1% of its convex hull's"),
+                field("volume", DataType::Float64, false, "m^3", "enclosed volume used for mass"),
+                field("mass_source", DataType::Utf8, false, "", "`mesh` (watertight: exact mesh integrals) or `convex_hull` (not watertight: the hull's)"),
+                field("density", DataType::Float64, false, "kg/m^3", "density used for mass"),
+                field("mass", DataType::Float64, false, "kg", "volume × density"),
+                field("friction", DataType::Float64, false, "", "Coulomb friction coefficient for physics"),
+                field("com_in_source", f64v(3), false, "m", "centre of mass in the (scaled) source frame: source point = object point + this"),
+                field("extents", f64v(3), false, "m", "axis-aligned bounding box size in the object frame"),
+                field("aabb_min", f64v(3), false, "m", "bounding box minimum corner in the object frame"),
+                field("inertia", f64v(9), false, "kg*m^2", "inertia tensor about the centre of mass, object axes, row-major 3×3"),
+                field("hull_count", DataType::UInt32, false, "", "convex parts in object_hulls"),
+                field("hull_volume", DataType::Float64, false, "m^3", "summed volume of the convex parts (≥ volume; overlap and voxel error included)"),
+            ])),
+        }
+    }
+
+    pub fn object_meshes() -> TableSchema {
+        TableSchema {
+            name: OBJECT_MESHES,
+            version: 1,
+            doc: "One row per accepted object: the cleaned render mesh in the object frame. Key: object_id; joins objects.object_id.",
+            schema: Arc::new(Schema::new(vec![
+                field("object_id", DataType::Utf8, false, "", "joins objects.object_id"),
+                field("vertices", list_of(DataType::Float32), false, "m", "flat x,y,z triples in the object frame"),
+                field("triangles", list_of(DataType::UInt32), false, "", "flat vertex-index triples, counter-clockwise seen from outside"),
+            ])),
+        }
+    }
+
+    pub fn object_hulls() -> TableSchema {
+        TableSchema {
+            name: OBJECT_HULLS,
+            version: 1,
+            doc: "One row per convex part of an object's decomposition, for physics. Key: (object_id, part).",
+            schema: Arc::new(Schema::new(vec![
+                field("object_id", DataType::Utf8, false, "", "joins objects.object_id"),
+                field("part", DataType::UInt32, false, "", "part index, 0-based"),
+                field("vertices", list_of(DataType::Float32), false, "m", "flat x,y,z triples of the hull's vertices, object frame"),
+                field("triangles", list_of(DataType::UInt32), false, "", "flat vertex-index triples of the hull's faces"),
+                field("volume", DataType::Float64, false, "m^3", "volume of this part"),
+            ])),
+        }
+    }
+}
+
+/// Every table graspforge writes, in documentation order.
+pub fn catalog() -> Vec<TableSchema> {
+    vec![
+        objects::objects(),
+        objects::object_meshes(),
+        objects::object_hulls(),
+        engine::rejects(),
+    ]
+}
+
+/// Render the catalogue as Markdown (the body of `docs/schemas.md`).
+pub fn catalog_markdown() -> String {
+    let mut out = String::from(
+        "# Tables\n\nGenerated by `graspforge schemas`; a test keeps this file equal to the code \
+         (`schemas/src/lib.rs`). Every shard of a stage writes one Parquet file per table under \
+         `stages/<stage>/<shard-key>/`; the union of a table's files over a stage's committed shards \
+         is the table. Lengths are metres, masses kilograms.\n",
+    );
+    for t in catalog() {
+        out.push_str(&format!("\n## `{}` (schema version {})\n\n{}\n\n", t.name, t.version, t.doc));
+        out.push_str("| column | type | null | unit | meaning |\n|---|---|---|---|---|\n");
+        for f in t.schema.fields() {
+            let md = f.metadata();
+            out.push_str(&format!(
+                "| `{}` | {} | {} | {} | {} |\n",
+                f.name(),
+                type_name(f.data_type()),
+                if f.is_nullable() { "yes" } else { "no" },
+                md.get("unit").map(String::as_str).unwrap_or(""),
+                md.get("doc").map(String::as_str).unwrap_or("").replace('|', "\\|"),
+            ));
+        }
+    }
+    out
+}
+
+fn type_name(dt: &DataType) -> String {
+    match dt {
+        DataType::List(f) => format!("list<{}>", type_name(f.data_type())),
+        DataType::FixedSizeList(f, n) => format!("{}[{}]", type_name(f.data_type()), n),
+        DataType::Utf8 => "string".into(),
+        other => format!("{other}").to_lowercase(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_field_is_documented_and_names_are_unique() {
+        let mut names = std::collections::HashSet::new();
+        for t in catalog() {
+            assert!(names.insert(t.name), "duplicate table {}", t.name);
+            assert!(t.version >= 1);
+            for f in t.schema.fields() {
+                assert!(
+                    f.metadata().get("doc").is_some_and(|d| !d.is_empty()),
+                    "{}.{} has no doc",
+                    t.name,
+                    f.name()
+                );
+            }
+        }
+    }
+}
