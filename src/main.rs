@@ -1,1 +1,484 @@
-fn main(){}
+//! `graspforge`: a thin command line over the engine (`graspforge-pipeline`) and the stages.
+//!
+//! Exit codes: 0 done (rejects are summarised, not failures), 1 a run or check failed,
+//! 2 bad usage or a bad recipe.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use graspforge_pipeline::engine::{Engine, RunOptions, StatusReport};
+use graspforge_pipeline::parquet_io::Layout;
+use graspforge_pipeline::{PipelineError, Recipe, RecipeFile, Registry, Store};
+
+const DEFAULT_STORE: &str = "graspforge-store";
+
+#[derive(Parser)]
+#[command(
+    name = "graspforge",
+    version,
+    about = "Generate, version and audit synthetic 6-DOF grasp datasets"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a recipe: compute and commit every shard not yet in the store.
+    Run {
+        recipe: PathBuf,
+        /// Store folder (or memory://); default: the recipe's `store`, else ./graspforge-store.
+        #[arg(long)]
+        store: Option<String>,
+        /// Override a parameter: STAGE.PARAM=VALUE (VALUE is TOML; bare words are strings).
+        #[arg(long = "set", value_name = "STAGE.PARAM=VALUE")]
+        sets: Vec<String>,
+        /// Run only this stage and the stages it reads.
+        #[arg(long)]
+        until: Option<String>,
+        /// Worker threads (default: one per core). Never changes the output.
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+        /// Rows per Parquet row group (layout only: not part of any key).
+        #[arg(long, default_value_t = Layout::default().row_group_rows)]
+        row_group_rows: usize,
+        /// No progress bars.
+        #[arg(long)]
+        quiet: bool,
+        /// Print the run report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Per stage: shards committed / planned / stale, and why the stale ones are stale.
+    Status {
+        /// Recipe to compare against (default: the one the last run recorded in the store).
+        recipe: Option<PathBuf>,
+        #[arg(long)]
+        store: Option<String>,
+        #[arg(long = "set", value_name = "STAGE.PARAM=VALUE")]
+        sets: Vec<String>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Re-check every committed file's size and blake3 checksum; name any corrupt or missing one.
+    Verify {
+        #[arg(long)]
+        store: Option<String>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Remove files no commit references (left by interrupted runs).
+    Gc {
+        #[arg(long)]
+        store: Option<String>,
+        /// Keep unreferenced files younger than this many seconds (a run in progress may still
+        /// commit them). Use a grace period whenever another process may be running.
+        #[arg(long, default_value_t = 0)]
+        grace: u64,
+        #[arg(long)]
+        dry_run: bool,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Record a named dataset version (every stage's committed shard keys), or list tags.
+    Tag {
+        /// Tag name (letters, digits, '.', '_', '-').
+        name: Option<String>,
+        #[arg(long)]
+        store: Option<String>,
+        /// Recipe whose shards to tag (default: the last run's).
+        #[arg(long)]
+        recipe: Option<PathBuf>,
+        /// Move an existing tag.
+        #[arg(long)]
+        force: bool,
+        #[arg(long)]
+        list: bool,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Every stage with its parameters, defaults and units.
+    Stages {
+        #[arg(long)]
+        json: bool,
+    },
+    /// Every table's schema, as Markdown (docs/schemas.md).
+    Schemas,
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            let usage = e.chain().any(|c| {
+                c.downcast_ref::<PipelineError>()
+                    .is_some_and(PipelineError::is_usage)
+            });
+            ExitCode::from(if usage { 2 } else { 1 })
+        }
+    }
+}
+
+fn registry() -> Registry {
+    graspforge_stages::registry()
+}
+
+fn load_recipe(
+    path: &PathBuf,
+    sets: &[String],
+    registry: &Registry,
+) -> Result<(Recipe, Option<String>)> {
+    let mut file = RecipeFile::load(path)?;
+    for s in sets {
+        file.apply_set(s)?;
+    }
+    let store = file.store.clone();
+    Ok((Recipe::resolve(&file, registry)?, store))
+}
+
+fn open_store(flag: Option<String>, recipe_store: Option<String>) -> Result<Store> {
+    let loc = flag
+        .or(recipe_store)
+        .unwrap_or_else(|| DEFAULT_STORE.to_string());
+    Store::open(&loc).with_context(|| format!("opening store {loc}"))
+}
+
+fn print_json<T: serde::Serialize>(v: &T) {
+    println!(
+        "{}",
+        serde_json::to_string_pretty(v).expect("reports serialise")
+    );
+}
+
+fn run(cli: Cli) -> Result<ExitCode> {
+    let registry = registry();
+    match cli.command {
+        Command::Run {
+            recipe,
+            store,
+            sets,
+            until,
+            threads,
+            row_group_rows,
+            quiet,
+            json,
+        } => {
+            let (mut r, recipe_store) = load_recipe(&recipe, &sets, &registry)?;
+            if let Some(u) = &until {
+                r = r.until(u, &registry)?;
+            }
+            let store = open_store(store, recipe_store)?;
+            let engine = Engine::new(store, registry);
+            if !json {
+                println!("store: {}", engine.store.description());
+            }
+            let opts = RunOptions {
+                threads,
+                quiet,
+                layout: Layout {
+                    row_group_rows,
+                    ..Layout::default()
+                },
+            };
+            let report = engine.run(&r, &opts)?;
+            if json {
+                print_json(&report);
+            } else {
+                for s in &report.stages {
+                    println!(
+                        "{:>10}: {} planned, {} cached, {} built{}, {} failed{} in {:.1}s",
+                        s.stage,
+                        s.planned,
+                        s.cached,
+                        s.built,
+                        if s.raced > 0 {
+                            format!(" ({} committed by another run first)", s.raced)
+                        } else {
+                            String::new()
+                        },
+                        s.failed.len(),
+                        if s.blocked > 0 {
+                            format!(", {} blocked by missing upstream shards", s.blocked)
+                        } else {
+                            String::new()
+                        },
+                        s.wall_seconds
+                    );
+                    if s.rejects > 0 {
+                        let by: Vec<String> = s
+                            .rejects_by_reason
+                            .iter()
+                            .map(|(k, v)| format!("{k}: {v}"))
+                            .collect();
+                        println!(
+                            "{:>10}  {} rejects ({}); see table `rejects`",
+                            "",
+                            s.rejects,
+                            by.join(", ")
+                        );
+                    }
+                    for f in &s.failed {
+                        println!("{:>10}  FAILED {}: {}", "", f.shard_id, f.error);
+                    }
+                }
+            }
+            Ok(if report.failed() {
+                ExitCode::from(1)
+            } else {
+                ExitCode::SUCCESS
+            })
+        }
+        Command::Status {
+            recipe,
+            store,
+            sets,
+            json,
+        } => {
+            let (r, store) = match &recipe {
+                Some(path) => {
+                    let (r, rs) = load_recipe(path, &sets, &registry)?;
+                    (Some(r), open_store(store, rs)?)
+                }
+                None => (None, open_store(store, None)?),
+            };
+            let engine = Engine::new(store, registry);
+            let r = match r {
+                Some(r) => r,
+                None => {
+                    let Some(mut rec) = engine.recorded_recipe()? else {
+                        anyhow::bail!(PipelineError::Usage(format!(
+                            "store {} has no recorded run: name a recipe (graspforge status RECIPE)",
+                            engine.store.description()
+                        )));
+                    };
+                    if !sets.is_empty() {
+                        // Re-resolve the recorded recipe with the overrides.
+                        let mut file = RecipeFile {
+                            origin: rec.origin.clone(),
+                            path: None,
+                            seed: rec.seed,
+                            store: None,
+                            description: rec.description.clone(),
+                            stages: rec
+                                .stages
+                                .iter()
+                                .map(|s| {
+                                    (
+                                        s.name.clone(),
+                                        toml::Table::try_from(&s.params_json)
+                                            .expect("params are tables"),
+                                    )
+                                })
+                                .collect(),
+                        };
+                        for s in &sets {
+                            file.apply_set(s)?;
+                        }
+                        rec = Recipe::resolve(&file, &engine.registry)?;
+                    }
+                    rec
+                }
+            };
+            let st = engine.status(&r)?;
+            if json {
+                print_json(&st);
+            } else {
+                print_status(&st);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Verify { store, json } => {
+            let engine = Engine::new(open_store(store, None)?, registry);
+            let v = engine.verify()?;
+            if json {
+                print_json(&v);
+            } else {
+                println!(
+                    "store {}: {} commits, {} files, {} bytes checked",
+                    v.store, v.log_entries, v.files_checked, v.bytes_checked
+                );
+                for p in &v.problems {
+                    println!("PROBLEM {}: {}", p.path, p.problem);
+                }
+                if v.problems.is_empty() {
+                    println!("ok");
+                }
+            }
+            Ok(if v.problems.is_empty() {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            })
+        }
+        Command::Gc {
+            store,
+            grace,
+            dry_run,
+            json,
+        } => {
+            let engine = Engine::new(open_store(store, None)?, registry);
+            let g = engine.gc(grace, dry_run)?;
+            if json {
+                print_json(&g);
+            } else {
+                for p in &g.removed {
+                    println!("{} {p}", if dry_run { "would remove" } else { "removed" });
+                }
+                println!(
+                    "{} {} unreferenced files ({} bytes); kept {} younger than the grace period",
+                    if dry_run { "would remove" } else { "removed" },
+                    g.removed.len(),
+                    g.bytes,
+                    g.kept_recent
+                );
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Tag {
+            name,
+            store,
+            recipe,
+            force,
+            list,
+            json,
+        } => {
+            let (r, rs) = match &recipe {
+                Some(p) => {
+                    let (r, rs) = load_recipe(p, &[], &registry)?;
+                    (Some(r), rs)
+                }
+                None => (None, None),
+            };
+            let engine = Engine::new(open_store(store, rs)?, registry);
+            if list {
+                let tags = engine.tags()?;
+                if json {
+                    print_json(&tags);
+                } else {
+                    for t in tags {
+                        let shards: usize = t.stages.values().map(Vec::len).sum();
+                        println!(
+                            "{}\t{} shards\t{}",
+                            t.name,
+                            shards,
+                            if t.complete { "complete" } else { "partial" }
+                        );
+                    }
+                }
+                return Ok(ExitCode::SUCCESS);
+            }
+            let Some(name) = name else {
+                anyhow::bail!(PipelineError::Usage(
+                    "tag: name a tag, or pass --list".into()
+                ));
+            };
+            let r = match r {
+                Some(r) => r,
+                None => engine.recorded_recipe()?.ok_or_else(|| {
+                    PipelineError::Usage("the store has no recorded run: pass --recipe".into())
+                })?,
+            };
+            let t = engine.tag(&name, &r, force)?;
+            if json {
+                print_json(&t);
+            } else {
+                let shards: usize = t.stages.values().map(Vec::len).sum();
+                println!(
+                    "tagged {} : {} shards in {} stages{}",
+                    t.name,
+                    shards,
+                    t.stages.len(),
+                    if t.complete {
+                        ""
+                    } else {
+                        " (partial: some planned shards are not committed)"
+                    }
+                );
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Stages { json } => {
+            let mut out = Vec::new();
+            for s in registry.all() {
+                let defaults = s.default_params();
+                let params: Vec<serde_json::Value> = s
+                    .param_docs()
+                    .iter()
+                    .map(|d| {
+                        serde_json::json!({
+                            "name": d.name, "default": defaults.get(d.name), "unit": d.unit, "doc": d.doc,
+                        })
+                    })
+                    .collect();
+                out.push(serde_json::json!({
+                    "name": s.name(), "version": s.version(), "description": s.description(),
+                    "inputs": s.inputs(), "tables": s.tables().iter().map(|t| t.name).collect::<Vec<_>>(),
+                    "params": params,
+                }));
+            }
+            if json {
+                print_json(&out);
+            } else {
+                for s in &out {
+                    println!(
+                        "{} (v{}): {}",
+                        s["name"].as_str().unwrap_or(""),
+                        s["version"],
+                        s["description"].as_str().unwrap_or("")
+                    );
+                    println!("  reads: {}   writes: {}", s["inputs"], s["tables"]);
+                    for p in s["params"].as_array().into_iter().flatten() {
+                        let unit = p["unit"].as_str().unwrap_or("");
+                        println!(
+                            "  {:<18} = {:<24} {:<8} {}",
+                            p["name"].as_str().unwrap_or(""),
+                            p["default"].to_string(),
+                            if unit.is_empty() {
+                                String::new()
+                            } else {
+                                format!("[{unit}]")
+                            },
+                            p["doc"].as_str().unwrap_or("")
+                        );
+                    }
+                }
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Schemas => {
+            print!("{}", graspforge_schemas::catalog_markdown());
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}
+
+fn print_status(st: &StatusReport) {
+    println!(
+        "store {} ({} commits), recipe {}",
+        st.store, st.log_entries, st.recipe
+    );
+    println!(
+        "{:>12} {:>9} {:>9} {:>7} {:>8} {:>9}",
+        "stage", "committed", "planned", "stale", "missing", "orphaned"
+    );
+    for s in &st.stages {
+        println!(
+            "{:>12} {:>9} {:>9} {:>7} {:>8} {:>9}",
+            s.stage, s.committed, s.planned, s.stale, s.missing, s.orphaned
+        );
+    }
+    for s in &st.stages {
+        for sh in &s.stale_shards {
+            println!(
+                "stale {}/{}: {}",
+                s.stage,
+                sh.shard_id,
+                sh.reasons.join("; ")
+            );
+        }
+    }
+}

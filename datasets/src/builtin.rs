@@ -18,7 +18,16 @@ use crate::mesh::RawMesh;
 /// Bump when a generator's output changes for the same spec.
 pub const GENERATOR_VERSION: u32 = 1;
 
-pub const KINDS: &[&str] = &["box", "cylinder", "sphere", "capsule", "cone", "torus", "ellipsoid", "adversarial"];
+pub const KINDS: &[&str] = &[
+    "box",
+    "cylinder",
+    "sphere",
+    "capsule",
+    "cone",
+    "torus",
+    "ellipsoid",
+    "adversarial",
+];
 
 /// A generated object's full description: what the mesh is made from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -66,8 +75,16 @@ pub fn draw(kind: &str, seed: u64) -> Option<Spec> {
     if kind == "adversarial" {
         let n = r.random_range(3..=5);
         for _ in 0..n {
-            let c = [r.random_range(-0.03..0.03), r.random_range(-0.03..0.03), r.random_range(-0.04..0.04)];
-            let half = [r.random_range(0.008..0.03), r.random_range(0.008..0.03), r.random_range(0.008..0.04)];
+            let c = [
+                r.random_range(-0.03..0.03),
+                r.random_range(-0.03..0.03),
+                r.random_range(-0.04..0.04),
+            ];
+            let half = [
+                r.random_range(0.008..0.03),
+                r.random_range(0.008..0.03),
+                r.random_range(0.008..0.04),
+            ];
             let m = r.random_range(8..=14);
             let mut pts: Vec<[f64; 3]> = (0..m)
                 .map(|_| {
@@ -85,7 +102,13 @@ pub fn draw(kind: &str, seed: u64) -> Option<Spec> {
             pieces.push(pts);
         }
     }
-    Some(Spec { kind: kind.to_string(), level: level_of(kind), dims, pieces, generator_version: GENERATOR_VERSION })
+    Some(Spec {
+        kind: kind.to_string(),
+        level: level_of(kind),
+        dims,
+        pieces,
+        generator_version: GENERATOR_VERSION,
+    })
 }
 
 /// The mesh of a spec.
@@ -94,7 +117,10 @@ pub fn mesh(spec: &Spec) -> RawMesh {
     let seg = 32;
     let mut m = match spec.kind.as_str() {
         "box" => cuboid(d[0], d[1], d[2]),
-        "cylinder" => revolve(&[(0.0, -d[1]), (d[0], -d[1]), (d[0], d[1]), (0.0, d[1])], seg),
+        "cylinder" => revolve(
+            &[(0.0, -d[1]), (d[0], -d[1]), (d[0], d[1]), (0.0, d[1])],
+            seg,
+        ),
         "cone" => revolve(&[(0.0, 0.0), (d[0], 0.0), (0.0, d[1])], seg),
         "sphere" => revolve(&arc(d[0], 0.0, 0.0, std::f64::consts::PI, 16), seg),
         "ellipsoid" => {
@@ -140,13 +166,32 @@ fn arc_upper(r: f64, h: f64, steps: usize) -> Vec<(f64, f64)> {
 
 fn cuboid(hx: f64, hy: f64, hz: f64) -> RawMesh {
     let v = (0..8)
-        .map(|i| [if i & 1 == 0 { -hx } else { hx }, if i & 2 == 0 { -hy } else { hy }, if i & 4 == 0 { -hz } else { hz }])
+        .map(|i| {
+            [
+                if i & 1 == 0 { -hx } else { hx },
+                if i & 2 == 0 { -hy } else { hy },
+                if i & 4 == 0 { -hz } else { hz },
+            ]
+        })
         .collect();
     let t = vec![
-        [0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
-        [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5],
+        [0, 2, 1],
+        [1, 2, 3],
+        [4, 5, 6],
+        [5, 7, 6],
+        [0, 1, 4],
+        [1, 5, 4],
+        [2, 6, 3],
+        [3, 6, 7],
+        [0, 4, 2],
+        [2, 4, 6],
+        [1, 3, 5],
+        [3, 7, 5],
     ];
-    RawMesh { vertices: v, triangles: t }
+    RawMesh {
+        vertices: v,
+        triangles: t,
+    }
 }
 
 /// Revolve a profile (radius, z) about the z axis. The first and last profile points must lie
@@ -177,7 +222,10 @@ fn revolve(profile: &[(f64, f64)], seg: usize) -> RawMesh {
     for s in 0..seg {
         t.push([top, ring(last, s), ring(last, s + 1)]);
     }
-    RawMesh { vertices: v, triangles: t }
+    RawMesh {
+        vertices: v,
+        triangles: t,
+    }
 }
 
 fn torus(big: f64, small: f64, nu: usize, nv: usize) -> RawMesh {
@@ -198,7 +246,10 @@ fn torus(big: f64, small: f64, nu: usize, nv: usize) -> RawMesh {
             t.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
         }
     }
-    RawMesh { vertices: v, triangles: t }
+    RawMesh {
+        vertices: v,
+        triangles: t,
+    }
 }
 
 /// The union of convex pieces that all contain the origin is star-shaped about it: its
@@ -208,7 +259,10 @@ fn star_union(pieces: &[Vec<[f64; 3]>], subdivisions: usize) -> RawMesh {
     let shapes: Vec<ConvexPolyhedron> = pieces
         .iter()
         .filter_map(|p| {
-            let pts: Vec<Vec3> = p.iter().map(|q| Vec3::new(q[0] as f32, q[1] as f32, q[2] as f32)).collect();
+            let pts: Vec<Vec3> = p
+                .iter()
+                .map(|q| Vec3::new(q[0] as f32, q[1] as f32, q[2] as f32))
+                .collect();
             ConvexPolyhedron::from_convex_hull(&pts)
         })
         .collect();
@@ -228,14 +282,40 @@ fn star_union(pieces: &[Vec<[f64; 3]>], subdivisions: usize) -> RawMesh {
 fn icosphere(subdivisions: usize) -> RawMesh {
     let p = (1.0 + 5f64.sqrt()) / 2.0;
     let mut v: Vec<[f64; 3]> = vec![
-        [-1.0, p, 0.0], [1.0, p, 0.0], [-1.0, -p, 0.0], [1.0, -p, 0.0],
-        [0.0, -1.0, p], [0.0, 1.0, p], [0.0, -1.0, -p], [0.0, 1.0, -p],
-        [p, 0.0, -1.0], [p, 0.0, 1.0], [-p, 0.0, -1.0], [-p, 0.0, 1.0],
+        [-1.0, p, 0.0],
+        [1.0, p, 0.0],
+        [-1.0, -p, 0.0],
+        [1.0, -p, 0.0],
+        [0.0, -1.0, p],
+        [0.0, 1.0, p],
+        [0.0, -1.0, -p],
+        [0.0, 1.0, -p],
+        [p, 0.0, -1.0],
+        [p, 0.0, 1.0],
+        [-p, 0.0, -1.0],
+        [-p, 0.0, 1.0],
     ];
     let mut t: Vec<[i64; 3]> = vec![
-        [0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2],
-        [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5],
-        [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1],
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
     ];
     let unit = |a: [f64; 3]| {
         let n = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
@@ -250,7 +330,11 @@ fn icosphere(subdivisions: usize) -> RawMesh {
         let mut midpoint = |a: i64, b: i64, v: &mut Vec<[f64; 3]>| -> i64 {
             *mid.entry((a.min(b), a.max(b))).or_insert_with(|| {
                 let (pa, pb) = (v[a as usize], v[b as usize]);
-                v.push(unit([(pa[0] + pb[0]) / 2.0, (pa[1] + pb[1]) / 2.0, (pa[2] + pb[2]) / 2.0]));
+                v.push(unit([
+                    (pa[0] + pb[0]) / 2.0,
+                    (pa[1] + pb[1]) / 2.0,
+                    (pa[2] + pb[2]) / 2.0,
+                ]));
                 v.len() as i64 - 1
             })
         };
@@ -262,7 +346,10 @@ fn icosphere(subdivisions: usize) -> RawMesh {
         }
         t = next;
     }
-    RawMesh { vertices: v, triangles: t }
+    RawMesh {
+        vertices: v,
+        triangles: t,
+    }
 }
 
 fn orient_outward(m: &mut RawMesh) {
@@ -286,13 +373,29 @@ mod tests {
                 let spec = draw(kind, seed * 31 + i as u64).unwrap();
                 assert_eq!(spec, draw(kind, seed * 31 + i as u64).unwrap());
                 let raw = mesh(&spec);
-                let p = process(kind, &raw, Material { scale: 1.0, density: 500.0 }, &ProcessOptions::default())
-                    .unwrap_or_else(|e| panic!("{kind} seed {seed}: {e}"));
-                assert!(p.watertight, "{kind}: boundary {} non-manifold {}", p.boundary_edges, p.non_manifold_edges);
+                let p = process(
+                    kind,
+                    &raw,
+                    Material {
+                        scale: 1.0,
+                        density: 500.0,
+                    },
+                    &ProcessOptions::default(),
+                )
+                .unwrap_or_else(|e| panic!("{kind} seed {seed}: {e}"));
+                assert!(
+                    p.watertight,
+                    "{kind}: boundary {} non-manifold {}",
+                    p.boundary_edges, p.non_manifold_edges
+                );
                 assert!(!p.flipped, "{kind} generated inside out");
                 let mut e = p.extents;
                 e.sort_by(f64::total_cmp);
-                assert!(e[0] >= 0.01 && e[0] <= 0.075, "{kind}: smallest extent {}", e[0]);
+                assert!(
+                    e[0] >= 0.01 && e[0] <= 0.075,
+                    "{kind}: smallest extent {}",
+                    e[0]
+                );
                 assert!(e[2] <= 0.21, "{kind}: largest extent {}", e[2]);
                 assert!((1..=4).contains(&spec.level));
             }
@@ -302,19 +405,44 @@ mod tests {
     #[test]
     fn analytic_volumes_match() {
         let o = ProcessOptions::default();
-        let m = Material { scale: 1.0, density: 1.0 };
-        let s = Spec { kind: "sphere".into(), level: 2, dims: vec![0.03], pieces: vec![], generator_version: 1 };
+        let m = Material {
+            scale: 1.0,
+            density: 1.0,
+        };
+        let s = Spec {
+            kind: "sphere".into(),
+            level: 2,
+            dims: vec![0.03],
+            pieces: vec![],
+            generator_version: 1,
+        };
         let v = process("s", &mesh(&s), m, &o).unwrap().volume;
         let exact = 4.0 / 3.0 * std::f64::consts::PI * 0.03f64.powi(3);
         assert!((v - exact).abs() / exact < 0.03, "sphere {v} vs {exact}");
-        let c = Spec { kind: "cylinder".into(), level: 1, dims: vec![0.02, 0.05], pieces: vec![], generator_version: 1 };
+        let c = Spec {
+            kind: "cylinder".into(),
+            level: 1,
+            dims: vec![0.02, 0.05],
+            pieces: vec![],
+            generator_version: 1,
+        };
         let v = process("c", &mesh(&c), m, &o).unwrap().volume;
         let exact = std::f64::consts::PI * 0.02f64.powi(2) * 0.1;
         assert!((v - exact).abs() / exact < 0.01, "cylinder {v} vs {exact}");
-        let t = Spec { kind: "torus".into(), level: 3, dims: vec![0.04, 0.01], pieces: vec![], generator_version: 1 };
+        let t = Spec {
+            kind: "torus".into(),
+            level: 3,
+            dims: vec![0.04, 0.01],
+            pieces: vec![],
+            generator_version: 1,
+        };
         let p = process("t", &mesh(&t), m, &o).unwrap();
         let exact = 2.0 * std::f64::consts::PI.powi(2) * 0.04 * 0.01f64.powi(2);
-        assert!((p.volume - exact).abs() / exact < 0.05, "torus {} vs {exact}", p.volume);
+        assert!(
+            (p.volume - exact).abs() / exact < 0.05,
+            "torus {} vs {exact}",
+            p.volume
+        );
         assert!(!p.convex && p.hulls.len() > 1);
     }
 }

@@ -9,15 +9,35 @@ pub enum MeshError {
     #[error("{file}: empty mesh ({what})")]
     Empty { file: String, what: String },
     #[error("{file}: non-finite coordinate at vertex {vertex} ({value})")]
-    NonFinite { file: String, vertex: usize, value: String },
-    #[error("{file}: triangle {triangle} uses vertex index {index}, but the mesh has {count} vertices")]
-    IndexOutOfRange { file: String, triangle: usize, index: i64, count: usize },
+    NonFinite {
+        file: String,
+        vertex: usize,
+        value: String,
+    },
+    #[error(
+        "{file}: triangle {triangle} uses vertex index {index}, but the mesh has {count} vertices"
+    )]
+    IndexOutOfRange {
+        file: String,
+        triangle: usize,
+        index: i64,
+        count: usize,
+    },
     #[error("{file}: zero volume ({volume:.3e} m^3, below the minimum {min:.1e} m^3)")]
     ZeroVolume { file: String, volume: f64, min: f64 },
     #[error("{file}: absurd size: largest extent {extent:.4} m outside [{min}, {max}] m")]
-    AbsurdSize { file: String, extent: f64, min: f64, max: f64 },
+    AbsurdSize {
+        file: String,
+        extent: f64,
+        min: f64,
+        max: f64,
+    },
     #[error("{file}: metadata {field}: {message}")]
-    BadMetadata { file: String, field: String, message: String },
+    BadMetadata {
+        file: String,
+        field: String,
+        message: String,
+    },
 }
 
 impl MeshError {
@@ -68,5 +88,9 @@ pub enum SetError {
     #[error("{path}: {message}")]
     Folder { path: String, message: String },
     #[error("{file}: {field}: {message}")]
-    Metadata { file: String, field: String, message: String },
+    Metadata {
+        file: String,
+        field: String,
+        message: String,
+    },
 }

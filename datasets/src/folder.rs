@@ -70,9 +70,15 @@ pub struct FolderObject {
 
 /// Scan `root` (sorted, hidden files skipped) and resolve metadata.
 pub fn scan(root: &Path, metadata_file: &str) -> Result<Vec<FolderObject>, SetError> {
-    let folder_err = |p: &Path, m: String| SetError::Folder { path: p.display().to_string(), message: m };
+    let folder_err = |p: &Path, m: String| SetError::Folder {
+        path: p.display().to_string(),
+        message: m,
+    };
     if !root.is_dir() {
-        return Err(folder_err(root, "not a folder (objects.source names a folder of meshes, or `builtin`)".into()));
+        return Err(folder_err(
+            root,
+            "not a folder (objects.source names a folder of meshes, or `builtin`)".into(),
+        ));
     }
     let mut files = Vec::new();
     let mut dirs = vec![root.to_path_buf()];
@@ -88,21 +94,30 @@ pub fn scan(root: &Path, metadata_file: &str) -> Result<Vec<FolderObject>, SetEr
             if p.is_dir() {
                 dirs.push(p);
             } else if format_of(&name).is_some() {
-                let rel = p.strip_prefix(root).expect("below root").to_string_lossy().replace('\\', "/");
+                let rel = p
+                    .strip_prefix(root)
+                    .expect("below root")
+                    .to_string_lossy()
+                    .replace('\\', "/");
                 files.push((rel, p));
             }
         }
     }
     files.sort();
     // Ids are paths without extension; where two files share one, both keep their extension.
-    let stem = |rel: &str| rel.rsplit_once('.').map(|(s, _)| s.to_string()).unwrap_or_else(|| rel.to_string());
+    let stem = |rel: &str| {
+        rel.rsplit_once('.')
+            .map(|(s, _)| s.to_string())
+            .unwrap_or_else(|| rel.to_string())
+    };
     let mut count: BTreeMap<String, usize> = BTreeMap::new();
     for (rel, _) in &files {
         *count.entry(stem(rel)).or_default() += 1;
     }
     let meta_path = root.join(metadata_file);
     let meta: MetaFile = if meta_path.is_file() {
-        let text = std::fs::read_to_string(&meta_path).map_err(|e| folder_err(&meta_path, e.to_string()))?;
+        let text = std::fs::read_to_string(&meta_path)
+            .map_err(|e| folder_err(&meta_path, e.to_string()))?;
         let de = toml::Deserializer::parse(&text).map_err(|e| SetError::Metadata {
             file: meta_path.display().to_string(),
             field: "(syntax)".into(),
@@ -117,7 +132,12 @@ pub fn scan(root: &Path, metadata_file: &str) -> Result<Vec<FolderObject>, SetEr
         let s = stem(&rel);
         let id = if count[&s] > 1 { rel.clone() } else { s };
         let own = meta.objects.get(&id).cloned().unwrap_or_default();
-        out.push(FolderObject { meta: own.over(&meta.defaults), id, rel_path: rel, path });
+        out.push(FolderObject {
+            meta: own.over(&meta.defaults),
+            id,
+            rel_path: rel,
+            path,
+        });
     }
     for key in meta.objects.keys() {
         if !out.iter().any(|o| &o.id == key) {
@@ -147,10 +167,22 @@ mod tests {
     fn scans_sorted_with_metadata_and_rejects_unknown_keys() {
         let d = tempfile::tempdir().unwrap();
         std::fs::create_dir(d.path().join("sub")).unwrap();
-        for f in ["b.stl", "a.obj", "sub/c.ply", "notes.txt", ".hidden.stl", "x.stl", "x.obj"] {
+        for f in [
+            "b.stl",
+            "a.obj",
+            "sub/c.ply",
+            "notes.txt",
+            ".hidden.stl",
+            "x.stl",
+            "x.obj",
+        ] {
             std::fs::write(d.path().join(f), b"").unwrap();
         }
-        std::fs::write(d.path().join("objects.toml"), "[defaults]\nlevel = 3\n[objects.a]\nname = \"A\"\nunits = \"mm\"\n").unwrap();
+        std::fs::write(
+            d.path().join("objects.toml"),
+            "[defaults]\nlevel = 3\n[objects.a]\nname = \"A\"\nunits = \"mm\"\n",
+        )
+        .unwrap();
         let objs = scan(d.path(), "objects.toml").unwrap();
         let ids: Vec<&str> = objs.iter().map(|o| o.id.as_str()).collect();
         assert_eq!(ids, ["a", "b", "sub/c", "x.obj", "x.stl"]);

@@ -25,47 +25,81 @@ pub fn format_of(file: &str) -> Option<&'static str> {
 
 /// Parse `bytes` as the format its name says. `file` names it in errors.
 pub fn read_mesh(file: &str, bytes: &[u8]) -> Result<RawMesh, MeshError> {
-    let unreadable = |m: String| MeshError::Unreadable { file: file.to_string(), message: m };
+    let unreadable = |m: String| MeshError::Unreadable {
+        file: file.to_string(),
+        message: m,
+    };
     match format_of(file) {
         Some("obj") => read_obj(file, bytes),
         Some("stl") => {
-            let m = stl_io::read_stl(&mut Cursor::new(bytes)).map_err(|e| unreadable(e.to_string()))?;
+            let m =
+                stl_io::read_stl(&mut Cursor::new(bytes)).map_err(|e| unreadable(e.to_string()))?;
             Ok(RawMesh {
-                vertices: m.vertices.iter().map(|v| [v.0[0] as f64, v.0[1] as f64, v.0[2] as f64]).collect(),
+                vertices: m
+                    .vertices
+                    .iter()
+                    .map(|v| [v.0[0] as f64, v.0[1] as f64, v.0[2] as f64])
+                    .collect(),
                 triangles: m
                     .faces
                     .iter()
-                    .map(|f| [f.vertices[0] as i64, f.vertices[1] as i64, f.vertices[2] as i64])
+                    .map(|f| {
+                        [
+                            f.vertices[0] as i64,
+                            f.vertices[1] as i64,
+                            f.vertices[2] as i64,
+                        ]
+                    })
                     .collect(),
             })
         }
         Some("ply") => read_ply(file, bytes),
         _ => Err(MeshError::UnsupportedFormat {
             file: file.to_string(),
-            extension: file.rsplit_once('.').map(|(_, e)| e.to_string()).unwrap_or_default(),
+            extension: file
+                .rsplit_once('.')
+                .map(|(_, e)| e.to_string())
+                .unwrap_or_default(),
         }),
     }
 }
 
 fn read_obj(file: &str, bytes: &[u8]) -> Result<RawMesh, MeshError> {
-    let opts = tobj::LoadOptions { triangulate: true, single_index: false, ignore_points: true, ignore_lines: true, ..Default::default() };
-    let (models, _) = tobj::load_obj_buf(&mut Cursor::new(bytes), &opts, |_| Err(tobj::LoadError::OpenFileFailed))
-        .map_err(|e| match e {
-            tobj::LoadError::FaceVertexOutOfBounds => MeshError::IndexOutOfRange {
-                file: file.to_string(),
-                triangle: 0,
-                index: -1,
-                count: 0,
-            },
-            other => MeshError::Unreadable { file: file.to_string(), message: other.to_string() },
-        })?;
+    let opts = tobj::LoadOptions {
+        triangulate: true,
+        single_index: false,
+        ignore_points: true,
+        ignore_lines: true,
+        ..Default::default()
+    };
+    let (models, _) = tobj::load_obj_buf(&mut Cursor::new(bytes), &opts, |_| {
+        Err(tobj::LoadError::OpenFileFailed)
+    })
+    .map_err(|e| match e {
+        tobj::LoadError::FaceVertexOutOfBounds => MeshError::IndexOutOfRange {
+            file: file.to_string(),
+            triangle: 0,
+            index: -1,
+            count: 0,
+        },
+        other => MeshError::Unreadable {
+            file: file.to_string(),
+            message: other.to_string(),
+        },
+    })?;
     let mut out = RawMesh::default();
     for m in models {
         let base = out.vertices.len() as i64;
         let p = &m.mesh.positions;
-        out.vertices.extend(p.chunks_exact(3).map(|c| [c[0] as f64, c[1] as f64, c[2] as f64]));
+        out.vertices.extend(
+            p.chunks_exact(3)
+                .map(|c| [c[0] as f64, c[1] as f64, c[2] as f64]),
+        );
         out.triangles.extend(
-            m.mesh.indices.chunks_exact(3).map(|t| [base + t[0] as i64, base + t[1] as i64, base + t[2] as i64]),
+            m.mesh
+                .indices
+                .chunks_exact(3)
+                .map(|t| [base + t[0] as i64, base + t[1] as i64, base + t[2] as i64]),
         );
     }
     Ok(out)
@@ -73,9 +107,14 @@ fn read_obj(file: &str, bytes: &[u8]) -> Result<RawMesh, MeshError> {
 
 fn read_ply(file: &str, bytes: &[u8]) -> Result<RawMesh, MeshError> {
     use ply_rs::ply::Property;
-    let unreadable = |m: String| MeshError::Unreadable { file: file.to_string(), message: m };
+    let unreadable = |m: String| MeshError::Unreadable {
+        file: file.to_string(),
+        message: m,
+    };
     let parser = ply_rs::parser::Parser::<ply_rs::ply::DefaultElement>::new();
-    let ply = parser.read_ply(&mut Cursor::new(bytes)).map_err(|e| unreadable(e.to_string()))?;
+    let ply = parser
+        .read_ply(&mut Cursor::new(bytes))
+        .map_err(|e| unreadable(e.to_string()))?;
     let scalar = |p: &Property| -> Option<f64> {
         Some(match p {
             Property::Char(v) => *v as f64,
@@ -138,7 +177,10 @@ pub fn write_stl(vertices: &[[f64; 3]], triangles: &[[u32; 3]]) -> Vec<u8> {
                 let p = vertices[i as usize];
                 stl_io::Vertex::new([p[0] as f32, p[1] as f32, p[2] as f32])
             };
-            stl_io::Triangle { normal: stl_io::Normal::new([0.0, 0.0, 0.0]), vertices: [v(t[0]), v(t[1]), v(t[2])] }
+            stl_io::Triangle {
+                normal: stl_io::Normal::new([0.0, 0.0, 0.0]),
+                vertices: [v(t[0]), v(t[1]), v(t[2])],
+            }
         })
         .collect();
     let mut out = Vec::new();

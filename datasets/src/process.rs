@@ -85,28 +85,52 @@ pub struct Processed {
     pub hulls: Vec<Hull>,
 }
 
-pub fn process(file: &str, raw: &RawMesh, mat: Material, opts: &ProcessOptions) -> Result<Processed, MeshError> {
+pub fn process(
+    file: &str,
+    raw: &RawMesh,
+    mat: Material,
+    opts: &ProcessOptions,
+) -> Result<Processed, MeshError> {
     let f = || file.to_string();
     if raw.vertices.is_empty() {
-        return Err(MeshError::Empty { file: f(), what: "no vertices".into() });
+        return Err(MeshError::Empty {
+            file: f(),
+            what: "no vertices".into(),
+        });
     }
     if raw.triangles.is_empty() {
-        return Err(MeshError::Empty { file: f(), what: "no triangles".into() });
+        return Err(MeshError::Empty {
+            file: f(),
+            what: "no triangles".into(),
+        });
     }
     for (i, v) in raw.vertices.iter().enumerate() {
         if let Some(bad) = v.iter().find(|c| !c.is_finite()) {
-            return Err(MeshError::NonFinite { file: f(), vertex: i, value: bad.to_string() });
+            return Err(MeshError::NonFinite {
+                file: f(),
+                vertex: i,
+                value: bad.to_string(),
+            });
         }
     }
     let n = raw.vertices.len();
     for (t, tri) in raw.triangles.iter().enumerate() {
         if let Some(&bad) = tri.iter().find(|&&i| i < 0 || i as usize >= n) {
-            return Err(MeshError::IndexOutOfRange { file: f(), triangle: t, index: bad, count: n });
+            return Err(MeshError::IndexOutOfRange {
+                file: f(),
+                triangle: t,
+                index: bad,
+                count: n,
+            });
         }
     }
 
     // Scale, then weld on a grid of the tolerance (first vertex of a cell wins: deterministic).
-    let scaled: Vec<[f64; 3]> = raw.vertices.iter().map(|v| v.map(|c| c * mat.scale)).collect();
+    let scaled: Vec<[f64; 3]> = raw
+        .vertices
+        .iter()
+        .map(|v| v.map(|c| c * mat.scale))
+        .collect();
     let tol = opts.weld_tolerance.max(f64::MIN_POSITIVE);
     let mut cell_of: HashMap<[i64; 3], u32> = HashMap::with_capacity(n);
     let mut remap = Vec::with_capacity(n);
@@ -130,7 +154,13 @@ pub fn process(file: &str, raw: &RawMesh, mat: Material, opts: &ProcessOptions) 
         if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
             continue;
         }
-        if 0.5 * norm(cross(sub(verts[t[1] as usize], verts[t[0] as usize]), sub(verts[t[2] as usize], verts[t[0] as usize]))) <= area_eps {
+        if 0.5
+            * norm(cross(
+                sub(verts[t[1] as usize], verts[t[0] as usize]),
+                sub(verts[t[2] as usize], verts[t[0] as usize]),
+            ))
+            <= area_eps
+        {
             continue;
         }
         let mut s = t;
@@ -142,7 +172,10 @@ pub fn process(file: &str, raw: &RawMesh, mat: Material, opts: &ProcessOptions) 
     }
     let dropped_triangles = raw.triangles.len() - tris.len();
     if tris.is_empty() {
-        return Err(MeshError::Empty { file: f(), what: "no non-degenerate triangles".into() });
+        return Err(MeshError::Empty {
+            file: f(),
+            what: "no non-degenerate triangles".into(),
+        });
     }
     // Keep only vertices some triangle uses (compact, order-preserving).
     let mut used = vec![u32::MAX; verts.len()];
@@ -162,7 +195,12 @@ pub fn process(file: &str, raw: &RawMesh, mat: Material, opts: &ProcessOptions) 
     let (lo, hi) = aabb(&verts);
     let largest = (0..3).map(|k| hi[k] - lo[k]).fold(0.0, f64::max);
     if !(opts.min_extent..=opts.max_extent).contains(&largest) {
-        return Err(MeshError::AbsurdSize { file: f(), extent: largest, min: opts.min_extent, max: opts.max_extent });
+        return Err(MeshError::AbsurdSize {
+            file: f(),
+            extent: largest,
+            min: opts.min_extent,
+            max: opts.max_extent,
+        });
     }
 
     // Topology: each undirected edge's uses, and whether two uses share a direction.
@@ -178,11 +216,18 @@ pub fn process(file: &str, raw: &RawMesh, mat: Material, opts: &ProcessOptions) 
         }
     }
     let boundary_edges = edges.values().filter(|e| e.0 == 1).count();
-    let non_manifold_edges = edges.values().filter(|e| e.0 > 2 || (e.0 == 2 && e.1 != 1)).count();
+    let non_manifold_edges = edges
+        .values()
+        .filter(|e| e.0 > 2 || (e.0 == 2 && e.1 != 1))
+        .count();
     let watertight = boundary_edges == 0 && non_manifold_edges == 0;
 
     // Orientation: a closed mesh with negative signed volume is inside out.
-    let centre = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0, (lo[2] + hi[2]) / 2.0];
+    let centre = [
+        (lo[0] + hi[0]) / 2.0,
+        (lo[1] + hi[1]) / 2.0,
+        (lo[2] + hi[2]) / 2.0,
+    ];
     let signed = signed_volume(&verts, &tris, centre);
     let flipped = signed < 0.0;
     if flipped {
@@ -197,15 +242,31 @@ pub fn process(file: &str, raw: &RawMesh, mat: Material, opts: &ProcessOptions) 
     let hull_volume_total = signed_volume_f32(&hull_pts, &hull_tris).abs();
     let mesh_volume = signed.abs();
     let (volume, mass_source, mp) = if watertight {
-        (mesh_volume, "mesh", MassProperties::from_trimesh(mat.density as f32, &local, &tris))
+        (
+            mesh_volume,
+            "mesh",
+            MassProperties::from_trimesh(mat.density as f32, &local, &tris),
+        )
     } else {
-        (hull_volume_total, "convex_hull", MassProperties::from_trimesh(mat.density as f32, &hull_pts, &hull_tris))
+        (
+            hull_volume_total,
+            "convex_hull",
+            MassProperties::from_trimesh(mat.density as f32, &hull_pts, &hull_tris),
+        )
     };
     if volume < opts.min_volume || mp.mass() <= 0.0 || !mp.mass().is_finite() {
-        return Err(MeshError::ZeroVolume { file: f(), volume, min: opts.min_volume });
+        return Err(MeshError::ZeroVolume {
+            file: f(),
+            volume,
+            min: opts.min_volume,
+        });
     }
     let com_local = mp.local_com;
-    let com = [centre[0] + com_local.x as f64, centre[1] + com_local.y as f64, centre[2] + com_local.z as f64];
+    let com = [
+        centre[0] + com_local.x as f64,
+        centre[1] + com_local.y as f64,
+        centre[2] + com_local.z as f64,
+    ];
     let inertia_m = mp.reconstruct_inertia_matrix();
     let cols = inertia_m.to_cols_array();
     // glam is column-major; the tensor is symmetric, but write it row-major explicitly.
@@ -220,12 +281,19 @@ pub fn process(file: &str, raw: &RawMesh, mat: Material, opts: &ProcessOptions) 
     let object: Vec<[f64; 3]> = verts.iter().map(|v| sub(*v, com)).collect();
     let (olo, ohi) = aabb(&object);
     let vertices: Vec<[f32; 3]> = object.iter().map(|v| v.map(|c| c as f32)).collect();
-    let convex = watertight && (hull_volume_total - mesh_volume).abs() <= opts.convex_tolerance * hull_volume_total;
+    let convex = watertight
+        && (hull_volume_total - mesh_volume).abs() <= opts.convex_tolerance * hull_volume_total;
     let shift = to_vec3(sub(com, centre));
     let hulls = if convex {
-        vec![make_hull(hull_pts.iter().map(|p| *p - shift).collect(), hull_tris)]
+        vec![make_hull(
+            hull_pts.iter().map(|p| *p - shift).collect(),
+            hull_tris,
+        )]
     } else {
-        let pts: Vec<Vec3> = vertices.iter().map(|v| Vec3::new(v[0], v[1], v[2])).collect();
+        let pts: Vec<Vec3> = vertices
+            .iter()
+            .map(|v| Vec3::new(v[0], v[1], v[2]))
+            .collect();
         let params = VHACDParameters {
             resolution: opts.hull_resolution,
             concavity: opts.hull_concavity as f32,
@@ -271,7 +339,11 @@ pub fn process(file: &str, raw: &RawMesh, mat: Material, opts: &ProcessOptions) 
 
 fn make_hull(points: Vec<Vec3>, tris: Vec<[u32; 3]>) -> Hull {
     let volume = signed_volume_f32(&points, &tris).abs();
-    Hull { vertices: points.iter().map(|p| [p.x, p.y, p.z]).collect(), triangles: tris, volume }
+    Hull {
+        vertices: points.iter().map(|p| [p.x, p.y, p.z]).collect(),
+        triangles: tris,
+        volume,
+    }
 }
 
 fn to_vec3(v: [f64; 3]) -> Vec3 {
@@ -281,7 +353,11 @@ fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 fn norm(a: [f64; 3]) -> f64 {
     (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
@@ -315,7 +391,10 @@ pub fn signed_volume(v: &[[f64; 3]], t: &[[u32; 3]], origin: [f64; 3]) -> f64 {
 }
 
 fn signed_volume_f32(v: &[Vec3], t: &[[u32; 3]]) -> f64 {
-    let v64: Vec<[f64; 3]> = v.iter().map(|p| [p.x as f64, p.y as f64, p.z as f64]).collect();
+    let v64: Vec<[f64; 3]> = v
+        .iter()
+        .map(|p| [p.x as f64, p.y as f64, p.z as f64])
+        .collect();
     signed_volume(&v64, t, [0.0; 3])
 }
 
@@ -326,22 +405,50 @@ mod tests {
     /// A closed box as 8 vertices and 12 outward triangles.
     pub fn boxed(hx: f64, hy: f64, hz: f64) -> RawMesh {
         let v = (0..8)
-            .map(|i| [if i & 1 == 0 { -hx } else { hx }, if i & 2 == 0 { -hy } else { hy }, if i & 4 == 0 { -hz } else { hz }])
+            .map(|i| {
+                [
+                    if i & 1 == 0 { -hx } else { hx },
+                    if i & 2 == 0 { -hy } else { hy },
+                    if i & 4 == 0 { -hz } else { hz },
+                ]
+            })
             .collect();
         let t = vec![
-            [0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
-            [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5],
+            [0, 2, 1],
+            [1, 2, 3],
+            [4, 5, 6],
+            [5, 7, 6],
+            [0, 1, 4],
+            [1, 5, 4],
+            [2, 6, 3],
+            [3, 6, 7],
+            [0, 4, 2],
+            [2, 4, 6],
+            [1, 3, 5],
+            [3, 7, 5],
         ];
-        RawMesh { vertices: v, triangles: t }
+        RawMesh {
+            vertices: v,
+            triangles: t,
+        }
     }
 
     fn mat() -> Material {
-        Material { scale: 1.0, density: 1000.0 }
+        Material {
+            scale: 1.0,
+            density: 1000.0,
+        }
     }
 
     #[test]
     fn box_volume_mass_inertia_are_exact() {
-        let p = process("box", &boxed(0.02, 0.03, 0.05), mat(), &ProcessOptions::default()).unwrap();
+        let p = process(
+            "box",
+            &boxed(0.02, 0.03, 0.05),
+            mat(),
+            &ProcessOptions::default(),
+        )
+        .unwrap();
         let vol = 0.04 * 0.06 * 0.10;
         assert!((p.volume - vol).abs() < 1e-9, "{}", p.volume);
         assert!((p.mass - vol * 1000.0).abs() < 1e-6);
@@ -350,9 +457,16 @@ mod tests {
         // Ixx = m (b² + c²) / 12 with full side lengths b, c.
         let m = p.mass;
         let ixx = m * (0.06f64.powi(2) + 0.10f64.powi(2)) / 12.0;
-        assert!((p.inertia[0] - ixx).abs() / ixx < 1e-4, "{} vs {ixx}", p.inertia[0]);
+        assert!(
+            (p.inertia[0] - ixx).abs() / ixx < 1e-4,
+            "{} vs {ixx}",
+            p.inertia[0]
+        );
         assert!(p.inertia[1].abs() < 1e-9);
-        assert_eq!(p.extents.map(|e| (e * 1e4).round() / 1e4), [0.04, 0.06, 0.10]);
+        assert_eq!(
+            p.extents.map(|e| (e * 1e4).round() / 1e4),
+            [0.04, 0.06, 0.10]
+        );
     }
 
     #[test]
@@ -363,7 +477,9 @@ mod tests {
             v[2] -= 0.25;
         }
         let p = process("box", &raw, mat(), &ProcessOptions::default()).unwrap();
-        assert!((p.com_in_source[0] - 0.5).abs() < 1e-6 && (p.com_in_source[2] + 0.25).abs() < 1e-6);
+        assert!(
+            (p.com_in_source[0] - 0.5).abs() < 1e-6 && (p.com_in_source[2] + 0.25).abs() < 1e-6
+        );
         assert!((p.aabb_min[0] + 0.02).abs() < 1e-6);
     }
 
@@ -421,7 +537,12 @@ mod tests {
         assert_eq!(e.field().as_deref(), Some("triangle 5"));
         // A flat square: closed, but no volume.
         let flat = RawMesh {
-            vertices: vec![[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [0.05, 0.05, 0.0], [0.0, 0.05, 0.0]],
+            vertices: vec![
+                [0.0, 0.0, 0.0],
+                [0.05, 0.0, 0.0],
+                [0.05, 0.05, 0.0],
+                [0.0, 0.05, 0.0],
+            ],
             triangles: vec![[0, 1, 2], [0, 2, 3], [0, 2, 1], [0, 3, 2]],
         };
         assert_eq!(reason(&flat), "zero_volume");
@@ -432,7 +553,14 @@ mod tests {
     #[test]
     fn concave_mesh_gets_several_hulls_covering_its_volume() {
         // An L made of two boxes sharing no faces is not a manifold; build a proper L prism.
-        let l = [[0.0, 0.0], [0.08, 0.0], [0.08, 0.02], [0.02, 0.02], [0.02, 0.08], [0.0, 0.08]];
+        let l = [
+            [0.0, 0.0],
+            [0.08, 0.0],
+            [0.08, 0.02],
+            [0.02, 0.02],
+            [0.02, 0.08],
+            [0.0, 0.08],
+        ];
         let mut v = Vec::new();
         for z in [0.0, 0.03] {
             for p in l {
@@ -452,8 +580,21 @@ mod tests {
             t.push([i, j, j + 6]);
             t.push([i, j + 6, i + 6]);
         }
-        let p = process("l", &RawMesh { vertices: v, triangles: t }, mat(), &ProcessOptions::default()).unwrap();
-        assert!(p.watertight, "boundary {} nm {}", p.boundary_edges, p.non_manifold_edges);
+        let p = process(
+            "l",
+            &RawMesh {
+                vertices: v,
+                triangles: t,
+            },
+            mat(),
+            &ProcessOptions::default(),
+        )
+        .unwrap();
+        assert!(
+            p.watertight,
+            "boundary {} nm {}",
+            p.boundary_edges, p.non_manifold_edges
+        );
         let vol = (0.08 * 0.02 + 0.02 * 0.06) * 0.03;
         assert!((p.volume - vol).abs() < 1e-9);
         assert!(!p.convex);

@@ -11,7 +11,9 @@ pub fn order(names: &[String], registry: &Registry) -> Result<Vec<String>> {
     let present: BTreeSet<&str> = names.iter().map(String::as_str).collect();
     let mut indegree: HashMap<&str, usize> = HashMap::new();
     for n in names {
-        let stage = registry.get(n).ok_or_else(|| PipelineError::Dag(format!("unknown stage {n}")))?;
+        let stage = registry
+            .get(n)
+            .ok_or_else(|| PipelineError::Dag(format!("unknown stage {n}")))?;
         let inputs = stage.inputs();
         for i in &inputs {
             if !present.contains(i) {
@@ -22,7 +24,11 @@ pub fn order(names: &[String], registry: &Registry) -> Result<Vec<String>> {
         }
         indegree.insert(stage.name(), inputs.len());
     }
-    let reg_order: Vec<&str> = registry.names().into_iter().filter(|n| present.contains(n)).collect();
+    let reg_order: Vec<&str> = registry
+        .names()
+        .into_iter()
+        .filter(|n| present.contains(n))
+        .collect();
     let mut done: Vec<String> = Vec::new();
     while done.len() < names.len() {
         let next = reg_order
@@ -39,8 +45,15 @@ pub fn order(names: &[String], registry: &Registry) -> Result<Vec<String>> {
                 }
             }
             None => {
-                let left: Vec<&str> = reg_order.iter().copied().filter(|n| !done.iter().any(|d| d == n)).collect();
-                return Err(PipelineError::Dag(format!("cycle among stages: {}", left.join(" → "))));
+                let left: Vec<&str> = reg_order
+                    .iter()
+                    .copied()
+                    .filter(|n| !done.iter().any(|d| d == n))
+                    .collect();
+                return Err(PipelineError::Dag(format!(
+                    "cycle among stages: {}",
+                    left.join(" → ")
+                )));
             }
         }
     }

@@ -16,11 +16,15 @@ use serde_json::Value;
 use crate::error::{PipelineError, Result, StageError};
 use crate::faults;
 use crate::key::{KeyInputs, ShardKey, UpstreamKey, derive_seed};
-use crate::log::{CommitEntry, CommitOutcome, CommittedFile, ENTRY_FORMAT, LOG_PREFIX, Log, Provenance};
+use crate::log::{
+    CommitEntry, CommitOutcome, CommittedFile, ENTRY_FORMAT, LOG_PREFIX, Log, Provenance,
+};
 use crate::parquet_io::{self, FileMeta, Layout};
 use crate::progress;
 use crate::recipe::{Recipe, RecipeRecord};
-use crate::stage::{AnyParams, DynStage, InputReader, PlanContext, PlannedShard, Registry, ShardContext, ShardPlan};
+use crate::stage::{
+    AnyParams, DynStage, InputReader, PlanContext, PlannedShard, Registry, ShardContext, ShardPlan,
+};
 use crate::store::Store;
 
 pub const STAGES_PREFIX: &str = "stages";
@@ -38,7 +42,11 @@ pub struct RunOptions {
 
 impl Default for RunOptions {
     fn default() -> Self {
-        RunOptions { threads: 0, quiet: true, layout: Layout::default() }
+        RunOptions {
+            threads: 0,
+            quiet: true,
+            layout: Layout::default(),
+        }
     }
 }
 
@@ -97,7 +105,9 @@ pub struct RunReport {
 
 impl RunReport {
     pub fn failed(&self) -> bool {
-        self.stages.iter().any(|s| !s.failed.is_empty() || s.blocked > 0)
+        self.stages
+            .iter()
+            .any(|s| !s.failed.is_empty() || s.blocked > 0)
     }
 }
 
@@ -176,7 +186,10 @@ pub struct Engine {
 }
 
 fn now_unix() -> u64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0)
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0)
 }
 
 fn shard_dir(stage: &str, key: &ShardKey) -> String {
@@ -192,24 +205,45 @@ impl Engine {
     pub fn plan(&self, recipe: &Recipe) -> Result<Vec<StagePlan>> {
         let mut out: Vec<StagePlan> = Vec::new();
         for rs in &recipe.stages {
-            let stage = self.registry.get(&rs.name).expect("resolved against this registry").clone();
+            let stage = self
+                .registry
+                .get(&rs.name)
+                .expect("resolved against this registry")
+                .clone();
             let mut upstream: BTreeMap<String, Vec<PlannedShard>> = BTreeMap::new();
             for input in stage.inputs() {
-                let sp = out.iter().find(|p| p.name() == input).expect("dag order puts inputs first");
+                let sp = out
+                    .iter()
+                    .find(|p| p.name() == input)
+                    .expect("dag order puts inputs first");
                 upstream.insert(
                     input.to_string(),
-                    sp.shards.iter().map(|s| PlannedShard { id: s.plan.id.clone(), key: s.key }).collect(),
+                    sp.shards
+                        .iter()
+                        .map(|s| PlannedShard {
+                            id: s.plan.id.clone(),
+                            key: s.key,
+                        })
+                        .collect(),
                 );
             }
-            let ctx = PlanContext { recipe_seed: recipe.seed, upstream: &upstream };
-            let plans = stage.plan(&rs.params, &ctx).map_err(|e| PipelineError::Stage {
-                stage: rs.name.clone(),
-                shard: "(plan)".into(),
-                message: e.message,
-            })?;
+            let ctx = PlanContext {
+                recipe_seed: recipe.seed,
+                upstream: &upstream,
+            };
+            let plans = stage
+                .plan(&rs.params, &ctx)
+                .map_err(|e| PipelineError::Stage {
+                    stage: rs.name.clone(),
+                    shard: "(plan)".into(),
+                    message: e.message,
+                })?;
             let mut tables = stage.tables();
             tables.push(rejects_schema());
-            let mut schemas: Vec<(String, u32)> = tables.iter().map(|t| (t.name.to_string(), t.version)).collect();
+            let mut schemas: Vec<(String, u32)> = tables
+                .iter()
+                .map(|t| (t.name.to_string(), t.version))
+                .collect();
             schemas.sort();
             let key_params = stage.key_params(&rs.params);
             let mut seen = BTreeSet::new();
@@ -233,7 +267,11 @@ impl Engine {
                             shard: plan.id.clone(),
                             message: format!("reads {us}/{uid}, which is not planned"),
                         })?;
-                    ups.push(UpstreamKey { stage: us.clone(), shard_id: uid.clone(), key });
+                    ups.push(UpstreamKey {
+                        stage: us.clone(),
+                        shard_id: uid.clone(),
+                        key,
+                    });
                 }
                 ups.sort();
                 let inputs = KeyInputs {
@@ -249,7 +287,12 @@ impl Engine {
                 let key = inputs.key();
                 shards.push(KeyedShard { plan, inputs, key });
             }
-            out.push(StagePlan { stage, params: rs.params.clone(), tables, shards });
+            out.push(StagePlan {
+                stage,
+                params: rs.params.clone(),
+                tables,
+                shards,
+            });
         }
         Ok(out)
     }
@@ -263,17 +306,31 @@ impl Engine {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(opts.threads)
             .build()
-            .map_err(|e| PipelineError::Usage(format!("cannot start {} threads: {e}", opts.threads)))?;
+            .map_err(|e| {
+                PipelineError::Usage(format!("cannot start {} threads: {e}", opts.threads))
+            })?;
         let threads = pool.current_num_threads();
         let keys: HashMap<(String, String), ShardKey> = plans
             .iter()
-            .flat_map(|p| p.shards.iter().map(move |s| ((p.name().to_string(), s.plan.id.clone()), s.key)))
+            .flat_map(|p| {
+                p.shards
+                    .iter()
+                    .map(move |s| ((p.name().to_string(), s.plan.id.clone()), s.key))
+            })
             .collect();
-        let reader = StoreReader { store: &self.store, log: log.clone(), keys: &keys };
+        let reader = StoreReader {
+            store: &self.store,
+            log: log.clone(),
+            keys: &keys,
+        };
         let mut reports = Vec::new();
         for sp in &plans {
             let t0 = Instant::now();
-            let mut rep = StageRunReport { stage: sp.name().to_string(), planned: sp.shards.len(), ..Default::default() };
+            let mut rep = StageRunReport {
+                stage: sp.name().to_string(),
+                planned: sp.shards.len(),
+                ..Default::default()
+            };
             let todo: Vec<&KeyedShard> = {
                 let l = log.lock().expect("log lock");
                 sp.shards.iter().filter(|s| !l.contains(&s.key)).collect()
@@ -287,7 +344,12 @@ impl Engine {
                     let r = self.run_one(sp, s, recipe.seed, &log, &reader, opts.layout, threads);
                     bar.inc(1);
                     if let ShardResult::Failed(f) = &r {
-                        bar.println(format!("{}: shard {} failed: {}", sp.name(), f.shard_id, f.error));
+                        bar.println(format!(
+                            "{}: shard {} failed: {}",
+                            sp.name(),
+                            f.shard_id,
+                            f.error
+                        ));
                     }
                     results.lock().expect("results lock").push(r);
                 })
@@ -309,7 +371,8 @@ impl Engine {
                         }
                         for (k, v) in &entry.metrics {
                             if let Some(reason) = k.strip_prefix("rejects.") {
-                                *rep.rejects_by_reason.entry(reason.to_string()).or_default() += *v as u64;
+                                *rep.rejects_by_reason.entry(reason.to_string()).or_default() +=
+                                    *v as u64;
                             }
                         }
                     }
@@ -321,7 +384,10 @@ impl Engine {
             rep.wall_seconds = t0.elapsed().as_secs_f64();
             reports.push(rep);
         }
-        Ok(RunReport { store: self.store.description().to_string(), stages: reports })
+        Ok(RunReport {
+            store: self.store.description().to_string(),
+            stages: reports,
+        })
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -337,7 +403,12 @@ impl Engine {
     ) -> ShardResult {
         let t0 = Instant::now();
         let id = s.plan.id.clone();
-        let fail = |e: String| ShardResult::Failed(ShardFailure { shard_id: id.clone(), error: e });
+        let fail = |e: String| {
+            ShardResult::Failed(ShardFailure {
+                shard_id: id.clone(),
+                error: e,
+            })
+        };
         {
             let mut l = log.lock().expect("log lock");
             if let Err(e) = l.refresh(&self.store) {
@@ -356,7 +427,9 @@ impl Engine {
             seed: derive_seed(recipe_seed, sp.name(), &s.plan.id),
             inputs: reader,
         };
-        let out = match std::panic::catch_unwind(AssertUnwindSafe(|| sp.stage.run_shard(&sp.params, &s.plan, &ctx))) {
+        let out = match std::panic::catch_unwind(AssertUnwindSafe(|| {
+            sp.stage.run_shard(&sp.params, &s.plan, &ctx)
+        })) {
             Ok(Ok(o)) => o,
             Ok(Err(e)) => return fail(e.message),
             Err(p) => {
@@ -371,9 +444,14 @@ impl Engine {
         match self.write_and_commit(sp, s, out, log, layout, threads, t0) {
             Ok((entry, CommitOutcome::Committed(_))) => {
                 faults::point("after-commit");
-                ShardResult::Built { entry, raced: false }
+                ShardResult::Built {
+                    entry,
+                    raced: false,
+                }
             }
-            Ok((entry, CommitOutcome::AlreadyCommitted(_))) => ShardResult::Built { entry, raced: true },
+            Ok((entry, CommitOutcome::AlreadyCommitted(_))) => {
+                ShardResult::Built { entry, raced: true }
+            }
             Err(e) => fail(e.to_string()),
         }
     }
@@ -391,7 +469,9 @@ impl Engine {
     ) -> Result<(CommitEntry, CommitOutcome)> {
         let stage = sp.name();
         for name in out.tables.keys() {
-            if !sp.tables.iter().any(|t| t.name == name) || name == graspforge_schemas::engine::REJECTS {
+            if !sp.tables.iter().any(|t| t.name == name)
+                || name == graspforge_schemas::engine::REJECTS
+            {
                 return Err(PipelineError::Stage {
                     stage: stage.into(),
                     shard: s.plan.id.clone(),
@@ -404,9 +484,16 @@ impl Engine {
             *by_reason.entry(r.reason.clone()).or_default() += 1;
         }
         let rejects_batch = rejects_batch(stage, &s.plan.id, &out.rejects)?;
-        out.tables.insert(graspforge_schemas::engine::REJECTS.to_string(), vec![rejects_batch]);
+        out.tables.insert(
+            graspforge_schemas::engine::REJECTS.to_string(),
+            vec![rejects_batch],
+        );
         let key_hex = s.key.hex();
-        let meta = FileMeta { stage, shard_id: &s.plan.id, shard_key: &key_hex };
+        let meta = FileMeta {
+            stage,
+            shard_id: &s.plan.id,
+            shard_key: &key_hex,
+        };
         let dir = shard_dir(stage, &s.key);
         let mut files = Vec::new();
         for table in &sp.tables {
@@ -418,7 +505,13 @@ impl Engine {
             // same name, so a rerun after a crash rewrites the orphan instead of adding one.
             let path = format!("{dir}/{}-{}.parquet", table.name, &hash[..16]);
             self.store.put(&path, bytes.clone())?;
-            files.push(CommittedFile { table: table.name.to_string(), path, size: bytes.len() as u64, blake3: hash, rows });
+            files.push(CommittedFile {
+                table: table.name.to_string(),
+                path,
+                size: bytes.len() as u64,
+                blake3: hash,
+                rows,
+            });
         }
         faults::point("after-files");
         let mut metrics = std::mem::take(&mut out.metrics);
@@ -447,7 +540,10 @@ impl Engine {
                 threads,
             },
         };
-        let outcome = log.lock().expect("log lock").commit(&self.store, entry.clone())?;
+        let outcome = log
+            .lock()
+            .expect("log lock")
+            .commit(&self.store, entry.clone())?;
         Ok((entry, outcome))
     }
 
@@ -457,8 +553,11 @@ impl Engine {
             None => Ok(None),
             Some(b) => {
                 let origin = format!("{}/{RECIPE_RECORD}", self.store.description());
-                let rec: RecipeRecord = serde_json::from_slice(&b)
-                    .map_err(|e| PipelineError::Corrupt { path: origin.clone(), message: e.to_string() })?;
+                let rec: RecipeRecord =
+                    serde_json::from_slice(&b).map_err(|e| PipelineError::Corrupt {
+                        path: origin.clone(),
+                        message: e.to_string(),
+                    })?;
                 Recipe::from_record(&rec, &self.registry, &rec.origin).map(Some)
             }
         }
@@ -484,7 +583,10 @@ impl Engine {
                     st.committed += 1;
                 } else if let Some(old) = log.latest_for(sp.name(), &s.plan.id) {
                     st.stale += 1;
-                    st.stale_shards.push(StaleShard { shard_id: s.plan.id.clone(), reasons: why_stale(old, &s.inputs) });
+                    st.stale_shards.push(StaleShard {
+                        shard_id: s.plan.id.clone(),
+                        reasons: why_stale(old, &s.inputs),
+                    });
                 } else {
                     st.missing += 1;
                 }
@@ -518,7 +620,10 @@ impl Engine {
                     log_entries: 0,
                     files_checked: 0,
                     bytes_checked: 0,
-                    problems: vec![Problem { path: LOG_PREFIX.into(), problem: e.to_string() }],
+                    problems: vec![Problem {
+                        path: LOG_PREFIX.into(),
+                        problem: e.to_string(),
+                    }],
                 });
             }
         };
@@ -532,26 +637,59 @@ impl Engine {
                 Some(n) if (n as usize) < log.entries.len() => {}
                 Some(_) => problems.push(Problem {
                     path: e.path.clone(),
-                    problem: format!("unreachable: the log has a gap (entries are read up to {})", log.entries.len()),
+                    problem: format!(
+                        "unreachable: the log has a gap (entries are read up to {})",
+                        log.entries.len()
+                    ),
                 }),
-                None => problems.push(Problem { path: e.path.clone(), problem: "not a commit entry name".into() }),
+                None => problems.push(Problem {
+                    path: e.path.clone(),
+                    problem: "not a commit entry name".into(),
+                }),
             }
         }
         for k in log.duplicate_keys() {
-            problems.push(Problem { path: LOG_PREFIX.into(), problem: format!("shard key {k} committed more than once") });
+            problems.push(Problem {
+                path: LOG_PREFIX.into(),
+                problem: format!("shard key {k} committed more than once"),
+            });
         }
         let files: Vec<&CommittedFile> = log.referenced_files().collect();
         let checked: Vec<(u64, Option<Problem>)> = files
             .par_iter()
             .map(|f| match self.store.get_opt(&f.path) {
-                Err(e) => (0, Some(Problem { path: f.path.clone(), problem: format!("unreadable: {e}") })),
-                Ok(None) => (0, Some(Problem { path: f.path.clone(), problem: "missing".into() })),
+                Err(e) => (
+                    0,
+                    Some(Problem {
+                        path: f.path.clone(),
+                        problem: format!("unreadable: {e}"),
+                    }),
+                ),
+                Ok(None) => (
+                    0,
+                    Some(Problem {
+                        path: f.path.clone(),
+                        problem: "missing".into(),
+                    }),
+                ),
                 Ok(Some(b)) => {
                     let n = b.len() as u64;
                     if n != f.size {
-                        (n, Some(Problem { path: f.path.clone(), problem: format!("corrupt: size {n}, committed {}", f.size) }))
+                        (
+                            n,
+                            Some(Problem {
+                                path: f.path.clone(),
+                                problem: format!("corrupt: size {n}, committed {}", f.size),
+                            }),
+                        )
                     } else if blake3::hash(&b).to_hex().as_str() != f.blake3 {
-                        (n, Some(Problem { path: f.path.clone(), problem: "corrupt: blake3 checksum differs from the commit".into() }))
+                        (
+                            n,
+                            Some(Problem {
+                                path: f.path.clone(),
+                                problem: "corrupt: blake3 checksum differs from the commit".into(),
+                            }),
+                        )
                     } else {
                         (n, None)
                     }
@@ -599,19 +737,37 @@ impl Engine {
                     continue;
                 }
                 if !dry_run {
-                    std::fs::remove_file(&path).map_err(|e| PipelineError::store(path.display().to_string(), e))?;
+                    std::fs::remove_file(&path)
+                        .map_err(|e| PipelineError::store(path.display().to_string(), e))?;
                 }
                 bytes += size;
-                removed.push(path.strip_prefix(root).unwrap_or(&path).display().to_string());
+                removed.push(
+                    path.strip_prefix(root)
+                        .unwrap_or(&path)
+                        .display()
+                        .to_string(),
+                );
             }
         }
-        Ok(GcReport { store: self.store.description().to_string(), removed, bytes, kept_recent, dry_run })
+        Ok(GcReport {
+            store: self.store.description().to_string(),
+            removed,
+            bytes,
+            kept_recent,
+            dry_run,
+        })
     }
 
     /// Record a named version: every planned shard's committed key.
     pub fn tag(&self, name: &str, recipe: &Recipe, force: bool) -> Result<Tag> {
-        if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || "._-".contains(c)) {
-            return Err(PipelineError::Usage(format!("tag name {name:?}: use letters, digits, '.', '_' and '-'")));
+        if name.is_empty()
+            || !name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || "._-".contains(c))
+        {
+            return Err(PipelineError::Usage(format!(
+                "tag name {name:?}: use letters, digits, '.', '_' and '-'"
+            )));
         }
         let plans = self.plan(recipe)?;
         let log = Log::load(&self.store)?;
@@ -621,20 +777,31 @@ impl Engine {
             let mut v = Vec::new();
             for s in &sp.shards {
                 if log.contains(&s.key) {
-                    v.push(TagShard { shard_id: s.plan.id.clone(), key: s.key });
+                    v.push(TagShard {
+                        shard_id: s.plan.id.clone(),
+                        key: s.key,
+                    });
                 } else {
                     complete = false;
                 }
             }
             stages.insert(sp.name().to_string(), v);
         }
-        let tag = Tag { name: name.to_string(), created_unix: now_unix(), complete, recipe: recipe.record(), stages };
+        let tag = Tag {
+            name: name.to_string(),
+            created_unix: now_unix(),
+            complete,
+            recipe: recipe.record(),
+            stages,
+        };
         let path = format!("{TAGS_PREFIX}/{name}.json");
         let body = Bytes::from(serde_json::to_vec_pretty(&tag).expect("tags serialise"));
         if force {
             self.store.put(&path, body)?;
         } else if !self.store.put_if_absent(&path, body)? {
-            return Err(PipelineError::Usage(format!("tag {name} already exists (use --force to move it)")));
+            return Err(PipelineError::Usage(format!(
+                "tag {name} already exists (use --force to move it)"
+            )));
         }
         Ok(tag)
     }
@@ -644,15 +811,22 @@ impl Engine {
         for e in self.store.list(TAGS_PREFIX)? {
             let b = self.store.get(&e.path)?;
             out.push(
-                serde_json::from_slice(&b)
-                    .map_err(|err| PipelineError::Corrupt { path: e.path.clone(), message: err.to_string() })?,
+                serde_json::from_slice(&b).map_err(|err| PipelineError::Corrupt {
+                    path: e.path.clone(),
+                    message: err.to_string(),
+                })?,
             );
         }
         Ok(out)
     }
 
     /// Read a committed table of a stage: every shard's batches, in plan order.
-    pub fn read_table(&self, recipe: &Recipe, stage: &str, table: &str) -> Result<Vec<RecordBatch>> {
+    pub fn read_table(
+        &self,
+        recipe: &Recipe,
+        stage: &str,
+        table: &str,
+    ) -> Result<Vec<RecordBatch>> {
         let plans = self.plan(recipe)?;
         let sp = plans
             .iter()
@@ -671,7 +845,10 @@ impl Engine {
 
 enum ShardResult {
     /// Committed; `raced` when another writer had committed the same key first.
-    Built { entry: CommitEntry, raced: bool },
+    Built {
+        entry: CommitEntry,
+        raced: bool,
+    },
     Failed(ShardFailure),
     Blocked(String),
     Skipped(String),
@@ -688,13 +865,15 @@ impl ShardResult {
 }
 
 fn read_committed(store: &Store, e: &CommitEntry, table: &str) -> Result<Vec<RecordBatch>> {
-    let f = e.files.iter().find(|f| f.table == table).ok_or_else(|| PipelineError::Usage(format!(
-        "stage {} writes no table {table}",
-        e.stage
-    )))?;
+    let f = e.files.iter().find(|f| f.table == table).ok_or_else(|| {
+        PipelineError::Usage(format!("stage {} writes no table {table}", e.stage))
+    })?;
     let b = store.get(&f.path)?;
     if blake3::hash(&b).to_hex().as_str() != f.blake3 {
-        return Err(PipelineError::Corrupt { path: f.path.clone(), message: "checksum differs from the commit".into() });
+        return Err(PipelineError::Corrupt {
+            path: f.path.clone(),
+            message: "checksum differs from the commit".into(),
+        });
     }
     parquet_io::decode(&f.path, b)
 }
@@ -706,7 +885,12 @@ struct StoreReader<'a> {
 }
 
 impl InputReader for StoreReader<'_> {
-    fn read(&self, stage: &str, shard_id: &str, table: &str) -> std::result::Result<Vec<RecordBatch>, StageError> {
+    fn read(
+        &self,
+        stage: &str,
+        shard_id: &str,
+        table: &str,
+    ) -> std::result::Result<Vec<RecordBatch>, StageError> {
         let key = self
             .keys
             .get(&(stage.to_string(), shard_id.to_string()))
@@ -722,7 +906,11 @@ impl InputReader for StoreReader<'_> {
     }
 }
 
-fn rejects_batch(stage: &str, shard: &str, rejects: &[crate::stage::Reject]) -> Result<RecordBatch> {
+fn rejects_batch(
+    stage: &str,
+    shard: &str,
+    rejects: &[crate::stage::Reject],
+) -> Result<RecordBatch> {
     let n = rejects.len();
     let schema = rejects_schema().schema;
     RecordBatch::try_new(
@@ -730,26 +918,44 @@ fn rejects_batch(stage: &str, shard: &str, rejects: &[crate::stage::Reject]) -> 
         vec![
             Arc::new(StringArray::from(vec![stage; n])),
             Arc::new(StringArray::from(vec![shard; n])),
-            Arc::new(StringArray::from_iter_values(rejects.iter().map(|r| r.item.as_str()))),
-            Arc::new(StringArray::from_iter(rejects.iter().map(|r| r.file.as_deref()))),
-            Arc::new(StringArray::from_iter(rejects.iter().map(|r| r.field.as_deref()))),
-            Arc::new(StringArray::from_iter_values(rejects.iter().map(|r| r.reason.as_str()))),
-            Arc::new(StringArray::from_iter_values(rejects.iter().map(|r| r.detail.as_str()))),
+            Arc::new(StringArray::from_iter_values(
+                rejects.iter().map(|r| r.item.as_str()),
+            )),
+            Arc::new(StringArray::from_iter(
+                rejects.iter().map(|r| r.file.as_deref()),
+            )),
+            Arc::new(StringArray::from_iter(
+                rejects.iter().map(|r| r.field.as_deref()),
+            )),
+            Arc::new(StringArray::from_iter_values(
+                rejects.iter().map(|r| r.reason.as_str()),
+            )),
+            Arc::new(StringArray::from_iter_values(
+                rejects.iter().map(|r| r.detail.as_str()),
+            )),
         ],
     )
-    .map_err(|e| PipelineError::Encode { table: "rejects".into(), message: e.to_string() })
+    .map_err(|e| PipelineError::Encode {
+        table: "rejects".into(),
+        message: e.to_string(),
+    })
 }
 
 /// Why a planned shard's key differs from its last committed version.
 fn why_stale(old: &CommitEntry, new: &KeyInputs) -> Vec<String> {
     let mut r = Vec::new();
     if old.stage_version != new.stage_version {
-        r.push(format!("code version changed ({} v{} → v{})", new.stage, old.stage_version, new.stage_version));
+        r.push(format!(
+            "code version changed ({} v{} → v{})",
+            new.stage, old.stage_version, new.stage_version
+        ));
     }
     if old.schemas != new.schemas {
         for (t, v) in &new.schemas {
             match old.schemas.iter().find(|(ot, _)| ot == t) {
-                Some((_, ov)) if ov != v => r.push(format!("schema version changed ({t} v{ov} → v{v})")),
+                Some((_, ov)) if ov != v => {
+                    r.push(format!("schema version changed ({t} v{ov} → v{v})"))
+                }
                 None => r.push(format!("new table {t}")),
                 _ => {}
             }
@@ -764,12 +970,23 @@ fn why_stale(old: &CommitEntry, new: &KeyInputs) -> Vec<String> {
         r.push(format!("seed changed ({} → {})", old.seed, new.seed));
     }
     if old.fingerprint != new.fingerprint {
-        let short = |f: &Option<String>| f.as_deref().map(|s| s[..s.len().min(12)].to_string()).unwrap_or("none".into());
-        r.push(format!("input changed (fingerprint {} → {})", short(&old.fingerprint), short(&new.fingerprint)));
+        let short = |f: &Option<String>| {
+            f.as_deref()
+                .map(|s| s[..s.len().min(12)].to_string())
+                .unwrap_or("none".into())
+        };
+        r.push(format!(
+            "input changed (fingerprint {} → {})",
+            short(&old.fingerprint),
+            short(&new.fingerprint)
+        ));
     }
     if old.upstream != new.upstream {
-        let olds: BTreeMap<(&str, &str), ShardKey> =
-            old.upstream.iter().map(|u| ((u.stage.as_str(), u.shard_id.as_str()), u.key)).collect();
+        let olds: BTreeMap<(&str, &str), ShardKey> = old
+            .upstream
+            .iter()
+            .map(|u| ((u.stage.as_str(), u.shard_id.as_str()), u.key))
+            .collect();
         let mut changed = Vec::new();
         for u in &new.upstream {
             match olds.get(&(u.stage.as_str(), u.shard_id.as_str())) {
@@ -778,7 +995,11 @@ fn why_stale(old: &CommitEntry, new: &KeyInputs) -> Vec<String> {
                 None => changed.push(format!("{}/{} (newly read)", u.stage, u.shard_id)),
             }
         }
-        let news: BTreeSet<(&str, &str)> = new.upstream.iter().map(|u| (u.stage.as_str(), u.shard_id.as_str())).collect();
+        let news: BTreeSet<(&str, &str)> = new
+            .upstream
+            .iter()
+            .map(|u| (u.stage.as_str(), u.shard_id.as_str()))
+            .collect();
         for k in olds.keys() {
             if !news.contains(k) {
                 changed.push(format!("{}/{} (no longer read)", k.0, k.1));
@@ -797,7 +1018,11 @@ fn diff_json(path: &str, a: &Value, b: &Value, out: &mut Vec<String>) {
         (Value::Object(ma), Value::Object(mb)) => {
             let keys: BTreeSet<&String> = ma.keys().chain(mb.keys()).collect();
             for k in keys {
-                let p = if path.is_empty() { k.clone() } else { format!("{path}.{k}") };
+                let p = if path.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{path}.{k}")
+                };
                 match (ma.get(k), mb.get(k)) {
                     (Some(x), Some(y)) => diff_json(&p, x, y, out),
                     (Some(x), None) => out.push(format!("{p}: {x} → (removed)")),
@@ -817,7 +1042,9 @@ fn staged_uploads(root: &std::path::Path) -> Vec<(std::path::PathBuf, u64, i64)>
     let mut out = Vec::new();
     let mut dirs = vec![root.to_path_buf()];
     while let Some(d) = dirs.pop() {
-        let Ok(rd) = std::fs::read_dir(&d) else { continue };
+        let Ok(rd) = std::fs::read_dir(&d) else {
+            continue;
+        };
         for ent in rd.flatten() {
             let p = ent.path();
             let Ok(md) = ent.metadata() else { continue };

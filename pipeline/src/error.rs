@@ -7,7 +7,11 @@ pub enum PipelineError {
     /// A recipe (or a `--set`) is malformed, names an unknown stage or parameter, or has a value
     /// of the wrong type. `origin` is the file (or `--set`), `path` the key path.
     #[error("{origin}: {path}: {message}")]
-    Recipe { origin: String, path: String, message: String },
+    Recipe {
+        origin: String,
+        path: String,
+        message: String,
+    },
 
     /// The stage graph is invalid (cycle, missing input, unknown stage in `--until`).
     #[error("invalid stage graph: {0}")]
@@ -23,7 +27,11 @@ pub enum PipelineError {
 
     /// A stage could not plan or run a shard.
     #[error("stage {stage}, shard {shard}: {message}")]
-    Stage { stage: String, shard: String, message: String },
+    Stage {
+        stage: String,
+        shard: String,
+        message: String,
+    },
 
     /// Encoding a table failed.
     #[error("table {table}: {message}")]
@@ -42,12 +50,18 @@ pub type Result<T, E = PipelineError> = std::result::Result<T, E>;
 
 impl PipelineError {
     pub fn store(path: impl Into<String>, e: impl std::fmt::Display) -> Self {
-        PipelineError::Store { path: path.into(), message: e.to_string() }
+        PipelineError::Store {
+            path: path.into(),
+            message: e.to_string(),
+        }
     }
 
     /// True for errors that come from the user's input (exit code 2), not from running.
     pub fn is_usage(&self) -> bool {
-        matches!(self, PipelineError::Recipe { .. } | PipelineError::Dag(_) | PipelineError::Usage(_))
+        matches!(
+            self,
+            PipelineError::Recipe { .. } | PipelineError::Dag(_) | PipelineError::Usage(_)
+        )
     }
 }
 
@@ -61,6 +75,8 @@ pub struct StageError {
 
 impl StageError {
     pub fn new(message: impl Into<String>) -> Self {
-        StageError { message: message.into() }
+        StageError {
+            message: message.into(),
+        }
     }
 }

@@ -23,7 +23,11 @@ fn config() -> &'static Option<Pause> {
     CFG.get_or_init(|| {
         let v = std::env::var(ENV).ok()?;
         let (point, n) = v.rsplit_once(':')?;
-        Some(Pause { point: point.to_string(), nth: n.parse().ok()?, seen: AtomicU64::new(0) })
+        Some(Pause {
+            point: point.to_string(),
+            nth: n.parse().ok()?,
+            seen: AtomicU64::new(0),
+        })
     })
 }
 

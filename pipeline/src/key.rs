@@ -20,7 +20,9 @@ impl ShardKey {
         blake3::Hash::from_bytes(self.0).to_hex().to_string()
     }
     pub fn parse(s: &str) -> Option<Self> {
-        blake3::Hash::from_hex(s).ok().map(|h| ShardKey(*h.as_bytes()))
+        blake3::Hash::from_hex(s)
+            .ok()
+            .map(|h| ShardKey(*h.as_bytes()))
     }
 }
 
@@ -184,7 +186,11 @@ mod tests {
         v.fingerprint = Some(String::new());
         assert_ne!(v.key(), base, "an empty fingerprint differs from none");
         let mut v = inputs();
-        v.upstream.push(UpstreamKey { stage: "u".into(), shard_id: "0".into(), key: base });
+        v.upstream.push(UpstreamKey {
+            stage: "u".into(),
+            shard_id: "0".into(),
+            key: base,
+        });
         assert_ne!(v.key(), base);
     }
 

@@ -117,7 +117,11 @@ impl Log {
 
     /// The latest entry for (stage, shard id), whatever its key.
     pub fn latest_for(&self, stage: &str, shard_id: &str) -> Option<&CommitEntry> {
-        self.entries.iter().rev().map(|(_, e)| e).find(|e| e.stage == stage && e.shard_id == shard_id)
+        self.entries
+            .iter()
+            .rev()
+            .map(|(_, e)| e)
+            .find(|e| e.stage == stage && e.shard_id == shard_id)
     }
 
     /// Append `entry` unless its key is already committed.
@@ -148,19 +152,28 @@ impl Log {
         for (_, e) in &self.entries {
             *seen.entry(e.key).or_insert(0usize) += 1;
         }
-        let mut d: Vec<ShardKey> = seen.into_iter().filter(|(_, c)| *c > 1).map(|(k, _)| k).collect();
+        let mut d: Vec<ShardKey> = seen
+            .into_iter()
+            .filter(|(_, c)| *c > 1)
+            .map(|(k, _)| k)
+            .collect();
         d.sort();
         d
     }
 }
 
 fn decode_entry(path: &str, b: &[u8]) -> Result<CommitEntry> {
-    let e: CommitEntry = serde_json::from_slice(b)
-        .map_err(|err| PipelineError::Corrupt { path: path.to_string(), message: format!("commit entry: {err}") })?;
+    let e: CommitEntry = serde_json::from_slice(b).map_err(|err| PipelineError::Corrupt {
+        path: path.to_string(),
+        message: format!("commit entry: {err}"),
+    })?;
     if e.format != ENTRY_FORMAT {
         return Err(PipelineError::Corrupt {
             path: path.to_string(),
-            message: format!("commit entry format {} (this build reads {ENTRY_FORMAT})", e.format),
+            message: format!(
+                "commit entry format {} (this build reads {ENTRY_FORMAT})",
+                e.format
+            ),
         });
     }
     Ok(e)

@@ -27,7 +27,10 @@ pub struct Layout {
 
 impl Default for Layout {
     fn default() -> Self {
-        Layout { row_group_rows: 64 * 1024, zstd_level: 3 }
+        Layout {
+            row_group_rows: 64 * 1024,
+            zstd_level: 3,
+        }
     }
 }
 
@@ -38,8 +41,16 @@ pub struct FileMeta<'a> {
 }
 
 /// Encode `batches` (which must have exactly the table's schema) into one Parquet file.
-pub fn encode(table: &TableSchema, batches: &[RecordBatch], meta: &FileMeta, layout: Layout) -> Result<Bytes> {
-    let enc = |m: String| PipelineError::Encode { table: table.name.to_string(), message: m };
+pub fn encode(
+    table: &TableSchema,
+    batches: &[RecordBatch],
+    meta: &FileMeta,
+    layout: Layout,
+) -> Result<Bytes> {
+    let enc = |m: String| PipelineError::Encode {
+        table: table.name.to_string(),
+        message: m,
+    };
     for b in batches {
         if b.schema().fields() != table.schema.fields() {
             return Err(enc(format!(
@@ -58,13 +69,16 @@ pub fn encode(table: &TableSchema, batches: &[RecordBatch], meta: &FileMeta, lay
         KeyValue::new(META_SHARD_ID.into(), meta.shard_id.to_string()),
     ];
     let props = WriterProperties::builder()
-        .set_compression(Compression::ZSTD(ZstdLevel::try_new(layout.zstd_level).map_err(|e| enc(e.to_string()))?))
+        .set_compression(Compression::ZSTD(
+            ZstdLevel::try_new(layout.zstd_level).map_err(|e| enc(e.to_string()))?,
+        ))
         .set_max_row_group_row_count(Some(layout.row_group_rows.max(1)))
         .set_created_by(format!("graspforge {}", env!("CARGO_PKG_VERSION")))
         .set_key_value_metadata(Some(kv))
         .build();
     let mut buf = Vec::new();
-    let mut w = ArrowWriter::try_new(&mut buf, table.schema.clone(), Some(props)).map_err(|e| enc(e.to_string()))?;
+    let mut w = ArrowWriter::try_new(&mut buf, table.schema.clone(), Some(props))
+        .map_err(|e| enc(e.to_string()))?;
     for b in batches {
         w.write(b).map_err(|e| enc(e.to_string()))?;
     }
@@ -74,10 +88,15 @@ pub fn encode(table: &TableSchema, batches: &[RecordBatch], meta: &FileMeta, lay
 
 /// Decode a whole Parquet file; `path` names it in errors.
 pub fn decode(path: &str, data: Bytes) -> Result<Vec<RecordBatch>> {
-    let corrupt = |m: String| PipelineError::Corrupt { path: path.to_string(), message: m };
+    let corrupt = |m: String| PipelineError::Corrupt {
+        path: path.to_string(),
+        message: m,
+    };
     let reader = ParquetRecordBatchReaderBuilder::try_new(data)
         .map_err(|e| corrupt(e.to_string()))?
         .build()
         .map_err(|e| corrupt(e.to_string()))?;
-    reader.collect::<std::result::Result<Vec<_>, _>>().map_err(|e| corrupt(e.to_string()))
+    reader
+        .collect::<std::result::Result<Vec<_>, _>>()
+        .map_err(|e| corrupt(e.to_string()))
 }

@@ -33,8 +33,10 @@ const TOP_LEVEL: &[&str] = &["seed", "store", "description", "stages"];
 
 impl RecipeFile {
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| PipelineError::File { path: path.to_path_buf(), message: format!("cannot read recipe: {e}") })?;
+        let text = std::fs::read_to_string(path).map_err(|e| PipelineError::File {
+            path: path.to_path_buf(),
+            message: format!("cannot read recipe: {e}"),
+        })?;
         let mut r = Self::parse(&text, &path.display().to_string())?;
         r.path = Some(path.to_path_buf());
         Ok(r)
@@ -46,39 +48,67 @@ impl RecipeFile {
             path: path.to_string(),
             message,
         };
-        let doc: toml::Table = text.parse().map_err(|e: toml::de::Error| err("(syntax)", e.to_string()))?;
+        let doc: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| err("(syntax)", e.to_string()))?;
         for k in doc.keys() {
             if !TOP_LEVEL.contains(&k.as_str()) {
-                return Err(err(k, format!("unknown key (expected one of: {})", TOP_LEVEL.join(", "))));
+                return Err(err(
+                    k,
+                    format!("unknown key (expected one of: {})", TOP_LEVEL.join(", ")),
+                ));
             }
         }
         let seed = match doc.get("seed") {
             None => return Err(err("seed", "missing: a recipe names its seed".into())),
             Some(toml::Value::Integer(i)) if *i >= 0 => *i as u64,
-            Some(v) => return Err(err("seed", format!("expected a non-negative integer, found {v}"))),
+            Some(v) => {
+                return Err(err(
+                    "seed",
+                    format!("expected a non-negative integer, found {v}"),
+                ));
+            }
         };
         let store = match doc.get("store") {
             None => None,
             Some(toml::Value::String(s)) => Some(s.clone()),
             Some(v) => return Err(err("store", format!("expected a string, found {v}"))),
         };
-        let description = doc.get("description").and_then(|v| v.as_str()).map(str::to_string);
+        let description = doc
+            .get("description")
+            .and_then(|v| v.as_str())
+            .map(str::to_string);
         let mut stages = Vec::new();
         match doc.get("stages") {
-            None => return Err(err("stages", "missing: a recipe names at least one stage".into())),
+            None => {
+                return Err(err(
+                    "stages",
+                    "missing: a recipe names at least one stage".into(),
+                ));
+            }
             Some(toml::Value::Table(t)) => {
                 for (name, v) in t {
                     match v {
                         toml::Value::Table(p) => stages.push((name.clone(), p.clone())),
                         other => {
-                            return Err(err(&format!("stages.{name}"), format!("expected a table, found {other}")));
+                            return Err(err(
+                                &format!("stages.{name}"),
+                                format!("expected a table, found {other}"),
+                            ));
                         }
                     }
                 }
             }
             Some(v) => return Err(err("stages", format!("expected a table, found {v}"))),
         }
-        Ok(RecipeFile { origin: origin.to_string(), path: None, seed, store, description, stages })
+        Ok(RecipeFile {
+            origin: origin.to_string(),
+            path: None,
+            seed,
+            store,
+            description,
+            stages,
+        })
     }
 
     /// Apply `--set STAGE.PARAM=VALUE` (or `seed=N`). VALUE is read as a TOML value, else as a
@@ -103,10 +133,16 @@ impl RecipeFile {
             return Ok(());
         }
         let mut parts = lhs.split('.');
-        let stage = parts.next().filter(|s| !s.is_empty()).ok_or_else(|| err(lhs, "expected STAGE.PARAM"))?;
+        let stage = parts
+            .next()
+            .filter(|s| !s.is_empty())
+            .ok_or_else(|| err(lhs, "expected STAGE.PARAM"))?;
         let keys: Vec<&str> = parts.collect();
         if keys.is_empty() || keys.iter().any(|k| k.is_empty()) {
-            return Err(err(lhs, "expected STAGE.PARAM (a parameter after the stage name)"));
+            return Err(err(
+                lhs,
+                "expected STAGE.PARAM (a parameter after the stage name)",
+            ));
         }
         let table = match self.stages.iter_mut().find(|(n, _)| n == stage) {
             Some((_, t)) => t,
@@ -117,7 +153,9 @@ impl RecipeFile {
         };
         let mut cur = table;
         for k in &keys[..keys.len() - 1] {
-            let entry = cur.entry(k.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            let entry = cur
+                .entry(k.to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
             cur = match entry {
                 toml::Value::Table(t) => t,
                 _ => return Err(err(lhs, &format!("`{k}` is not a table"))),
@@ -130,7 +168,9 @@ impl RecipeFile {
 
 fn parse_value(s: &str) -> toml::Value {
     match format!("v = {s}").parse::<toml::Table>() {
-        Ok(mut t) => t.remove("v").unwrap_or_else(|| toml::Value::String(s.to_string())),
+        Ok(mut t) => t
+            .remove("v")
+            .unwrap_or_else(|| toml::Value::String(s.to_string())),
         Err(_) => toml::Value::String(s.to_string()),
     }
 }
@@ -178,11 +218,21 @@ impl Recipe {
             })?;
             let prefix = format!("stages.{name}");
             let (params, params_json) = stage.parse_params(table.clone(), &file.origin, &prefix)?;
-            parsed.insert(name.clone(), ResolvedStage { name: name.clone(), params, params_json });
+            parsed.insert(
+                name.clone(),
+                ResolvedStage {
+                    name: name.clone(),
+                    params,
+                    params_json,
+                },
+            );
         }
         let names: Vec<String> = file.stages.iter().map(|(n, _)| n.clone()).collect();
         let order = crate::dag::order(&names, registry)?;
-        let stages = order.into_iter().map(|n| parsed.remove(&n).expect("parsed every stage")).collect();
+        let stages = order
+            .into_iter()
+            .map(|n| parsed.remove(&n).expect("parsed every stage"))
+            .collect();
         Ok(Recipe {
             origin: file.origin.clone(),
             seed: file.seed,
@@ -195,7 +245,9 @@ impl Recipe {
     /// Keep only `until` and the stages it depends on.
     pub fn until(mut self, until: &str, registry: &Registry) -> Result<Self> {
         if !self.stages.iter().any(|s| s.name == until) {
-            return Err(PipelineError::Dag(format!("--until {until}: the recipe has no stage named {until}")));
+            return Err(PipelineError::Dag(format!(
+                "--until {until}: the recipe has no stage named {until}"
+            )));
         }
         let keep = crate::dag::ancestors(until, registry);
         self.stages.retain(|s| keep.contains(&s.name));
@@ -207,7 +259,11 @@ impl Recipe {
             origin: self.origin.clone(),
             seed: self.seed,
             description: self.description.clone(),
-            stages: self.stages.iter().map(|s| (s.name.clone(), s.params_json.clone())).collect(),
+            stages: self
+                .stages
+                .iter()
+                .map(|s| (s.name.clone(), s.params_json.clone()))
+                .collect(),
             order: self.stages.iter().map(|s| s.name.clone()).collect(),
         }
     }
@@ -220,10 +276,11 @@ impl Recipe {
                 path: origin.to_string(),
                 message: format!("stage {name} listed in order but has no parameters"),
             })?;
-            let table: toml::Table = toml::Table::try_from(json).map_err(|e| PipelineError::Corrupt {
-                path: origin.to_string(),
-                message: format!("stages.{name}: {e}"),
-            })?;
+            let table: toml::Table =
+                toml::Table::try_from(json).map_err(|e| PipelineError::Corrupt {
+                    path: origin.to_string(),
+                    message: format!("stages.{name}: {e}"),
+                })?;
             stages.push((name.clone(), table));
         }
         let file = RecipeFile {

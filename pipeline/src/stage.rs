@@ -52,7 +52,12 @@ pub struct PlanContext<'a> {
 
 /// Reads committed upstream tables for `run_shard`.
 pub trait InputReader: Sync {
-    fn read(&self, stage: &str, shard_id: &str, table: &str) -> Result<Vec<RecordBatch>, StageError>;
+    fn read(
+        &self,
+        stage: &str,
+        shard_id: &str,
+        table: &str,
+    ) -> Result<Vec<RecordBatch>, StageError>;
 }
 
 /// What `run_shard` sees.
@@ -137,18 +142,28 @@ pub trait DynStage: Send + Sync {
     /// Defaults as JSON.
     fn default_params(&self) -> Value;
     /// Parse a stage table from a recipe; errors name `origin` and the key path.
-    fn parse_params(&self, table: toml::Table, origin: &str, prefix: &str) -> Result<(AnyParams, Value)>;
+    fn parse_params(
+        &self,
+        table: toml::Table,
+        origin: &str,
+        prefix: &str,
+    ) -> Result<(AnyParams, Value)>;
     fn key_params(&self, params: &AnyParams) -> Value;
     fn plan(&self, params: &AnyParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError>;
-    fn run_shard(&self, params: &AnyParams, shard: &ShardPlan, ctx: &ShardContext)
-    -> Result<ShardOutput, StageError>;
+    fn run_shard(
+        &self,
+        params: &AnyParams,
+        shard: &ShardPlan,
+        ctx: &ShardContext,
+    ) -> Result<ShardOutput, StageError>;
 }
 
 struct Typed<S>(S);
 
 impl<S: Stage> Typed<S> {
     fn params<'a>(&self, p: &'a AnyParams) -> &'a S::Params {
-        p.downcast_ref::<S::Params>().expect("parameters parsed by this stage")
+        p.downcast_ref::<S::Params>()
+            .expect("parameters parsed by this stage")
     }
 }
 
@@ -174,12 +189,25 @@ impl<S: Stage> DynStage for Typed<S> {
     fn default_params(&self) -> Value {
         serde_json::to_value(S::Params::default()).expect("parameters serialise")
     }
-    fn parse_params(&self, table: toml::Table, origin: &str, prefix: &str) -> Result<(AnyParams, Value)> {
+    fn parse_params(
+        &self,
+        table: toml::Table,
+        origin: &str,
+        prefix: &str,
+    ) -> Result<(AnyParams, Value)> {
         let value = toml::Value::Table(table);
         let parsed: S::Params = serde_path_to_error::deserialize(value).map_err(|e| {
             let inner = e.path().to_string();
-            let path = if inner == "." || inner.is_empty() { prefix.to_string() } else { format!("{prefix}.{inner}") };
-            PipelineError::Recipe { origin: origin.to_string(), path, message: e.into_inner().to_string() }
+            let path = if inner == "." || inner.is_empty() {
+                prefix.to_string()
+            } else {
+                format!("{prefix}.{inner}")
+            };
+            PipelineError::Recipe {
+                origin: origin.to_string(),
+                path,
+                message: e.into_inner().to_string(),
+            }
         })?;
         self.0.check(&parsed).map_err(|p| PipelineError::Recipe {
             origin: origin.to_string(),
@@ -223,7 +251,11 @@ impl Registry {
         Self::default()
     }
     pub fn register(&mut self, s: Arc<dyn DynStage>) -> &mut Self {
-        assert!(self.get(s.name()).is_none(), "stage {} registered twice", s.name());
+        assert!(
+            self.get(s.name()).is_none(),
+            "stage {} registered twice",
+            s.name()
+        );
         self.stages.push(s);
         self
     }

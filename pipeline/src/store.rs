@@ -45,22 +45,37 @@ impl Store {
     /// entry survives a power cut, not only a killed process.
     pub fn local(dir: impl AsRef<FsPath>) -> Result<Self> {
         let dir = dir.as_ref();
-        std::fs::create_dir_all(dir).map_err(|e| PipelineError::store(dir.display().to_string(), e))?;
-        let root = dir.canonicalize().map_err(|e| PipelineError::store(dir.display().to_string(), e))?;
+        std::fs::create_dir_all(dir)
+            .map_err(|e| PipelineError::store(dir.display().to_string(), e))?;
+        let root = dir
+            .canonicalize()
+            .map_err(|e| PipelineError::store(dir.display().to_string(), e))?;
         let fs = LocalFileSystem::new_with_prefix(&root)
             .map_err(|e| PipelineError::store(root.display().to_string(), e))?
             .with_fsync(true);
-        Ok(Store { inner: Arc::new(fs), description: root.display().to_string(), local_root: Some(root) })
+        Ok(Store {
+            inner: Arc::new(fs),
+            description: root.display().to_string(),
+            local_root: Some(root),
+        })
     }
 
     /// A store that lives in memory (tests).
     pub fn memory() -> Self {
-        Store { inner: Arc::new(InMemory::new()), local_root: None, description: "memory://".into() }
+        Store {
+            inner: Arc::new(InMemory::new()),
+            local_root: None,
+            description: "memory://".into(),
+        }
     }
 
     /// `memory://` or a local folder path.
     pub fn open(location: &str) -> Result<Self> {
-        if location == "memory://" { Ok(Self::memory()) } else { Self::local(location) }
+        if location == "memory://" {
+            Ok(Self::memory())
+        } else {
+            Self::local(location)
+        }
     }
 
     pub fn description(&self) -> &str {
@@ -78,14 +93,18 @@ impl Store {
     /// Write (atomically replacing any object at `p`).
     pub fn put(&self, p: &str, data: Bytes) -> Result<()> {
         let path = Self::path(p)?;
-        block_on(self.inner.put(&path, PutPayload::from(data))).map_err(|e| PipelineError::store(p, e))?;
+        block_on(self.inner.put(&path, PutPayload::from(data)))
+            .map_err(|e| PipelineError::store(p, e))?;
         Ok(())
     }
 
     /// Create `p` only if absent. Ok(true) if this call created it, Ok(false) if it existed.
     pub fn put_if_absent(&self, p: &str, data: Bytes) -> Result<bool> {
         let path = Self::path(p)?;
-        let opts = PutOptions { mode: PutMode::Create, ..Default::default() };
+        let opts = PutOptions {
+            mode: PutMode::Create,
+            ..Default::default()
+        };
         match block_on(self.inner.put_opts(&path, PutPayload::from(data), opts)) {
             Ok(_) => Ok(true),
             Err(object_store::Error::AlreadyExists { .. }) => Ok(false),
@@ -95,7 +114,8 @@ impl Store {
 
     pub fn get(&self, p: &str) -> Result<Bytes> {
         let path = Self::path(p)?;
-        block_on(async { self.inner.get(&path).await?.bytes().await }).map_err(|e| PipelineError::store(p, e))
+        block_on(async { self.inner.get(&path).await?.bytes().await })
+            .map_err(|e| PipelineError::store(p, e))
     }
 
     /// Like `get`, but Ok(None) for a missing object.

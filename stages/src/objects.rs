@@ -1,0 +1,603 @@
+//! Stage `objects`: ingest an object set (a folder of meshes, or the built-in procedural set)
+//! into physics-ready objects. One shard per object, keyed by the mesh bytes (or the
+//! generator's spec) and the parameters, so adding objects to a set processes only the new ones.
+
+use std::sync::Arc;
+
+use arrow_array::builder::{
+    FixedSizeListBuilder, Float32Builder, Float64Builder, ListBuilder, UInt32Builder,
+};
+use arrow_array::{
+    ArrayRef, BooleanArray, Float64Array, RecordBatch, StringArray, UInt8Array, UInt32Array,
+};
+use arrow_schema::Field;
+use graspforge_datasets::builtin::{self, Spec};
+use graspforge_datasets::folder::{self, MetaEntry};
+use graspforge_datasets::mesh::read_mesh;
+use graspforge_datasets::process::{Material, ProcessOptions, Processed, process};
+use graspforge_datasets::{MeshError, unit_scale};
+use graspforge_pipeline::key::{KeyEncoder, canonical_json};
+use graspforge_pipeline::{
+    ParamDoc, ParamProblem, PlanContext, Reject, ShardContext, ShardOutput, ShardPlan, Stage,
+    StageError,
+};
+use graspforge_schemas::{TableSchema, objects as schema};
+use serde::{Deserialize, Serialize};
+use serde_json::{Value, json};
+
+pub const NAME: &str = "objects";
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ObjectsParams {
+    pub source: String,
+    pub builtin_count: u32,
+    pub builtin_kinds: Vec<String>,
+    pub metadata_file: String,
+    pub units: String,
+    pub level: i64,
+    pub density: f64,
+    pub friction: f64,
+    pub weld_tolerance: f64,
+    pub min_extent: f64,
+    pub max_extent: f64,
+    pub min_volume: f64,
+    pub convex_tolerance: f64,
+    pub hull_resolution: u32,
+    pub hull_max_parts: u32,
+    pub hull_concavity: f64,
+}
+
+impl Default for ObjectsParams {
+    fn default() -> Self {
+        let p = ProcessOptions::default();
+        ObjectsParams {
+            source: "builtin".into(),
+            builtin_count: 24,
+            builtin_kinds: builtin::KINDS.iter().map(|s| s.to_string()).collect(),
+            metadata_file: "objects.toml".into(),
+            units: "m".into(),
+            level: 2,
+            // The released Sim-Grasp code's density (../shared/reference/sim-grasp-parameters.md).
+            density: 50.0,
+            friction: 0.5,
+            weld_tolerance: p.weld_tolerance,
+            min_extent: p.min_extent,
+            max_extent: p.max_extent,
+            min_volume: p.min_volume,
+            convex_tolerance: p.convex_tolerance,
+            hull_resolution: p.hull_resolution,
+            hull_max_parts: p.hull_max_parts,
+            hull_concavity: p.hull_concavity,
+        }
+    }
+}
+
+impl ObjectsParams {
+    fn process_options(&self) -> ProcessOptions {
+        ProcessOptions {
+            weld_tolerance: self.weld_tolerance,
+            min_extent: self.min_extent,
+            max_extent: self.max_extent,
+            min_volume: self.min_volume,
+            convex_tolerance: self.convex_tolerance,
+            hull_resolution: self.hull_resolution,
+            hull_max_parts: self.hull_max_parts,
+            hull_concavity: self.hull_concavity,
+        }
+    }
+    fn is_builtin(&self) -> bool {
+        self.source == "builtin"
+    }
+}
+
+pub struct Objects;
+
+/// Parameters whose effect is carried by each shard's fingerprint (which file, which spec) or by
+/// the plan (how many objects), not by every shard's content.
+const NOT_IN_KEY: &[&str] = &["source", "builtin_count", "builtin_kinds", "metadata_file"];
+
+impl Stage for Objects {
+    type Params = ObjectsParams;
+
+    fn name(&self) -> &'static str {
+        NAME
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn description(&self) -> &'static str {
+        "Ingest an object set (folder of OBJ/STL/PLY meshes, or the built-in procedural set): clean, measure, recentre at the centre of mass, decompose into convex parts."
+    }
+    fn tables(&self) -> Vec<TableSchema> {
+        vec![
+            schema::objects(),
+            schema::object_meshes(),
+            schema::object_hulls(),
+        ]
+    }
+    fn param_docs(&self) -> Vec<ParamDoc> {
+        let d = |name, unit, doc| ParamDoc { name, unit, doc };
+        vec![
+            d(
+                "source",
+                "",
+                "`builtin`, or a folder of meshes (relative to the working directory)",
+            ),
+            d(
+                "builtin_count",
+                "",
+                "number of built-in objects (kinds cycle through builtin_kinds)",
+            ),
+            d(
+                "builtin_kinds",
+                "",
+                "built-in kinds to draw: box, cylinder, sphere, capsule, cone, torus, ellipsoid, adversarial",
+            ),
+            d(
+                "metadata_file",
+                "",
+                "metadata file at the folder's root (name, level, units, scale, density, friction per object)",
+            ),
+            d(
+                "units",
+                "",
+                "length unit of folder meshes without metadata: m, cm, mm, in",
+            ),
+            d(
+                "level",
+                "",
+                "difficulty level (1-4) of folder meshes without metadata",
+            ),
+            d(
+                "density",
+                "kg/m^3",
+                "density of objects without metadata (released Sim-Grasp code: 50)",
+            ),
+            d(
+                "friction",
+                "",
+                "friction coefficient of objects without metadata",
+            ),
+            d(
+                "weld_tolerance",
+                "m",
+                "vertices closer than this per axis are merged",
+            ),
+            d(
+                "min_extent",
+                "m",
+                "objects whose largest extent is below this are rejected (absurd_size)",
+            ),
+            d(
+                "max_extent",
+                "m",
+                "objects whose largest extent is above this are rejected (absurd_size)",
+            ),
+            d(
+                "min_volume",
+                "m^3",
+                "objects with less volume are rejected (zero_volume)",
+            ),
+            d(
+                "convex_tolerance",
+                "",
+                "relative gap between mesh and hull volume under which an object is convex (one hull)",
+            ),
+            d(
+                "hull_resolution",
+                "voxels",
+                "VHACD voxel resolution for convex decomposition",
+            ),
+            d("hull_max_parts", "", "maximum convex parts per object"),
+            d("hull_concavity", "", "VHACD concavity threshold"),
+        ]
+    }
+    fn check(&self, p: &ObjectsParams) -> Result<(), ParamProblem> {
+        let bad = |path: &str, message: String| {
+            Err(ParamProblem {
+                path: path.into(),
+                message,
+            })
+        };
+        if !p.is_builtin() && !std::path::Path::new(&p.source).is_dir() {
+            return bad(
+                "source",
+                format!("{:?} is neither `builtin` nor an existing folder", p.source),
+            );
+        }
+        for k in &p.builtin_kinds {
+            if !builtin::KINDS.contains(&k.as_str()) {
+                return bad(
+                    "builtin_kinds",
+                    format!("unknown kind {k:?} (known: {})", builtin::KINDS.join(", ")),
+                );
+            }
+        }
+        if p.is_builtin() && p.builtin_kinds.is_empty() {
+            return bad("builtin_kinds", "empty".into());
+        }
+        if unit_scale(&p.units).is_none() {
+            return bad(
+                "units",
+                format!("unknown unit {:?} (m, cm, mm, in)", p.units),
+            );
+        }
+        if !(1..=4).contains(&p.level) {
+            return bad("level", format!("{} is not a level 1-4", p.level));
+        }
+        for (name, v, strict) in [
+            ("density", p.density, true),
+            ("friction", p.friction, false),
+            ("weld_tolerance", p.weld_tolerance, true),
+            ("min_extent", p.min_extent, false),
+            ("max_extent", p.max_extent, true),
+            ("min_volume", p.min_volume, false),
+            ("convex_tolerance", p.convex_tolerance, false),
+            ("hull_concavity", p.hull_concavity, false),
+        ] {
+            if !v.is_finite() || v < 0.0 || (strict && v == 0.0) {
+                return bad(
+                    name,
+                    format!(
+                        "{v} must be a finite {} number",
+                        if strict { "positive" } else { "non-negative" }
+                    ),
+                );
+            }
+        }
+        if p.min_extent >= p.max_extent {
+            return bad(
+                "min_extent",
+                format!("{} must be below max_extent {}", p.min_extent, p.max_extent),
+            );
+        }
+        if p.hull_resolution < 8 || p.hull_max_parts == 0 {
+            return bad(
+                "hull_resolution",
+                "hull_resolution must be ≥ 8 and hull_max_parts ≥ 1".into(),
+            );
+        }
+        Ok(())
+    }
+    fn key_params(&self, p: &ObjectsParams) -> Value {
+        let mut v = serde_json::to_value(p).expect("parameters serialise");
+        if let Value::Object(m) = &mut v {
+            for k in NOT_IN_KEY {
+                m.remove(*k);
+            }
+        }
+        v
+    }
+    fn plan(&self, p: &ObjectsParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
+        if p.is_builtin() {
+            return Ok((0..p.builtin_count as usize)
+                .map(|i| {
+                    let kind = &p.builtin_kinds[i % p.builtin_kinds.len()];
+                    let id = format!("builtin/{kind}-{i:03}");
+                    let seed = graspforge_pipeline::derive_seed(ctx.recipe_seed, NAME, &id);
+                    let spec = builtin::draw(kind, seed).expect("kinds checked");
+                    let spec_json = serde_json::to_value(&spec).expect("specs serialise");
+                    let fp = KeyEncoder::new("graspforge/objects/builtin/v1")
+                        .str(&canonical_json(&spec_json))
+                        .finish();
+                    ShardPlan {
+                        id,
+                        fingerprint: Some(blake3::Hash::from_bytes(fp).to_hex().to_string()),
+                        reads: vec![],
+                        data: json!({ "spec": spec_json }),
+                    }
+                })
+                .collect());
+        }
+        let root = std::path::Path::new(&p.source);
+        let objs =
+            folder::scan(root, &p.metadata_file).map_err(|e| StageError::new(e.to_string()))?;
+        Ok(objs
+            .into_iter()
+            .map(|o| {
+                let meta = serde_json::to_value(&o.meta).expect("metadata serialises");
+                let (bytes_hash, fp) = match std::fs::read(&o.path) {
+                    Ok(b) => {
+                        let h = blake3::hash(&b).to_hex().to_string();
+                        let fp = KeyEncoder::new("graspforge/objects/file/v1").str(&h).str(&canonical_json(&meta)).finish();
+                        (Some(h), blake3::Hash::from_bytes(fp).to_hex().to_string())
+                    }
+                    // Keep the object in the plan; run_shard turns this into a reject.
+                    Err(e) => (None, format!("unreadable: {e}")),
+                };
+                ShardPlan {
+                    id: o.id,
+                    fingerprint: Some(fp),
+                    reads: vec![],
+                    data: json!({ "path": o.path, "file": o.rel_path, "meta": meta, "bytes_blake3": bytes_hash }),
+                }
+            })
+            .collect())
+    }
+    fn run_shard(
+        &self,
+        p: &ObjectsParams,
+        shard: &ShardPlan,
+        _ctx: &ShardContext,
+    ) -> Result<ShardOutput, StageError> {
+        let t0 = std::time::Instant::now();
+        let result = if let Some(spec) = shard.data.get("spec") {
+            let spec: Spec =
+                serde_json::from_value(spec.clone()).map_err(|e| StageError::new(e.to_string()))?;
+            let raw = builtin::mesh(&spec);
+            let file = shard.id.clone();
+            process(
+                &file,
+                &raw,
+                Material {
+                    scale: 1.0,
+                    density: p.density,
+                },
+                &p.process_options(),
+            )
+            .map(|proc_| {
+                let info = Info {
+                    name: shard.id.clone(),
+                    source: "builtin",
+                    file: None,
+                    kind: spec.kind.clone(),
+                    level: spec.level,
+                    units: "m".into(),
+                    scale: 1.0,
+                    mesh_blake3: shard.fingerprint.clone().unwrap_or_default(),
+                    density: p.density,
+                    friction: p.friction,
+                };
+                (info, proc_)
+            })
+        } else {
+            ingest_file(p, shard)?
+        };
+        let mut out = ShardOutput::default();
+        match result {
+            Ok((info, proc_)) => {
+                out.metrics
+                    .insert("triangles".into(), proc_.triangles.len() as f64);
+                out.metrics.insert("hulls".into(), proc_.hulls.len() as f64);
+                out.metrics
+                    .insert("watertight".into(), proc_.watertight as u8 as f64);
+                let (o, m, h) =
+                    tables(&shard.id, &info, &proc_).map_err(|e| StageError::new(e.to_string()))?;
+                out.tables.insert(schema::OBJECTS.into(), vec![o]);
+                out.tables.insert(schema::OBJECT_MESHES.into(), vec![m]);
+                out.tables.insert(schema::OBJECT_HULLS.into(), vec![h]);
+            }
+            Err(e) => out.rejects.push(Reject {
+                item: shard.id.clone(),
+                file: shard
+                    .data
+                    .get("file")
+                    .and_then(|f| f.as_str())
+                    .map(str::to_string),
+                field: e.field(),
+                reason: e.reason().into(),
+                detail: e.to_string(),
+            }),
+        }
+        out.metrics
+            .insert("seconds".into(), t0.elapsed().as_secs_f64());
+        Ok(out)
+    }
+}
+
+struct Info {
+    name: String,
+    source: &'static str,
+    file: Option<String>,
+    kind: String,
+    level: u8,
+    units: String,
+    scale: f64,
+    mesh_blake3: String,
+    density: f64,
+    friction: f64,
+}
+
+type Ingested = Result<(Info, Processed), MeshError>;
+
+fn ingest_file(p: &ObjectsParams, shard: &ShardPlan) -> Result<Ingested, StageError> {
+    let path = shard.data["path"].as_str().unwrap_or_default();
+    let file = shard.data["file"].as_str().unwrap_or_default().to_string();
+    let meta: MetaEntry = serde_json::from_value(shard.data["meta"].clone())
+        .map_err(|e| StageError::new(e.to_string()))?;
+    let bad_meta = |field: &str, message: String| MeshError::BadMetadata {
+        file: format!("{}/{}", p.source, p.metadata_file),
+        field: format!("objects.{}.{field}", shard.id),
+        message,
+    };
+    let bytes = match std::fs::read(path) {
+        Ok(b) => b,
+        Err(e) => {
+            return Ok(Err(MeshError::Unreadable {
+                file,
+                message: e.to_string(),
+            }));
+        }
+    };
+    let h = blake3::hash(&bytes).to_hex().to_string();
+    if shard.data["bytes_blake3"].as_str() != Some(h.as_str()) {
+        return Err(StageError::new(format!(
+            "{path} changed since the run was planned; run again"
+        )));
+    }
+    let units = meta.units.clone().unwrap_or_else(|| p.units.clone());
+    let Some(unit) = unit_scale(&units) else {
+        return Ok(Err(bad_meta(
+            "units",
+            format!("unknown unit {units:?} (m, cm, mm, in)"),
+        )));
+    };
+    let scale = meta.scale.unwrap_or(1.0);
+    if !(scale.is_finite() && scale > 0.0) {
+        return Ok(Err(bad_meta(
+            "scale",
+            format!("{scale} must be a positive number"),
+        )));
+    }
+    let level = meta.level.unwrap_or(p.level);
+    if !(1..=4).contains(&level) {
+        return Ok(Err(bad_meta(
+            "level",
+            format!("{level} is not a level 1-4"),
+        )));
+    }
+    let density = meta.density.unwrap_or(p.density);
+    if !(density.is_finite() && density > 0.0) {
+        return Ok(Err(bad_meta(
+            "density",
+            format!("{density} must be a positive number"),
+        )));
+    }
+    let friction = meta.friction.unwrap_or(p.friction);
+    if !(friction.is_finite() && friction >= 0.0) {
+        return Ok(Err(bad_meta(
+            "friction",
+            format!("{friction} must be a non-negative number"),
+        )));
+    }
+    let raw = match read_mesh(&file, &bytes) {
+        Ok(r) => r,
+        Err(e) => return Ok(Err(e)),
+    };
+    Ok(process(
+        &file,
+        &raw,
+        Material {
+            scale: unit * scale,
+            density,
+        },
+        &p.process_options(),
+    )
+    .map(|proc_| {
+        let info = Info {
+            name: meta.name.clone().unwrap_or_else(|| shard.id.clone()),
+            source: "folder",
+            file: Some(file.clone()),
+            kind: "mesh".into(),
+            level: level as u8,
+            units,
+            scale: unit * scale,
+            mesh_blake3: h,
+            density,
+            friction,
+        };
+        (info, proc_)
+    }))
+}
+
+fn vec3_list(values: &[&[f64]], n: i32) -> ArrayRef {
+    let mut b = FixedSizeListBuilder::new(Float64Builder::new(), n).with_field(Arc::new(
+        Field::new("item", arrow_schema::DataType::Float64, false),
+    ));
+    for v in values {
+        b.values().append_slice(v);
+        b.append(true);
+    }
+    Arc::new(b.finish())
+}
+
+fn f32_lists<'a>(rows: impl Iterator<Item = &'a [[f32; 3]]>) -> ArrayRef {
+    let mut b = ListBuilder::new(Float32Builder::new()).with_field(Arc::new(Field::new(
+        "item",
+        arrow_schema::DataType::Float32,
+        false,
+    )));
+    for r in rows {
+        for v in r {
+            b.values().append_slice(v);
+        }
+        b.append(true);
+    }
+    Arc::new(b.finish())
+}
+
+fn u32_lists<'a>(rows: impl Iterator<Item = &'a [[u32; 3]]>) -> ArrayRef {
+    let mut b = ListBuilder::new(UInt32Builder::new()).with_field(Arc::new(Field::new(
+        "item",
+        arrow_schema::DataType::UInt32,
+        false,
+    )));
+    for r in rows {
+        for t in r {
+            b.values().append_slice(t);
+        }
+        b.append(true);
+    }
+    Arc::new(b.finish())
+}
+
+fn tables(
+    id: &str,
+    i: &Info,
+    p: &Processed,
+) -> Result<(RecordBatch, RecordBatch, RecordBatch), arrow_schema::ArrowError> {
+    let u = |v: usize| Arc::new(UInt32Array::from(vec![v as u32])) as ArrayRef;
+    let f = |v: f64| Arc::new(Float64Array::from(vec![v])) as ArrayRef;
+    let s = |v: &str| Arc::new(StringArray::from(vec![v])) as ArrayRef;
+    let b = |v: bool| Arc::new(BooleanArray::from(vec![v])) as ArrayRef;
+    let hull_volume: f64 = p.hulls.iter().map(|h| h.volume).sum();
+    let objects = RecordBatch::try_new(
+        schema::objects().schema,
+        vec![
+            s(id),
+            s(&i.name),
+            s(i.source),
+            Arc::new(StringArray::from(vec![i.file.as_deref()])),
+            s(&i.kind),
+            Arc::new(UInt8Array::from(vec![i.level])),
+            s(&i.units),
+            f(i.scale),
+            s(&i.mesh_blake3),
+            u(p.input_vertices),
+            u(p.input_triangles),
+            u(p.vertices.len()),
+            u(p.triangles.len()),
+            u(p.merged_vertices),
+            u(p.dropped_triangles),
+            b(p.watertight),
+            u(p.boundary_edges),
+            u(p.non_manifold_edges),
+            b(p.flipped),
+            b(p.convex),
+            f(p.volume),
+            s(p.mass_source),
+            f(i.density),
+            f(p.mass),
+            f(i.friction),
+            vec3_list(&[&p.com_in_source], 3),
+            vec3_list(&[&p.extents], 3),
+            vec3_list(&[&p.aabb_min], 3),
+            vec3_list(&[&p.inertia], 9),
+            u(p.hulls.len()),
+            f(hull_volume),
+        ],
+    )?;
+    let meshes = RecordBatch::try_new(
+        schema::object_meshes().schema,
+        vec![
+            s(id),
+            f32_lists(std::iter::once(p.vertices.as_slice())),
+            u32_lists(std::iter::once(p.triangles.as_slice())),
+        ],
+    )?;
+    let n = p.hulls.len();
+    let hulls = RecordBatch::try_new(
+        schema::object_hulls().schema,
+        vec![
+            Arc::new(StringArray::from(vec![id; n])),
+            Arc::new(UInt32Array::from_iter_values(0..n as u32)),
+            f32_lists(p.hulls.iter().map(|h| h.vertices.as_slice())),
+            u32_lists(p.hulls.iter().map(|h| h.triangles.as_slice())),
+            Arc::new(Float64Array::from_iter_values(
+                p.hulls.iter().map(|h| h.volume),
+            )),
+        ],
+    )?;
+    Ok((objects, meshes, hulls))
+}
