@@ -105,8 +105,11 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Every table's schema, as Markdown (docs/schemas.md).
-    Schemas,
+    /// Every table's schema, as Markdown (docs/schemas.md) or JSON.
+    Schemas {
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 fn main() -> ExitCode {
@@ -274,6 +277,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
                                     )
                                 })
                                 .collect(),
+                            overrides: vec![],
                         };
                         for s in &sets {
                             file.apply_set(s)?;
@@ -449,8 +453,12 @@ fn run(cli: Cli) -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Schemas => {
-            print!("{}", graspforge_schemas::catalog_markdown());
+        Command::Schemas { json } => {
+            if json {
+                print_json(&graspforge_schemas::catalog_json());
+            } else {
+                print!("{}", graspforge_schemas::catalog_markdown());
+            }
             Ok(ExitCode::SUCCESS)
         }
     }

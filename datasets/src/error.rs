@@ -14,12 +14,11 @@ pub enum MeshError {
         vertex: usize,
         value: String,
     },
-    #[error(
-        "{file}: triangle {triangle} uses vertex index {index}, but the mesh has {count} vertices"
-    )]
+    /// `triangle` is None where the reader found the bad index itself (tobj) and did not say where.
+    #[error("{file}: {}", index_detail(*triangle, *index, *count))]
     IndexOutOfRange {
         file: String,
-        triangle: usize,
+        triangle: Option<usize>,
         index: i64,
         count: usize,
     },
@@ -38,6 +37,15 @@ pub enum MeshError {
         field: String,
         message: String,
     },
+}
+
+fn index_detail(triangle: Option<usize>, index: i64, count: usize) -> String {
+    match triangle {
+        Some(t) => {
+            format!("triangle {t} uses vertex index {index}, but the mesh has {count} vertices")
+        }
+        None => "a face uses a vertex index beyond the vertex list".to_string(),
+    }
 }
 
 impl MeshError {
@@ -72,7 +80,9 @@ impl MeshError {
     pub fn field(&self) -> Option<String> {
         match self {
             MeshError::NonFinite { vertex, .. } => Some(format!("vertex {vertex}")),
-            MeshError::IndexOutOfRange { triangle, .. } => Some(format!("triangle {triangle}")),
+            MeshError::IndexOutOfRange {
+                triangle: Some(t), ..
+            } => Some(format!("triangle {t}")),
             MeshError::ZeroVolume { .. } => Some("volume".into()),
             MeshError::AbsurdSize { .. } => Some("extents".into()),
             MeshError::BadMetadata { field, .. } => Some(field.clone()),

@@ -78,7 +78,7 @@ fn read_obj(file: &str, bytes: &[u8]) -> Result<RawMesh, MeshError> {
     .map_err(|e| match e {
         tobj::LoadError::FaceVertexOutOfBounds => MeshError::IndexOutOfRange {
             file: file.to_string(),
-            triangle: 0,
+            triangle: None,
             index: -1,
             count: 0,
         },

@@ -118,7 +118,7 @@ pub fn process(
         if let Some(&bad) = tri.iter().find(|&&i| i < 0 || i as usize >= n) {
             return Err(MeshError::IndexOutOfRange {
                 file: f(),
-                triangle: t,
+                triangle: Some(t),
                 index: bad,
                 count: n,
             });

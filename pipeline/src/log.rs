@@ -178,3 +178,71 @@ fn decode_entry(path: &str, b: &[u8]) -> Result<CommitEntry> {
     }
     Ok(e)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn entry(i: u64) -> CommitEntry {
+        CommitEntry {
+            format: ENTRY_FORMAT,
+            stage: "s".into(),
+            shard_id: i.to_string(),
+            key: ShardKey(*blake3::hash(&i.to_le_bytes()).as_bytes()),
+            stage_version: 1,
+            schemas: vec![],
+            params: Value::Null,
+            seed: 0,
+            fingerprint: None,
+            upstream: vec![],
+            files: vec![],
+            rejects: 0,
+            metrics: BTreeMap::new(),
+            provenance: Provenance {
+                graspforge: "test".into(),
+                numerics: BTreeMap::new(),
+                wall_seconds: 0.0,
+                committed_unix: 0,
+                threads: 1,
+            },
+        }
+    }
+
+    /// Four independent writers (each with its own view of the log, as separate processes
+    /// have) commit the same 50 keys at once: each key lands exactly once, nothing is lost.
+    #[test]
+    fn racing_writers_commit_each_key_exactly_once() {
+        let store = Store::memory();
+        let outcomes: Vec<Vec<CommitOutcome>> = std::thread::scope(|s| {
+            let hs: Vec<_> = (0..4)
+                .map(|w| {
+                    let store = store.clone();
+                    s.spawn(move || {
+                        let mut log = Log::load(&store).unwrap();
+                        let mut order: Vec<u64> = (0..50).collect();
+                        if w % 2 == 1 {
+                            order.reverse();
+                        }
+                        order
+                            .into_iter()
+                            .map(|i| log.commit(&store, entry(i)).unwrap())
+                            .collect()
+                    })
+                })
+                .collect();
+            hs.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        let log = Log::load(&store).unwrap();
+        assert_eq!(log.entries.len(), 50);
+        assert!(log.duplicate_keys().is_empty());
+        let won: usize = outcomes
+            .iter()
+            .flatten()
+            .filter(|o| matches!(o, CommitOutcome::Committed(_)))
+            .count();
+        assert_eq!(won, 50);
+        for i in 0..50 {
+            assert!(log.contains(&entry(i).key));
+        }
+    }
+}

@@ -27,6 +27,9 @@ pub struct RecipeFile {
     pub description: Option<String>,
     /// Stage name → its parameter table, in file order.
     pub stages: Vec<(String, toml::Table)>,
+    /// Key paths (`stages.objects.density`) set by `--set`, with the assignment: errors about
+    /// them name the `--set`, not the file.
+    pub overrides: Vec<(String, String)>,
 }
 
 const TOP_LEVEL: &[&str] = &["seed", "store", "description", "stages"];
@@ -108,6 +111,7 @@ impl RecipeFile {
             store,
             description,
             stages,
+            overrides: vec![],
         })
     }
 
@@ -162,7 +166,35 @@ impl RecipeFile {
             };
         }
         cur.insert(keys[keys.len() - 1].to_string(), value);
+        self.overrides.push((format!("stages.{lhs}"), origin));
         Ok(())
+    }
+}
+
+impl RecipeFile {
+    /// An error about a key that a `--set` wrote names that `--set`.
+    fn blame_override(&self, e: PipelineError) -> PipelineError {
+        match e {
+            PipelineError::Recipe {
+                path,
+                message,
+                origin,
+            } => {
+                let origin = self
+                    .overrides
+                    .iter()
+                    .rev()
+                    .find(|(p, _)| path == *p || path.starts_with(&format!("{p}.")))
+                    .map(|(_, o)| o.clone())
+                    .unwrap_or(origin);
+                PipelineError::Recipe {
+                    origin,
+                    path,
+                    message,
+                }
+            }
+            other => other,
+        }
     }
 }
 
@@ -217,7 +249,9 @@ impl Recipe {
                 message: format!("unknown stage (known: {})", registry.names().join(", ")),
             })?;
             let prefix = format!("stages.{name}");
-            let (params, params_json) = stage.parse_params(table.clone(), &file.origin, &prefix)?;
+            let (params, params_json) = stage
+                .parse_params(table.clone(), &file.origin, &prefix)
+                .map_err(|e| file.blame_override(e))?;
             parsed.insert(
                 name.clone(),
                 ResolvedStage {
@@ -290,6 +324,7 @@ impl Recipe {
             store: None,
             description: rec.description.clone(),
             stages,
+            overrides: vec![],
         };
         Self::resolve(&file, registry)
     }

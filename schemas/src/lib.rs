@@ -438,11 +438,36 @@ pub fn catalog_markdown() -> String {
     out
 }
 
+/// The catalogue as JSON values: `[{name, version, doc, fields: [{name, type, nullable, unit}]}]`,
+/// with types written as in docs/schemas.md.
+pub fn catalog_json() -> Vec<serde_json::Value> {
+    catalog()
+        .iter()
+        .map(|t| {
+            let fields: Vec<serde_json::Value> = t
+                .schema
+                .fields()
+                .iter()
+                .map(|f| {
+                    serde_json::json!({
+                        "name": f.name(),
+                        "type": type_name(f.data_type()),
+                        "nullable": f.is_nullable(),
+                        "unit": f.metadata().get("unit"),
+                    })
+                })
+                .collect();
+            serde_json::json!({"name": t.name, "version": t.version, "doc": t.doc, "fields": fields})
+        })
+        .collect()
+}
+
 fn type_name(dt: &DataType) -> String {
     match dt {
         DataType::List(f) => format!("list<{}>", type_name(f.data_type())),
         DataType::FixedSizeList(f, n) => format!("{}[{}]", type_name(f.data_type()), n),
         DataType::Utf8 => "string".into(),
+        DataType::Boolean => "bool".into(),
         other => format!("{other}").to_lowercase(),
     }
 }

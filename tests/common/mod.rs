@@ -1,0 +1,201 @@
+//! Helpers for integration tests: they run the real `graspforge` binary in temporary folders.
+#![allow(dead_code)]
+
+use std::collections::BTreeMap;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+use graspforge_datasets::mesh::write_stl;
+
+pub fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_graspforge"))
+}
+
+/// Run graspforge in `dir` with `args`.
+pub fn gf(dir: &Path, args: &[&str]) -> Output {
+    bin()
+        .current_dir(dir)
+        .args(args)
+        .output()
+        .expect("graspforge runs")
+}
+
+pub fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+pub fn code(o: &Output) -> i32 {
+    o.status.code().unwrap_or(-1)
+}
+
+pub fn json(o: &Output) -> serde_json::Value {
+    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("not JSON ({e}): {}", text(o)))
+}
+
+pub fn write(dir: &Path, name: &str, body: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, body).unwrap();
+    p
+}
+
+/// A recipe on the built-in set.
+pub fn builtin_recipe(dir: &Path, count: usize) -> PathBuf {
+    write(
+        dir,
+        "recipe.toml",
+        &format!("seed = 11\n[stages.objects]\nsource = \"builtin\"\nbuiltin_count = {count}\n"),
+    )
+}
+
+/// A recipe on a folder set.
+pub fn folder_recipe(dir: &Path, folder: &Path) -> PathBuf {
+    write(
+        dir,
+        "folder.toml",
+        &format!(
+            "seed = 11\n[stages.objects]\nsource = {:?}\n",
+            folder.display().to_string()
+        ),
+    )
+}
+
+/// Every file under `<store>/stages`, path → bytes.
+pub fn stage_files(store: &Path) -> BTreeMap<String, Vec<u8>> {
+    let mut out = BTreeMap::new();
+    let mut dirs = vec![store.join("stages")];
+    while let Some(d) = dirs.pop() {
+        let Ok(rd) = std::fs::read_dir(&d) else {
+            continue;
+        };
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                dirs.push(p);
+            } else {
+                out.insert(
+                    p.strip_prefix(store).unwrap().display().to_string(),
+                    std::fs::read(&p).unwrap(),
+                );
+            }
+        }
+    }
+    out
+}
+
+/// The commit log's (stage, shard id, key, files) tuples, sorted; provenance left out.
+pub fn commits(store: &Path) -> Vec<(String, String, String, Vec<String>)> {
+    let mut out = Vec::new();
+    let Ok(rd) = std::fs::read_dir(store.join("_log")) else {
+        return out;
+    };
+    for e in rd.flatten() {
+        let v: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(e.path()).unwrap()).unwrap();
+        let files = v["files"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| f["path"].as_str().unwrap().to_string())
+            .collect();
+        out.push((
+            v["stage"].as_str().unwrap().to_string(),
+            v["shard_id"].as_str().unwrap().to_string(),
+            v["key"].as_str().unwrap().to_string(),
+            files,
+        ));
+    }
+    out.sort();
+    out
+}
+
+/// Binary STL of an axis-aligned box of half extents h, centred at c.
+pub fn box_stl(h: [f64; 3], c: [f64; 3]) -> Vec<u8> {
+    let v: Vec<[f64; 3]> = (0..8)
+        .map(|i| {
+            [
+                c[0] + if i & 1 == 0 { -h[0] } else { h[0] },
+                c[1] + if i & 2 == 0 { -h[1] } else { h[1] },
+                c[2] + if i & 4 == 0 { -h[2] } else { h[2] },
+            ]
+        })
+        .collect();
+    let t = [
+        [0, 2, 1],
+        [1, 2, 3],
+        [4, 5, 6],
+        [5, 7, 6],
+        [0, 1, 4],
+        [1, 5, 4],
+        [2, 6, 3],
+        [3, 6, 7],
+        [0, 4, 2],
+        [2, 4, 6],
+        [1, 3, 5],
+        [3, 7, 5],
+    ];
+    write_stl(&v, &t)
+}
+
+/// Start a run that pauses at `point:n`; wait until it says so. Returns the child.
+pub fn run_until_paused(dir: &Path, args: &[&str], point: &str) -> std::process::Child {
+    let mut child = bin()
+        .current_dir(dir)
+        .args(args)
+        .env("GRASPFORGE_PAUSE_AT", point)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stderr = child.stderr.take().unwrap();
+    let mut lines = BufReader::new(stderr).lines();
+    loop {
+        match lines.next() {
+            Some(Ok(l)) if l.contains("paused at") => break,
+            Some(_) => continue,
+            None => panic!("run ended without reaching {point}"),
+        }
+    }
+    // Keep draining stderr so the child never blocks on a full pipe.
+    std::thread::spawn(move || for _ in lines {});
+    child
+}
+
+/// The Python interpreter of the project's venv, or None (then the caller skips, unless the
+/// test script demands it with GRASPFORGE_REQUIRE_PYTHON=1).
+pub fn python() -> Option<PathBuf> {
+    let p = std::env::var_os("GRASPFORGE_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python"));
+    if p.exists() {
+        return Some(p);
+    }
+    assert!(
+        std::env::var("GRASPFORGE_REQUIRE_PYTHON").is_err(),
+        "GRASPFORGE_REQUIRE_PYTHON is set but {} does not exist (scripts/python-env.sh makes it)",
+        p.display()
+    );
+    eprintln!("skipped: no Python venv (run scripts/test.sh, which creates it)");
+    None
+}
+
+/// The YCB folder, or None (skip unless GRASPFORGE_REQUIRE_YCB=1).
+pub fn ycb() -> Option<PathBuf> {
+    let p = std::env::var_os("GRASPFORGE_YCB")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("data/ycb"));
+    if p.is_dir() {
+        return Some(p);
+    }
+    assert!(
+        std::env::var("GRASPFORGE_REQUIRE_YCB").is_err(),
+        "GRASPFORGE_REQUIRE_YCB is set but {} is missing",
+        p.display()
+    );
+    eprintln!("skipped: no YCB folder (scripts/fetch-ycb.sh fetches it)");
+    None
+}

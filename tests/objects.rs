@@ -1,0 +1,273 @@
+//! The `objects` stage end to end: bad meshes become rejects with their own reasons, real YCB
+//! meshes ingest, and independent readers (pyarrow, DuckDB) read every table as documented.
+
+mod common;
+use std::path::Path;
+
+use arrow_array::{Array, StringArray};
+use common::*;
+
+/// Read every committed file of `table` with the engine's decoder.
+fn read_table(store: &Path, table: &str) -> Vec<arrow_array::RecordBatch> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(store.join("_log")).unwrap().flatten() {
+        let v: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(e.path()).unwrap()).unwrap();
+        for f in v["files"].as_array().unwrap() {
+            if f["table"] == table {
+                let p = f["path"].as_str().unwrap();
+                let b = std::fs::read(store.join(p)).unwrap();
+                out.extend(graspforge_pipeline::parquet_io::decode(p, b.into()).unwrap());
+            }
+        }
+    }
+    out
+}
+
+fn strings(batches: &[arrow_array::RecordBatch], col: &str) -> Vec<Option<String>> {
+    let mut v = Vec::new();
+    for b in batches {
+        let a = b
+            .column_by_name(col)
+            .unwrap()
+            .as_any()
+            .downcast_ref::<StringArray>()
+            .unwrap();
+        for i in 0..a.len() {
+            v.push(if a.is_null(i) {
+                None
+            } else {
+                Some(a.value(i).to_string())
+            });
+        }
+    }
+    v
+}
+
+fn bad_folder(dir: &Path) -> std::path::PathBuf {
+    let m = dir.join("bad");
+    std::fs::create_dir(&m).unwrap();
+    let w = |name: &str, body: &[u8]| std::fs::write(m.join(name), body).unwrap();
+    w("good.stl", &box_stl([0.02, 0.03, 0.04], [0.3, 0.0, 0.1]));
+    w("good_obj.obj", b"v -0.02 -0.02 -0.02\nv 0.02 -0.02 -0.02\nv -0.02 0.02 -0.02\nv 0.02 0.02 -0.02\nv -0.02 -0.02 0.02\nv 0.02 -0.02 0.02\nv -0.02 0.02 0.02\nv 0.02 0.02 0.02\nf 1 3 2\nf 2 3 4\nf 5 6 7\nf 6 8 7\nf 1 2 5\nf 2 6 5\nf 3 7 4\nf 4 7 8\nf 1 5 3\nf 3 5 7\nf 2 4 6\nf 4 8 6\n");
+    w("empty.stl", &box_stl_empty());
+    w(
+        "nan.obj",
+        b"v 0 0 0\nv nan 0 0\nv 0 0.05 0\nv 0 0 0.05\nf 1 2 3\nf 1 3 4\nf 1 4 2\nf 2 4 3\n",
+    );
+    w(
+        "inf.ply",
+        &binary_ply(
+            &[
+                [0.0, 0.0, 0.0],
+                [f32::INFINITY, 0.0, 0.0],
+                [0.0, 0.05, 0.0],
+                [0.0, 0.0, 0.05],
+            ],
+            &[[0, 2, 1], [0, 3, 2], [0, 1, 3], [1, 2, 3]],
+        ),
+    );
+    w("oob.ply", b"ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\nelement face 4\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n0.05 0 0\n0 0.05 0\n0 0 0.05\n3 0 2 1\n3 0 3 2\n3 0 1 9\n3 1 2 3\n");
+    w("oob.obj", b"v 0 0 0\nv 0.05 0 0\nv 0 0.05 0\nf 1 2 7\n");
+    w("flat.stl", &box_stl([0.03, 0.03, 0.0], [0.0; 3]));
+    w("huge.stl", &box_stl([1.5, 1.5, 1.5], [0.0; 3]));
+    w(
+        "garbage.stl",
+        b"solid? no: just some bytes that are not a mesh at all",
+    );
+    w("badmeta.stl", &box_stl([0.02, 0.02, 0.02], [0.0; 3]));
+    w("objects.toml", b"[objects.badmeta]\nlevel = 9\n[objects.good]\nname = \"good box\"\nlevel = 1\nfriction = 0.8\n");
+    m
+}
+
+/// A binary little-endian PLY (ply-rs refuses `inf` in ASCII files, so infinities are tested
+/// where they really occur: in binary files).
+fn binary_ply(v: &[[f32; 3]], t: &[[i32; 3]]) -> Vec<u8> {
+    let mut b = format!(
+        "ply\nformat binary_little_endian 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nelement face {}\nproperty list uchar int vertex_indices\nend_header\n",
+        v.len(),
+        t.len()
+    )
+    .into_bytes();
+    for p in v {
+        for c in p {
+            b.extend_from_slice(&c.to_le_bytes());
+        }
+    }
+    for f in t {
+        b.push(3);
+        for i in f {
+            b.extend_from_slice(&i.to_le_bytes());
+        }
+    }
+    b
+}
+
+fn box_stl_empty() -> Vec<u8> {
+    graspforge_datasets::mesh::write_stl(&[], &[])
+}
+
+#[test]
+fn each_bad_mesh_kind_gets_its_own_reject_reason_and_the_run_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = bad_folder(dir.path());
+    let r = folder_recipe(dir.path(), &m);
+    let o = gf(
+        dir.path(),
+        &["run", r.to_str().unwrap(), "--store", "s", "--quiet"],
+    );
+    assert_eq!(code(&o), 0, "rejects are not failures: {}", text(&o));
+    assert!(text(&o).contains("9 rejects"), "{}", text(&o));
+    let s = dir.path().join("s");
+    let rejects = read_table(&s, "rejects");
+    let items = strings(&rejects, "item");
+    let reasons = strings(&rejects, "reason");
+    let files = strings(&rejects, "file");
+    let fields = strings(&rejects, "field");
+    let mut got: Vec<(String, String)> = items
+        .iter()
+        .zip(&reasons)
+        .map(|(i, r)| (i.clone().unwrap(), r.clone().unwrap()))
+        .collect();
+    got.sort();
+    let want = [
+        ("badmeta", "bad_metadata"),
+        ("empty", "empty_mesh"),
+        ("flat", "zero_volume"),
+        ("garbage", "unreadable_file"),
+        ("huge", "absurd_size"),
+        ("inf", "non_finite_coordinate"),
+        ("nan", "non_finite_coordinate"),
+        ("oob.obj", "index_out_of_range"),
+        ("oob.ply", "index_out_of_range"),
+    ];
+    assert_eq!(
+        got,
+        want.map(|(a, b)| (a.to_string(), b.to_string())).to_vec()
+    );
+    // Every reject names its file; the elements at fault are named where known.
+    for (i, f) in items.iter().zip(&files) {
+        let f = f.as_deref().unwrap();
+        assert!(
+            f.starts_with(i.as_deref().unwrap().split('.').next().unwrap()),
+            "{i:?} {f}"
+        );
+    }
+    let field_of = |item: &str| {
+        fields[items
+            .iter()
+            .position(|i| i.as_deref() == Some(item))
+            .unwrap()]
+        .clone()
+    };
+    assert_eq!(field_of("nan").as_deref(), Some("vertex 1"));
+    assert_eq!(field_of("inf").as_deref(), Some("vertex 1"));
+    assert_eq!(field_of("oob.ply").as_deref(), Some("triangle 2"));
+    assert_eq!(
+        field_of("badmeta").as_deref(),
+        Some("objects.badmeta.level")
+    );
+
+    let objects = read_table(&s, "objects");
+    let mut ids = strings(&objects, "object_id");
+    ids.sort();
+    assert_eq!(
+        ids,
+        [Some("good".to_string()), Some("good_obj".to_string())]
+    );
+    let names = strings(&objects, "name");
+    assert!(names.contains(&Some("good box".to_string())));
+}
+
+#[test]
+fn ycb_meshes_ingest_with_centres_of_mass_away_from_their_origins() {
+    let Some(ycb) = ycb() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let recipe = concat!(env!("CARGO_MANIFEST_DIR"), "/datasets/recipes/ycb.toml");
+    let src = format!("objects.source={:?}", ycb.display().to_string());
+    let o = gf(
+        dir.path(),
+        &[
+            "run", recipe, "--store", "s", "--quiet", "--json", "--set", &src,
+        ],
+    );
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let rep = json(&o);
+    assert_eq!(rep["stages"][0]["built"], 78);
+    assert_eq!(rep["stages"][0]["rejects"], 0, "{rep}");
+    let objects = read_table(&dir.path().join("s"), "objects");
+    let rows: usize = objects.iter().map(|b| b.num_rows()).sum();
+    assert_eq!(rows, 78);
+    let mut offset = 0;
+    for b in &objects {
+        let com = b
+            .column_by_name("com_in_source")
+            .unwrap()
+            .as_any()
+            .downcast_ref::<arrow_array::FixedSizeListArray>()
+            .unwrap();
+        let mass = b
+            .column_by_name("mass")
+            .unwrap()
+            .as_any()
+            .downcast_ref::<arrow_array::Float64Array>()
+            .unwrap();
+        for i in 0..b.num_rows() {
+            assert!(mass.value(i) > 0.0);
+            let v = com.value(i);
+            let v = v
+                .as_any()
+                .downcast_ref::<arrow_array::Float64Array>()
+                .unwrap();
+            if (0..3).map(|k| v.value(k).abs()).fold(0.0, f64::max) > 0.005 {
+                offset += 1;
+            }
+        }
+    }
+    assert!(
+        offset > 39,
+        "YCB origins are not at the centroid; only {offset} of 78 were offset by > 5 mm"
+    );
+}
+
+/// pyarrow and DuckDB, independent of arrow-rs, read every table written, with the schema the
+/// project documents (`graspforge schemas --json`, the same as docs/schemas.md), and with
+/// row counts equal to the commit log's.
+#[test]
+fn pyarrow_and_duckdb_read_every_table_as_documented() {
+    let Some(py) = python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let r = builtin_recipe(dir.path(), 16);
+    assert_eq!(
+        code(&gf(
+            dir.path(),
+            &["run", r.to_str().unwrap(), "--store", "s", "--quiet"]
+        )),
+        0
+    );
+    let m = bad_folder(dir.path());
+    let r2 = folder_recipe(dir.path(), &m);
+    assert_eq!(
+        code(&gf(
+            dir.path(),
+            &["run", r2.to_str().unwrap(), "--store", "s", "--quiet"]
+        )),
+        0
+    );
+    let schemas = gf(dir.path(), &["schemas", "--json"]);
+    std::fs::write(dir.path().join("schemas.json"), &schemas.stdout).unwrap();
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python/check_tables.py");
+    let o = std::process::Command::new(py)
+        .args([
+            script,
+            dir.path().join("s").to_str().unwrap(),
+            dir.path().join("schemas.json").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let t = text(&o);
+    for table in ["objects", "object_meshes", "object_hulls", "rejects"] {
+        assert!(t.contains(&format!("table {table}:")), "{t}");
+    }
+}
