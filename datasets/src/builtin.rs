@@ -164,7 +164,9 @@ fn arc_upper(r: f64, h: f64, steps: usize) -> Vec<(f64, f64)> {
         .collect()
 }
 
-fn cuboid(hx: f64, hy: f64, hz: f64) -> RawMesh {
+/// A closed box of half extents (hx, hy, hz) centred at the origin: 8 vertices, 12 outward
+/// triangles.
+pub fn cuboid(hx: f64, hy: f64, hz: f64) -> RawMesh {
     let v = (0..8)
         .map(|i| {
             [

@@ -402,36 +402,7 @@ fn signed_volume_f32(v: &[Vec3], t: &[[u32; 3]]) -> f64 {
 mod tests {
     use super::*;
 
-    /// A closed box as 8 vertices and 12 outward triangles.
-    pub fn boxed(hx: f64, hy: f64, hz: f64) -> RawMesh {
-        let v = (0..8)
-            .map(|i| {
-                [
-                    if i & 1 == 0 { -hx } else { hx },
-                    if i & 2 == 0 { -hy } else { hy },
-                    if i & 4 == 0 { -hz } else { hz },
-                ]
-            })
-            .collect();
-        let t = vec![
-            [0, 2, 1],
-            [1, 2, 3],
-            [4, 5, 6],
-            [5, 7, 6],
-            [0, 1, 4],
-            [1, 5, 4],
-            [2, 6, 3],
-            [3, 6, 7],
-            [0, 4, 2],
-            [2, 4, 6],
-            [1, 3, 5],
-            [3, 7, 5],
-        ];
-        RawMesh {
-            vertices: v,
-            triangles: t,
-        }
-    }
+    use crate::builtin::cuboid as boxed;
 
     fn mat() -> Material {
         Material {

@@ -23,3 +23,5 @@ pub use stage::{
     ShardOutput, ShardPlan, Stage, boxed,
 };
 pub use store::Store;
+#[cfg(test)]
+mod tests;

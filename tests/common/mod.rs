@@ -115,29 +115,13 @@ pub fn commits(store: &Path) -> Vec<(String, String, String, Vec<String>)> {
 
 /// Binary STL of an axis-aligned box of half extents h, centred at c.
 pub fn box_stl(h: [f64; 3], c: [f64; 3]) -> Vec<u8> {
-    let v: Vec<[f64; 3]> = (0..8)
-        .map(|i| {
-            [
-                c[0] + if i & 1 == 0 { -h[0] } else { h[0] },
-                c[1] + if i & 2 == 0 { -h[1] } else { h[1] },
-                c[2] + if i & 4 == 0 { -h[2] } else { h[2] },
-            ]
-        })
+    let m = graspforge_datasets::builtin::cuboid(h[0], h[1], h[2]);
+    let v: Vec<[f64; 3]> = m
+        .vertices
+        .iter()
+        .map(|p| [p[0] + c[0], p[1] + c[1], p[2] + c[2]])
         .collect();
-    let t = [
-        [0, 2, 1],
-        [1, 2, 3],
-        [4, 5, 6],
-        [5, 7, 6],
-        [0, 1, 4],
-        [1, 5, 4],
-        [2, 6, 3],
-        [3, 6, 7],
-        [0, 4, 2],
-        [2, 4, 6],
-        [1, 3, 5],
-        [3, 7, 5],
-    ];
+    let t: Vec<[u32; 3]> = m.triangles.iter().map(|t| t.map(|i| i as u32)).collect();
     write_stl(&v, &t)
 }
 
