@@ -53,9 +53,7 @@ fn benches(c: &mut Criterion) {
         .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../data/ycb")));
     if ycb.is_dir() {
         let r = recipe(&format!("source = {:?}", ycb.display().to_string()));
-        for t in [1, 2] {
-            ingest(c, "ycb-78", &r, 78, t);
-        }
+        ingest(c, "ycb-78", &r, 78, 2);
     } else {
         eprintln!(
             "ingest/ycb-78 skipped: {} is missing (scripts/fetch-ycb.sh)",
