@@ -131,7 +131,7 @@ fn registry() -> Registry {
 }
 
 fn load_recipe(
-    path: &PathBuf,
+    path: &std::path::Path,
     sets: &[String],
     registry: &Registry,
 ) -> Result<(Recipe, Option<String>)> {

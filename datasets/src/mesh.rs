@@ -70,7 +70,6 @@ fn read_obj(file: &str, bytes: &[u8]) -> Result<RawMesh, MeshError> {
         single_index: false,
         ignore_points: true,
         ignore_lines: true,
-        ..Default::default()
     };
     let (models, _) = tobj::load_obj_buf(&mut Cursor::new(bytes), &opts, |_| {
         Err(tobj::LoadError::OpenFileFailed)

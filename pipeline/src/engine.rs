@@ -445,13 +445,14 @@ impl Engine {
             Ok((entry, CommitOutcome::Committed(_))) => {
                 faults::point("after-commit");
                 ShardResult::Built {
-                    entry,
+                    entry: Box::new(entry),
                     raced: false,
                 }
             }
-            Ok((entry, CommitOutcome::AlreadyCommitted(_))) => {
-                ShardResult::Built { entry, raced: true }
-            }
+            Ok((entry, CommitOutcome::AlreadyCommitted(_))) => ShardResult::Built {
+                entry: Box::new(entry),
+                raced: true,
+            },
             Err(e) => fail(e.to_string()),
         }
     }
@@ -846,7 +847,7 @@ impl Engine {
 enum ShardResult {
     /// Committed; `raced` when another writer had committed the same key first.
     Built {
-        entry: CommitEntry,
+        entry: Box<CommitEntry>,
         raced: bool,
     },
     Failed(ShardFailure),
