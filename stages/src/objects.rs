@@ -4,9 +4,8 @@
 
 use std::sync::Arc;
 
-use arrow_array::builder::{
-    FixedSizeListBuilder, Float32Builder, Float64Builder, ListBuilder, UInt32Builder,
-};
+use arrow_array::builder::{FixedSizeListBuilder, Float64Builder, ListBuilder, PrimitiveBuilder};
+use arrow_array::types::{ArrowPrimitiveType, Float32Type, UInt32Type};
 use arrow_array::{
     ArrayRef, BooleanArray, Float64Array, RecordBatch, StringArray, UInt8Array, UInt32Array,
 };
@@ -502,25 +501,16 @@ fn vec3_list(values: &[&[f64]], n: i32) -> ArrayRef {
     Arc::new(b.finish())
 }
 
-fn f32_lists<'a>(rows: impl Iterator<Item = &'a [[f32; 3]]>) -> ArrayRef {
-    let mut b = ListBuilder::new(Float32Builder::new()).with_field(Arc::new(Field::new(
+/// One list row per element of `rows`, each the flattened triples (vertices or triangles).
+fn triple_lists<'a, T: ArrowPrimitiveType>(
+    rows: impl Iterator<Item = &'a [[T::Native; 3]]>,
+) -> ArrayRef
+where
+    T::Native: 'a,
+{
+    let mut b = ListBuilder::new(PrimitiveBuilder::<T>::new()).with_field(Arc::new(Field::new(
         "item",
-        arrow_schema::DataType::Float32,
-        false,
-    )));
-    for r in rows {
-        for v in r {
-            b.values().append_slice(v);
-        }
-        b.append(true);
-    }
-    Arc::new(b.finish())
-}
-
-fn u32_lists<'a>(rows: impl Iterator<Item = &'a [[u32; 3]]>) -> ArrayRef {
-    let mut b = ListBuilder::new(UInt32Builder::new()).with_field(Arc::new(Field::new(
-        "item",
-        arrow_schema::DataType::UInt32,
+        T::DATA_TYPE,
         false,
     )));
     for r in rows {
@@ -582,8 +572,8 @@ fn tables(
         schema::object_meshes().schema,
         vec![
             s(id),
-            f32_lists(std::iter::once(p.vertices.as_slice())),
-            u32_lists(std::iter::once(p.triangles.as_slice())),
+            triple_lists::<Float32Type>(std::iter::once(p.vertices.as_slice())),
+            triple_lists::<UInt32Type>(std::iter::once(p.triangles.as_slice())),
         ],
     )?;
     let n = p.hulls.len();
@@ -592,8 +582,8 @@ fn tables(
         vec![
             Arc::new(StringArray::from(vec![id; n])),
             Arc::new(UInt32Array::from_iter_values(0..n as u32)),
-            f32_lists(p.hulls.iter().map(|h| h.vertices.as_slice())),
-            u32_lists(p.hulls.iter().map(|h| h.triangles.as_slice())),
+            triple_lists::<Float32Type>(p.hulls.iter().map(|h| h.vertices.as_slice())),
+            triple_lists::<UInt32Type>(p.hulls.iter().map(|h| h.triangles.as_slice())),
             Arc::new(Float64Array::from_iter_values(
                 p.hulls.iter().map(|h| h.volume),
             )),
