@@ -50,6 +50,11 @@ fn bad_folder(dir: &Path) -> std::path::PathBuf {
     let w = |name: &str, body: &[u8]| std::fs::write(m.join(name), body).unwrap();
     w("good.stl", &box_stl([0.02, 0.03, 0.04], [0.3, 0.0, 0.1]));
     w("good_obj.obj", b"v -0.02 -0.02 -0.02\nv 0.02 -0.02 -0.02\nv -0.02 0.02 -0.02\nv 0.02 0.02 -0.02\nv -0.02 -0.02 0.02\nv 0.02 -0.02 0.02\nv -0.02 0.02 0.02\nv 0.02 0.02 0.02\nf 1 3 2\nf 2 3 4\nf 5 6 7\nf 6 8 7\nf 1 2 5\nf 2 6 5\nf 3 7 4\nf 4 7 8\nf 1 5 3\nf 3 5 7\nf 2 4 6\nf 4 8 6\n");
+    w("good_ascii.stl", ascii_box_stl(0.025).as_bytes());
+    let cube = graspforge_datasets::builtin::cuboid(0.02, 0.025, 0.03);
+    let v: Vec<[f32; 3]> = cube.vertices.iter().map(|p| p.map(|c| c as f32)).collect();
+    let t: Vec<[i32; 3]> = cube.triangles.iter().map(|t| t.map(|i| i as i32)).collect();
+    w("good_ply.ply", &binary_ply(&v, &t));
     w("empty.stl", &box_stl_empty());
     w(
         "nan.obj",
@@ -101,6 +106,22 @@ fn binary_ply(v: &[[f32; 3]], t: &[[i32; 3]]) -> Vec<u8> {
         }
     }
     b
+}
+
+/// An ASCII STL cube of half side h (triangle soup, as ASCII STL always is).
+fn ascii_box_stl(h: f64) -> String {
+    let m = graspforge_datasets::builtin::cuboid(h, h, h);
+    let mut s = String::from("solid cube\n");
+    for t in &m.triangles {
+        s.push_str("  facet normal 0 0 0\n    outer loop\n");
+        for &i in t {
+            let p = m.vertices[i as usize];
+            s.push_str(&format!("      vertex {} {} {}\n", p[0], p[1], p[2]));
+        }
+        s.push_str("    endloop\n  endfacet\n");
+    }
+    s.push_str("endsolid cube\n");
+    s
 }
 
 fn box_stl_empty() -> Vec<u8> {
@@ -173,8 +194,20 @@ fn each_bad_mesh_kind_gets_its_own_reject_reason_and_the_run_goes_on() {
     ids.sort();
     assert_eq!(
         ids,
-        [Some("good".to_string()), Some("good_obj".to_string())]
+        ["good", "good_ascii", "good_obj", "good_ply"].map(|s| Some(s.to_string()))
     );
+    // Every format (binary and ASCII STL, OBJ, binary PLY) read into a closed box.
+    for b in &objects {
+        let wt = b.column_by_name("watertight").unwrap();
+        let wt = wt
+            .as_any()
+            .downcast_ref::<arrow_array::BooleanArray>()
+            .unwrap();
+        assert!(
+            (0..wt.len()).all(|i| wt.value(i)),
+            "an accepted box is not watertight"
+        );
+    }
     let names = strings(&objects, "name");
     assert!(names.contains(&Some("good box".to_string())));
 }
