@@ -223,6 +223,8 @@ impl Engine {
                         .map(|s| PlannedShard {
                             id: s.plan.id.clone(),
                             key: s.key,
+                            reads: s.plan.reads.clone(),
+                            data: s.plan.data.clone(),
                         })
                         .collect(),
                 );

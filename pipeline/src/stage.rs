@@ -36,11 +36,15 @@ pub struct ShardPlan {
     pub data: Value,
 }
 
-/// An upstream shard as planned, with its key.
+/// An upstream shard as planned, with its key and what it reads in turn (so a stage can read
+/// its upstream's inputs too, e.g. `clouds` reads the object meshes a scene uses).
 #[derive(Debug, Clone)]
 pub struct PlannedShard {
     pub id: String,
     pub key: ShardKey,
+    pub reads: Vec<(String, String)>,
+    /// The upstream stage's plan-time data for this shard.
+    pub data: Value,
 }
 
 /// What `plan` sees.

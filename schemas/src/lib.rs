@@ -396,12 +396,277 @@ pub mod objects {
     }
 }
 
+/// Tables of the `scenes` stage.
+pub mod scenes {
+    use super::*;
+
+    pub const SCENES: &str = "scenes";
+    pub const SCENE_OBJECTS: &str = "scene_objects";
+
+    pub fn scenes() -> TableSchema {
+        TableSchema {
+            name: SCENES,
+            version: 1,
+            doc: "One row per assembled scene. Key: scene_id. World frame: z up, the table's top at z = 0.",
+            schema: Arc::new(Schema::new(vec![
+                field(
+                    "scene_id",
+                    DataType::Utf8,
+                    false,
+                    "",
+                    "stable id (zero-padded scene number)",
+                ),
+                field(
+                    "seed",
+                    DataType::UInt64,
+                    false,
+                    "",
+                    "the scene's own seed, derive_seed(recipe seed, scenes, scene_id)",
+                ),
+                field("support", DataType::Utf8, false, "", "`table` or `bin`"),
+                field(
+                    "objects_drawn",
+                    DataType::UInt32,
+                    false,
+                    "",
+                    "instances drawn for the scene",
+                ),
+                field(
+                    "objects_kept",
+                    DataType::UInt32,
+                    false,
+                    "",
+                    "instances at rest in the workspace after settling",
+                ),
+                field(
+                    "steps",
+                    DataType::UInt32,
+                    false,
+                    "",
+                    "physics steps simulated (drops and settling)",
+                ),
+                field(
+                    "settled",
+                    DataType::Boolean,
+                    false,
+                    "",
+                    "every body slept or the kinetic energy stayed under the threshold before the step cap",
+                ),
+                field(
+                    "max_linvel",
+                    DataType::Float64,
+                    false,
+                    "m/s",
+                    "largest residual linear speed of a kept body",
+                ),
+                field(
+                    "max_angvel",
+                    DataType::Float64,
+                    false,
+                    "rad/s",
+                    "largest residual angular speed of a kept body",
+                ),
+                field(
+                    "kinetic_energy",
+                    DataType::Float64,
+                    false,
+                    "J",
+                    "total kinetic energy at the end",
+                ),
+            ])),
+        }
+    }
+
+    pub fn scene_objects() -> TableSchema {
+        TableSchema {
+            name: SCENE_OBJECTS,
+            version: 1,
+            doc: "One row per instance drawn into a scene. Key: (scene_id, instance_id); object_id joins objects.object_id.",
+            schema: Arc::new(Schema::new(vec![
+                field(
+                    "scene_id",
+                    DataType::Utf8,
+                    false,
+                    "",
+                    "joins scenes.scene_id",
+                ),
+                field(
+                    "instance_id",
+                    DataType::UInt32,
+                    false,
+                    "",
+                    "1-based, in drop order (0 is the table in clouds)",
+                ),
+                field(
+                    "object_id",
+                    DataType::Utf8,
+                    false,
+                    "",
+                    "joins objects.object_id",
+                ),
+                field(
+                    "position",
+                    fixed_list_of(DataType::Float64, 3),
+                    true,
+                    "m",
+                    "world position of the object frame's origin (its centre of mass); null if never simulated",
+                ),
+                field(
+                    "orientation",
+                    fixed_list_of(DataType::Float64, 4),
+                    true,
+                    "",
+                    "world orientation of the object frame, unit quaternion x, y, z, w; null if never simulated",
+                ),
+                field(
+                    "removed",
+                    DataType::Boolean,
+                    false,
+                    "",
+                    "not part of the scene's final clutter",
+                ),
+                field(
+                    "removed_reason",
+                    DataType::Utf8,
+                    true,
+                    "",
+                    "why: `above_keep_height`, `outside_workspace`, `fell_off_table`, `object_rejected`",
+                ),
+            ])),
+        }
+    }
+}
+
+/// Tables of the `clouds` stage.
+pub mod clouds {
+    use super::*;
+
+    pub const VIEWS: &str = "views";
+    pub const CLOUDS: &str = "clouds";
+
+    pub fn views() -> TableSchema {
+        let f = |n, doc| field(n, DataType::Float64, false, "px", doc);
+        TableSchema {
+            name: VIEWS,
+            version: 1,
+            doc: "One row per virtual camera of a scene. Key: (scene_id, view_id). Camera axes: x right, y down, z forward (OpenCV).",
+            schema: Arc::new(Schema::new(vec![
+                field(
+                    "scene_id",
+                    DataType::Utf8,
+                    false,
+                    "",
+                    "joins scenes.scene_id",
+                ),
+                field(
+                    "view_id",
+                    DataType::UInt32,
+                    false,
+                    "",
+                    "0-based; multi-view cameras first",
+                ),
+                field(
+                    "kind",
+                    DataType::Utf8,
+                    false,
+                    "",
+                    "`mv` (fixed multi-view rig) or `sv` (random single view)",
+                ),
+                field(
+                    "position",
+                    fixed_list_of(DataType::Float64, 3),
+                    false,
+                    "m",
+                    "camera centre, world frame",
+                ),
+                field(
+                    "orientation",
+                    fixed_list_of(DataType::Float64, 4),
+                    false,
+                    "",
+                    "camera-to-world rotation, unit quaternion x, y, z, w",
+                ),
+                field("width", DataType::UInt32, false, "px", "image width"),
+                field("height", DataType::UInt32, false, "px", "image height"),
+                f("fx", "focal length along x"),
+                f("fy", "focal length along y"),
+                f("cx", "principal point x"),
+                f("cy", "principal point y"),
+            ])),
+        }
+    }
+
+    pub fn clouds() -> TableSchema {
+        TableSchema {
+            name: CLOUDS,
+            version: 1,
+            doc: "One row per point cloud: the merged multi-view cloud (kind `mv`) and each single view (kind `sv`). Key: (scene_id, cloud_id).",
+            schema: Arc::new(Schema::new(vec![
+                field(
+                    "scene_id",
+                    DataType::Utf8,
+                    false,
+                    "",
+                    "joins scenes.scene_id",
+                ),
+                field(
+                    "cloud_id",
+                    DataType::UInt32,
+                    false,
+                    "",
+                    "0 is the merged multi-view cloud; then one per single view",
+                ),
+                field("kind", DataType::Utf8, false, "", "`mv` or `sv`"),
+                field(
+                    "view_ids",
+                    list_of(DataType::UInt32),
+                    false,
+                    "",
+                    "views (views.view_id) merged into this cloud",
+                ),
+                field(
+                    "num_points",
+                    DataType::UInt32,
+                    false,
+                    "",
+                    "points in the cloud",
+                ),
+                field(
+                    "points",
+                    list_of(DataType::Float32),
+                    false,
+                    "m",
+                    "flat x,y,z triples, world frame",
+                ),
+                field(
+                    "normals",
+                    list_of(DataType::Float32),
+                    false,
+                    "",
+                    "flat unit normals of the hit triangles, oriented towards the camera",
+                ),
+                field(
+                    "instance_ids",
+                    list_of(DataType::UInt32),
+                    false,
+                    "",
+                    "per point: scene_objects.instance_id hit, 0 for the table",
+                ),
+            ])),
+        }
+    }
+}
+
 /// Every table graspforge writes, in documentation order.
 pub fn catalog() -> Vec<TableSchema> {
     vec![
         objects::objects(),
         objects::object_meshes(),
         objects::object_hulls(),
+        scenes::scenes(),
+        scenes::scene_objects(),
+        clouds::views(),
+        clouds::clouds(),
         engine::rejects(),
     ]
 }
@@ -468,6 +733,7 @@ fn type_name(dt: &DataType) -> String {
         DataType::FixedSizeList(f, n) => format!("{}[{}]", type_name(f.data_type()), n),
         DataType::Utf8 => "string".into(),
         DataType::Boolean => "bool".into(),
+        DataType::UInt64 => "uint64".into(),
         other => format!("{other}").to_lowercase(),
     }
 }

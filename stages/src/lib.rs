@@ -5,12 +5,16 @@ use std::collections::BTreeMap;
 
 use graspforge_pipeline::{Registry, boxed};
 
+pub mod arrays;
+pub mod columns;
 pub mod objects;
+pub mod scenes;
 
 /// Every stage this build knows, with the numeric crates' versions for provenance.
 pub fn registry() -> Registry {
     let mut r = Registry::new();
     r.register(boxed(objects::Objects));
+    r.register(boxed(scenes::Scenes));
     r.numerics = numerics();
     r
 }

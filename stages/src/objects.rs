@@ -4,12 +4,12 @@
 
 use std::sync::Arc;
 
-use arrow_array::builder::{FixedSizeListBuilder, Float64Builder, ListBuilder, PrimitiveBuilder};
-use arrow_array::types::{ArrowPrimitiveType, Float32Type, UInt32Type};
+use arrow_array::types::{Float32Type, UInt32Type};
+
+use crate::arrays::{fixed_f64, triple_lists};
 use arrow_array::{
     ArrayRef, BooleanArray, Float64Array, RecordBatch, StringArray, UInt8Array, UInt32Array,
 };
-use arrow_schema::Field;
 use graspforge_datasets::builtin::{self, Spec};
 use graspforge_datasets::folder::{self, MetaEntry};
 use graspforge_datasets::mesh::read_mesh;
@@ -490,38 +490,6 @@ fn ingest_file(p: &ObjectsParams, shard: &ShardPlan) -> Result<Ingested, StageEr
     }))
 }
 
-fn vec3_list(values: &[&[f64]], n: i32) -> ArrayRef {
-    let mut b = FixedSizeListBuilder::new(Float64Builder::new(), n).with_field(Arc::new(
-        Field::new("item", arrow_schema::DataType::Float64, false),
-    ));
-    for v in values {
-        b.values().append_slice(v);
-        b.append(true);
-    }
-    Arc::new(b.finish())
-}
-
-/// One list row per element of `rows`, each the flattened triples (vertices or triangles).
-fn triple_lists<'a, T: ArrowPrimitiveType>(
-    rows: impl Iterator<Item = &'a [[T::Native; 3]]>,
-) -> ArrayRef
-where
-    T::Native: 'a,
-{
-    let mut b = ListBuilder::new(PrimitiveBuilder::<T>::new()).with_field(Arc::new(Field::new(
-        "item",
-        T::DATA_TYPE,
-        false,
-    )));
-    for r in rows {
-        for t in r {
-            b.values().append_slice(t);
-        }
-        b.append(true);
-    }
-    Arc::new(b.finish())
-}
-
 fn tables(
     id: &str,
     i: &Info,
@@ -560,10 +528,10 @@ fn tables(
             f(i.density),
             f(p.mass),
             f(i.friction),
-            vec3_list(&[&p.com_in_source], 3),
-            vec3_list(&[&p.extents], 3),
-            vec3_list(&[&p.aabb_min], 3),
-            vec3_list(&[&p.inertia], 9),
+            fixed_f64(std::iter::once(Some(&p.com_in_source[..])), 3),
+            fixed_f64(std::iter::once(Some(&p.extents[..])), 3),
+            fixed_f64(std::iter::once(Some(&p.aabb_min[..])), 3),
+            fixed_f64(std::iter::once(Some(&p.inertia[..])), 9),
             u(p.hulls.len()),
             f(hull_volume),
         ],

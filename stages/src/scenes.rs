@@ -1,0 +1,775 @@
+//! Stage `scenes`: cluttered scenes assembled by dropping objects onto a table (rapier3d).
+//! One shard per scene; its key includes the keys of the object shards it uses.
+//!
+//! Presets (../shared/reference/sim-grasp-parameters.md): `released` draws the object count
+//! from 1..19 with weights of a normal pdf (mean 10.5, sd 5); `paper` uniformly from 1..20.
+//! Both drop one object every 30 steps at x∈U(−0.2,0.2), y∈U(−0.05,0.05), z∈U(0.4,0.8),
+//! tilted up to ±5° about each axis, settle (dt 0.01, at most 10 s), then remove objects whose
+//! centre is above 0.3 m or outside ±0.4 m in x or y (the released code's values).
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use arrow_array::{
+    ArrayRef, BooleanArray, Float64Array, RecordBatch, StringArray, UInt32Array, UInt64Array,
+};
+use graspforge_pipeline::{
+    ParamDoc, ParamProblem, PlanContext, Reject, ShardContext, ShardOutput, ShardPlan, Stage,
+    StageError,
+};
+use graspforge_schemas::{TableSchema, objects as oschema, scenes as schema};
+use parry3d::mass_properties::MassProperties;
+use parry3d::math::{Pose, Vector as Vec3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rapier3d::glamx::{Mat3, Quat};
+use rapier3d::prelude::{ColliderBuilder, PhysicsWorld, RigidBodyBuilder, RigidBodyHandle};
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+
+use crate::arrays::fixed_f64;
+use crate::columns::Rows;
+
+pub const NAME: &str = "scenes";
+
+/// A body whose centre drops below this height has left the table: it is removed from the
+/// simulation and marked `fell_off_table`.
+const FELL_BELOW: f64 = -0.2;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ScenesParams {
+    /// `released` or `paper`: the default object-count distribution.
+    pub preset: String,
+    pub count: u32,
+    /// Override the preset's count range / distribution (0 = the preset's).
+    pub min_objects: u32,
+    pub max_objects: u32,
+    /// Normal-pdf weights over the count range (sd 0 = uniform); negative = the preset's.
+    pub count_mean: f64,
+    pub count_sd: f64,
+    /// Object-id prefix → draw weight (objects matching no prefix weigh 1).
+    pub source_weights: BTreeMap<String, f64>,
+    pub drop_interval_steps: u32,
+    pub drop_x: [f64; 2],
+    pub drop_y: [f64; 2],
+    pub drop_z: [f64; 2],
+    pub tilt_deg: f64,
+    pub dt: f64,
+    pub solver_iterations: u32,
+    pub settle_max_steps: u32,
+    pub settle_energy: f64,
+    pub settle_window: u32,
+    pub explode_speed: f64,
+    pub moving_speed: f64,
+    pub keep_max_z: f64,
+    pub keep_max_xy: f64,
+    /// `table` or `bin`.
+    pub support: String,
+    pub table_half: f64,
+    pub table_friction: f64,
+    pub bin_half: [f64; 2],
+    pub bin_wall_height: f64,
+}
+
+impl Default for ScenesParams {
+    fn default() -> Self {
+        ScenesParams {
+            preset: "released".into(),
+            count: 4,
+            min_objects: 0,
+            max_objects: 0,
+            count_mean: -1.0,
+            count_sd: -1.0,
+            source_weights: BTreeMap::new(),
+            drop_interval_steps: 30,
+            drop_x: [-0.2, 0.2],
+            drop_y: [-0.05, 0.05],
+            drop_z: [0.4, 0.8],
+            tilt_deg: 5.0,
+            dt: 0.01,
+            solver_iterations: 8,
+            settle_max_steps: 1000,
+            settle_energy: 1e-5,
+            settle_window: 20,
+            explode_speed: 20.0,
+            moving_speed: 0.05,
+            keep_max_z: 0.3,
+            keep_max_xy: 0.4,
+            support: "table".into(),
+            table_half: 0.6,
+            table_friction: 0.5,
+            bin_half: [0.25, 0.2],
+            bin_wall_height: 0.15,
+        }
+    }
+}
+
+impl ScenesParams {
+    /// (min, max, mean, sd) after applying the preset.
+    pub fn count_distribution(&self) -> (u32, u32, f64, f64) {
+        let (lo, hi, mean, sd) = match self.preset.as_str() {
+            "paper" => (1, 20, 10.5, 0.0),
+            _ => (1, 19, 10.5, 5.0),
+        };
+        (
+            if self.min_objects > 0 {
+                self.min_objects
+            } else {
+                lo
+            },
+            if self.max_objects > 0 {
+                self.max_objects
+            } else {
+                hi
+            },
+            if self.count_mean >= 0.0 {
+                self.count_mean
+            } else {
+                mean
+            },
+            if self.count_sd >= 0.0 {
+                self.count_sd
+            } else {
+                sd
+            },
+        )
+    }
+}
+
+pub struct Scenes;
+
+impl Stage for Scenes {
+    type Params = ScenesParams;
+
+    fn name(&self) -> &'static str {
+        NAME
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn description(&self) -> &'static str {
+        "Assemble cluttered scenes: drop objects one by one onto a table (rapier3d), settle, keep those at rest in the workspace."
+    }
+    fn inputs(&self) -> Vec<&'static str> {
+        vec!["objects"]
+    }
+    fn tables(&self) -> Vec<TableSchema> {
+        vec![schema::scenes(), schema::scene_objects()]
+    }
+    fn param_docs(&self) -> Vec<ParamDoc> {
+        let d = |name, unit, doc| ParamDoc { name, unit, doc };
+        vec![
+            d(
+                "preset",
+                "",
+                "`released` (1..19 objects, normal-pdf weights mean 10.5 sd 5) or `paper` (1..20 uniform)",
+            ),
+            d("count", "", "number of scenes"),
+            d(
+                "min_objects",
+                "",
+                "fewest objects per scene (0: the preset's)",
+            ),
+            d(
+                "max_objects",
+                "",
+                "most objects per scene (0: the preset's)",
+            ),
+            d(
+                "count_mean",
+                "",
+                "mean of the normal-pdf count weights (negative: the preset's)",
+            ),
+            d(
+                "count_sd",
+                "",
+                "sd of the normal-pdf count weights; 0 = uniform (negative: the preset's)",
+            ),
+            d(
+                "source_weights",
+                "",
+                "object-id prefix → draw weight (others weigh 1)",
+            ),
+            d(
+                "drop_interval_steps",
+                "steps",
+                "one object is dropped every this many steps (released: 30)",
+            ),
+            d(
+                "drop_x",
+                "m",
+                "drop position range in x (released: −0.2..0.2)",
+            ),
+            d(
+                "drop_y",
+                "m",
+                "drop position range in y (released: −0.05..0.05)",
+            ),
+            d("drop_z", "m", "drop height range (released: 0.4..0.8)"),
+            d(
+                "tilt_deg",
+                "deg",
+                "random tilt about each axis at drop, ± this (released: 5)",
+            ),
+            d("dt", "s", "physics time step (released: 0.01)"),
+            d(
+                "solver_iterations",
+                "",
+                "rapier solver iterations per step (8: worst measured interpenetration 2.3 mm at dt 0.01; 4 gave 6.1 mm)",
+            ),
+            d(
+                "settle_max_steps",
+                "steps",
+                "settling cap after the last drop (released: 10 s = 1000 steps)",
+            ),
+            d(
+                "settle_energy",
+                "J/kg",
+                "settled once the kinetic energy per kilogram of all bodies stays below this for settle_window steps",
+            ),
+            d(
+                "settle_window",
+                "steps",
+                "steps the energy must stay below settle_energy",
+            ),
+            d(
+                "explode_speed",
+                "m/s",
+                "any body faster than this rejects the scene (exploded)",
+            ),
+            d(
+                "moving_speed",
+                "m/s",
+                "a kept body faster than this at the step cap rejects the scene (not_settled)",
+            ),
+            d(
+                "keep_max_z",
+                "m",
+                "objects whose centre ends above this are removed (released: 0.3)",
+            ),
+            d(
+                "keep_max_xy",
+                "m",
+                "objects whose centre ends outside ± this in x or y are removed (released: 0.4)",
+            ),
+            d(
+                "support",
+                "",
+                "`table` (a plane) or `bin` (a table with four walls)",
+            ),
+            d("table_half", "m", "half size of the square table top"),
+            d("table_friction", "", "friction of the table and bin"),
+            d("bin_half", "m", "inner half size of the bin in x, y"),
+            d("bin_wall_height", "m", "height of the bin walls"),
+        ]
+    }
+    fn check(&self, p: &ScenesParams) -> Result<(), ParamProblem> {
+        let bad = |path: &str, message: String| {
+            Err(ParamProblem {
+                path: path.into(),
+                message,
+            })
+        };
+        if !["released", "paper"].contains(&p.preset.as_str()) {
+            return bad(
+                "preset",
+                format!("{:?}: expected `released` or `paper`", p.preset),
+            );
+        }
+        if !["table", "bin"].contains(&p.support.as_str()) {
+            return bad(
+                "support",
+                format!("{:?}: expected `table` or `bin`", p.support),
+            );
+        }
+        let (lo, hi, _, _) = p.count_distribution();
+        if lo == 0 || lo > hi {
+            return bad("min_objects", format!("object range {lo}..{hi} is empty"));
+        }
+        if !(p.dt.is_finite() && p.dt > 0.0 && p.dt <= 0.1) {
+            return bad("dt", format!("{} must be in (0, 0.1] s", p.dt));
+        }
+        if p.solver_iterations == 0 || p.drop_interval_steps == 0 {
+            return bad(
+                "solver_iterations",
+                "solver_iterations and drop_interval_steps must be ≥ 1".into(),
+            );
+        }
+        for (name, r) in [
+            ("drop_x", p.drop_x),
+            ("drop_y", p.drop_y),
+            ("drop_z", p.drop_z),
+        ] {
+            if !(r[0].is_finite() && r[1].is_finite() && r[0] <= r[1]) {
+                return bad(name, format!("{r:?} is not a range"));
+            }
+        }
+        for (k, w) in &p.source_weights {
+            if !(w.is_finite() && *w >= 0.0) {
+                return bad(&format!("source_weights.{k}"), format!("{w} must be ≥ 0"));
+            }
+        }
+        Ok(())
+    }
+    fn plan(&self, p: &ScenesParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
+        let objects = &ctx.upstream["objects"];
+        if objects.is_empty() {
+            return Err(StageError::new("the objects stage plans no objects"));
+        }
+        let weights: Vec<f64> = objects
+            .iter()
+            .map(|o| {
+                p.source_weights
+                    .iter()
+                    .filter(|(k, _)| o.id.starts_with(k.as_str()))
+                    .map(|(_, w)| *w)
+                    .last()
+                    .unwrap_or(1.0)
+            })
+            .collect();
+        if weights.iter().all(|w| *w == 0.0) {
+            return Err(StageError::new("source_weights give every object weight 0"));
+        }
+        Ok((0..p.count)
+            .map(|i| {
+                let id = format!("{i:04}");
+                let seed = graspforge_pipeline::derive_seed(ctx.recipe_seed, NAME, &id);
+                let drawn = draw_objects(p, seed, &weights);
+                let ids: Vec<String> = drawn.iter().map(|&k| objects[k].id.clone()).collect();
+                let mut reads: Vec<(String, String)> = ids
+                    .iter()
+                    .map(|o| ("objects".to_string(), o.clone()))
+                    .collect();
+                reads.sort();
+                reads.dedup();
+                ShardPlan {
+                    id,
+                    fingerprint: None,
+                    reads,
+                    data: json!({ "instances": ids }),
+                }
+            })
+            .collect())
+    }
+    fn run_shard(
+        &self,
+        p: &ScenesParams,
+        shard: &ShardPlan,
+        ctx: &ShardContext,
+    ) -> Result<ShardOutput, StageError> {
+        let ids: Vec<String> = serde_json::from_value(shard.data["instances"].clone())
+            .map_err(|e| StageError::new(e.to_string()))?;
+        let mut cache: BTreeMap<String, Option<Arc<Body>>> = BTreeMap::new();
+        for id in &ids {
+            if !cache.contains_key(id) {
+                cache.insert(id.clone(), load_body(ctx, id)?.map(Arc::new));
+            }
+        }
+        let instances: Vec<(String, Option<Arc<Body>>)> = ids
+            .iter()
+            .map(|id| (id.clone(), cache[id].clone()))
+            .collect();
+        let mut out = ShardOutput::default();
+        match assemble(p, ctx.seed, &instances) {
+            Ok(a) => {
+                out.metrics.insert("steps".into(), a.steps as f64);
+                out.metrics.insert("kept".into(), a.kept() as f64);
+                let (s, o) = tables(&shard.id, ctx.seed, p, &instances, &a)
+                    .map_err(|e| StageError::new(e.to_string()))?;
+                out.tables.insert(schema::SCENES.into(), vec![s]);
+                out.tables.insert(schema::SCENE_OBJECTS.into(), vec![o]);
+            }
+            Err(f) => out.rejects.push(Reject {
+                item: shard.id.clone(),
+                file: None,
+                field: f.body.map(|b| format!("instance {}", b + 1)),
+                reason: f.reason.into(),
+                detail: f.detail,
+            }),
+        }
+        Ok(out)
+    }
+}
+
+/// Draw how many objects and which (indices into `weights`), from the scene's seed.
+pub fn draw_objects(p: &ScenesParams, seed: u64, weights: &[f64]) -> Vec<usize> {
+    let mut r = ChaCha8Rng::seed_from_u64(seed ^ 0x5CE7E);
+    let (lo, hi, mean, sd) = p.count_distribution();
+    let counts: Vec<u32> = (lo..=hi).collect();
+    let cw: Vec<f64> = counts
+        .iter()
+        .map(|&k| {
+            if sd > 0.0 {
+                (-0.5 * ((k as f64 - mean) / sd).powi(2)).exp()
+            } else {
+                1.0
+            }
+        })
+        .collect();
+    let n = counts[pick(&mut r, &cw)] as usize;
+    let mut w = weights.to_vec();
+    let available = w.iter().filter(|x| **x > 0.0).count();
+    (0..n)
+        .map(|_| {
+            let k = pick(&mut r, &w);
+            if n <= available {
+                w[k] = 0.0; // without replacement while the set allows it
+            }
+            k
+        })
+        .collect()
+}
+
+fn pick(r: &mut ChaCha8Rng, w: &[f64]) -> usize {
+    let total: f64 = w.iter().sum();
+    let mut x = r.random_range(0.0..total);
+    for (i, wi) in w.iter().enumerate() {
+        if x < *wi {
+            return i;
+        }
+        x -= wi;
+    }
+    w.iter().rposition(|wi| *wi > 0.0).unwrap_or(0)
+}
+
+/// What physics needs of an object.
+#[derive(Debug, Clone)]
+pub struct Body {
+    pub mass: f64,
+    /// Row-major inertia about the centre of mass.
+    pub inertia: [f64; 9],
+    pub friction: f64,
+    /// Convex parts, object frame.
+    pub hulls: Vec<Vec<Vec3>>,
+}
+
+fn load_body(ctx: &ShardContext, id: &str) -> Result<Option<Body>, StageError> {
+    let objs = ctx.inputs.read("objects", id, oschema::OBJECTS)?;
+    let Some(b) = objs.iter().find(|b| b.num_rows() > 0) else {
+        return Ok(None); // rejected by `objects`
+    };
+    let r = Rows::new(oschema::OBJECTS, b);
+    let inertia: [f64; 9] = r
+        .f64s("inertia", 0)?
+        .and_then(|v| v.try_into().ok())
+        .ok_or_else(|| StageError::new(format!("objects/{id}: inertia is not 9 numbers")))?;
+    let mut hulls = Vec::new();
+    for hb in ctx.inputs.read("objects", id, oschema::OBJECT_HULLS)? {
+        let h = Rows::new(oschema::OBJECT_HULLS, &hb);
+        for i in 0..h.len() {
+            let v = h.f32_list("vertices", i)?;
+            hulls.push(
+                v.chunks_exact(3)
+                    .map(|c| Vec3::new(c[0], c[1], c[2]))
+                    .collect(),
+            );
+        }
+    }
+    Ok(Some(Body {
+        mass: r.f64("mass", 0)?,
+        inertia,
+        friction: r.f64("friction", 0)?,
+        hulls,
+    }))
+}
+
+/// A settled scene.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Assembly {
+    /// Per instance: final pose (None if the object was rejected upstream), removal reason.
+    pub poses: Vec<Option<([f64; 3], [f64; 4])>>,
+    pub removed: Vec<Option<&'static str>>,
+    pub steps: u32,
+    pub settled: bool,
+    pub max_linvel: f64,
+    pub max_angvel: f64,
+    pub kinetic_energy: f64,
+}
+
+impl Assembly {
+    pub fn kept(&self) -> usize {
+        self.removed.iter().filter(|r| r.is_none()).count()
+    }
+}
+
+/// Why a drop failed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DropFailure {
+    pub reason: &'static str,
+    pub detail: String,
+    /// 0-based instance at fault, if one.
+    pub body: Option<usize>,
+}
+
+/// Drop `instances` one by one and settle. Pure: the same inputs give the same poses, bit for
+/// bit (rapier is deterministic for the same operations on the same platform).
+pub fn assemble(
+    p: &ScenesParams,
+    seed: u64,
+    instances: &[(String, Option<Arc<Body>>)],
+) -> Result<Assembly, DropFailure> {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    let mut w = PhysicsWorld::new();
+    w.gravity = Vec3::new(0.0, 0.0, -9.81);
+    w.integration_parameters.dt = p.dt as f32;
+    w.integration_parameters.num_solver_iterations = p.solver_iterations as usize;
+    let fr = p.table_friction as f32;
+    let th = p.table_half as f32;
+    w.insert_collider(
+        ColliderBuilder::cuboid(th, th, 0.05)
+            .translation(Vec3::new(0.0, 0.0, -0.05))
+            .friction(fr)
+            .build(),
+        None,
+    );
+    if p.support == "bin" {
+        let (bx, by, h) = (
+            p.bin_half[0] as f32,
+            p.bin_half[1] as f32,
+            p.bin_wall_height as f32,
+        );
+        let t = 0.01;
+        for (c, half) in [
+            (
+                Vec3::new(bx + t, 0.0, h / 2.0),
+                Vec3::new(t, by + 2.0 * t, h / 2.0),
+            ),
+            (
+                Vec3::new(-bx - t, 0.0, h / 2.0),
+                Vec3::new(t, by + 2.0 * t, h / 2.0),
+            ),
+            (Vec3::new(0.0, by + t, h / 2.0), Vec3::new(bx, t, h / 2.0)),
+            (Vec3::new(0.0, -by - t, h / 2.0), Vec3::new(bx, t, h / 2.0)),
+        ] {
+            w.insert_collider(
+                ColliderBuilder::cuboid(half.x, half.y, half.z)
+                    .translation(c)
+                    .friction(fr)
+                    .build(),
+                None,
+            );
+        }
+    }
+    // Draw every drop pose up front so the draws do not depend on the physics.
+    let tilt = p.tilt_deg.to_radians();
+    let drops: Vec<(Vec3, Quat)> = instances
+        .iter()
+        .map(|_| {
+            let pos = Vec3::new(
+                r.random_range(p.drop_x[0]..=p.drop_x[1]) as f32,
+                r.random_range(p.drop_y[0]..=p.drop_y[1]) as f32,
+                r.random_range(p.drop_z[0]..=p.drop_z[1]) as f32,
+            );
+            let mut a = || r.random_range(-tilt..=tilt) as f32;
+            let q = Quat::from_euler(rapier3d::glamx::EulerRot::XYZ, a(), a(), a());
+            (pos, q)
+        })
+        .collect();
+    let mut handles: Vec<Option<RigidBodyHandle>> = vec![None; instances.len()];
+    let mut fallen: Vec<Option<([f64; 3], [f64; 4])>> = vec![None; instances.len()];
+    let mut steps = 0u32;
+    let mut quiet = 0u32;
+    let mut settled = false;
+    let last_drop = instances.len().saturating_sub(1) as u32 * p.drop_interval_steps;
+    loop {
+        if steps % p.drop_interval_steps == 0 {
+            let k = (steps / p.drop_interval_steps) as usize;
+            if k < instances.len()
+                && let Some(body) = &instances[k].1
+            {
+                handles[k] = Some(insert_body(&mut w, body, drops[k]));
+            }
+        }
+        w.step();
+        steps += 1;
+        let mut energy = 0.0f64;
+        let mut mass = 0.0f64;
+        let mut all_asleep = true;
+        for k in 0..handles.len() {
+            let Some(h) = handles[k] else { continue };
+            let b = &w.bodies[h];
+            if (b.translation().z as f64) < FELL_BELOW {
+                // Off the table: take it out of the simulation, so it does not fall forever.
+                let t = b.translation();
+                let q = *b.rotation();
+                fallen[k] = Some((
+                    [t.x as f64, t.y as f64, t.z as f64],
+                    [q.x as f64, q.y as f64, q.z as f64, q.w as f64],
+                ));
+                w.remove_body_with_colliders(h, true);
+                handles[k] = None;
+                continue;
+            }
+            let b = &w.bodies[h];
+            let v = b.linvel();
+            let om = b.angvel();
+            if !v.is_finite() || !om.is_finite() || !b.translation().is_finite() {
+                return Err(DropFailure {
+                    reason: "non_finite_velocity",
+                    detail: format!(
+                        "instance {} ({}) has a non-finite state at step {steps}",
+                        k + 1,
+                        instances[k].0
+                    ),
+                    body: Some(k),
+                });
+            }
+            if v.length() as f64 > p.explode_speed {
+                return Err(DropFailure {
+                    reason: "exploded",
+                    detail: format!(
+                        "instance {} ({}) reached {:.1} m/s at step {steps} (limit {})",
+                        k + 1,
+                        instances[k].0,
+                        v.length(),
+                        p.explode_speed
+                    ),
+                    body: Some(k),
+                });
+            }
+            energy += b.kinetic_energy() as f64;
+            mass += b.mass() as f64;
+            all_asleep &= b.is_sleeping();
+        }
+        // Kinetic energy per kilogram: the same threshold holds for light and heavy objects.
+        let specific = if mass > 0.0 { energy / mass } else { 0.0 };
+        if steps > last_drop {
+            quiet = if specific < p.settle_energy {
+                quiet + 1
+            } else {
+                0
+            };
+            if all_asleep || quiet >= p.settle_window {
+                settled = true;
+                break;
+            }
+            if steps - last_drop >= p.settle_max_steps {
+                break;
+            }
+        }
+    }
+    let mut poses = Vec::new();
+    let mut removed = Vec::new();
+    let (mut max_v, mut max_w, mut energy) = (0.0f64, 0.0f64, 0.0f64);
+    for (k, h) in handles.iter().enumerate() {
+        let Some(h) = h else {
+            poses.push(fallen[k]);
+            removed.push(Some(if fallen[k].is_some() {
+                "fell_off_table"
+            } else {
+                "object_rejected"
+            }));
+            continue;
+        };
+        let b = &w.bodies[*h];
+        let t = b.translation();
+        let q = *b.rotation();
+        poses.push(Some((
+            [t.x as f64, t.y as f64, t.z as f64],
+            [q.x as f64, q.y as f64, q.z as f64, q.w as f64],
+        )));
+        let reason = if (t.z as f64) < -0.05 {
+            Some("fell_off_table")
+        } else if (t.z as f64) > p.keep_max_z {
+            Some("above_keep_height")
+        } else if (t.x as f64).abs() > p.keep_max_xy || (t.y as f64).abs() > p.keep_max_xy {
+            Some("outside_workspace")
+        } else {
+            None
+        };
+        if reason.is_none() {
+            max_v = max_v.max(b.linvel().length() as f64);
+            max_w = max_w.max(b.angvel().length() as f64);
+            energy += b.kinetic_energy() as f64;
+            if !settled && (b.linvel().length() as f64) > p.moving_speed {
+                return Err(DropFailure {
+                    reason: "not_settled",
+                    detail: format!(
+                        "instance {} ({}) still moves at {:.3} m/s after {} settling steps",
+                        k + 1,
+                        instances[k].0,
+                        b.linvel().length(),
+                        p.settle_max_steps
+                    ),
+                    body: Some(k),
+                });
+            }
+        }
+        removed.push(reason);
+    }
+    Ok(Assembly {
+        poses,
+        removed,
+        steps,
+        settled,
+        max_linvel: max_v,
+        max_angvel: max_w,
+        kinetic_energy: energy,
+    })
+}
+
+fn insert_body(w: &mut PhysicsWorld, body: &Body, (pos, rot): (Vec3, Quat)) -> RigidBodyHandle {
+    let i = body.inertia.map(|x| x as f32);
+    // Row-major in the table; the tensor is symmetric, so columns equal rows.
+    let inertia = Mat3::from_cols_array(&i);
+    let mp = MassProperties::with_inertia_matrix(Vec3::ZERO, body.mass as f32, inertia);
+    let rb = RigidBodyBuilder::dynamic()
+        .pose(Pose::from_parts(pos, rot))
+        .additional_mass_properties(mp)
+        .ccd_enabled(true);
+    let h = w.insert_body(rb);
+    for hull in &body.hulls {
+        if let Some(c) = ColliderBuilder::convex_hull(hull) {
+            w.insert_collider(
+                c.density(0.0).friction(body.friction as f32).build(),
+                Some(h),
+            );
+        }
+    }
+    h
+}
+
+fn tables(
+    scene: &str,
+    seed: u64,
+    p: &ScenesParams,
+    instances: &[(String, Option<Arc<Body>>)],
+    a: &Assembly,
+) -> Result<(RecordBatch, RecordBatch), arrow_schema::ArrowError> {
+    let one_u = |v: u32| Arc::new(UInt32Array::from(vec![v])) as ArrayRef;
+    let one_f = |v: f64| Arc::new(Float64Array::from(vec![v])) as ArrayRef;
+    let scenes = RecordBatch::try_new(
+        schema::scenes().schema,
+        vec![
+            Arc::new(StringArray::from(vec![scene])),
+            Arc::new(UInt64Array::from(vec![seed])),
+            Arc::new(StringArray::from(vec![p.support.as_str()])),
+            one_u(instances.len() as u32),
+            one_u(a.kept() as u32),
+            one_u(a.steps),
+            Arc::new(BooleanArray::from(vec![a.settled])),
+            one_f(a.max_linvel),
+            one_f(a.max_angvel),
+            one_f(a.kinetic_energy),
+        ],
+    )?;
+    let n = instances.len();
+    let objects = RecordBatch::try_new(
+        schema::scene_objects().schema,
+        vec![
+            Arc::new(StringArray::from(vec![scene; n])),
+            Arc::new(UInt32Array::from_iter_values(1..=n as u32)),
+            Arc::new(StringArray::from_iter_values(
+                instances.iter().map(|i| i.0.as_str()),
+            )),
+            fixed_f64(a.poses.iter().map(|p| p.as_ref().map(|(t, _)| &t[..])), 3),
+            fixed_f64(a.poses.iter().map(|p| p.as_ref().map(|(_, q)| &q[..])), 4),
+            Arc::new(BooleanArray::from_iter(
+                a.removed.iter().map(|r| Some(r.is_some())),
+            )),
+            Arc::new(StringArray::from_iter(a.removed.iter().copied())),
+        ],
+    )?;
+    Ok((scenes, objects))
+}

@@ -1,0 +1,188 @@
+//! `scenes` sanity on real drops: no two kept objects interpenetrate (measured with parry3d on
+//! the render meshes), every kept object rests on the table, and poses are bit-identical across
+//! runs and thread counts.
+
+use std::collections::BTreeMap;
+
+use graspforge_pipeline::{Engine, Recipe, RecipeFile, RunOptions, Store};
+use graspforge_stages::columns::Rows;
+use parry3d::math::{Pose, Vector as Vec3};
+use parry3d::query::PointQuery;
+use parry3d::shape::{TriMesh, TriMeshFlags};
+use rapier3d::glamx::Quat;
+
+/// Largest allowed depth of one render mesh's vertex inside another's, and below the table.
+/// Measured on this recipe (seed 3, 6 scenes): 2.3 mm between objects and 0.6 mm into the
+/// table with the default 8 solver iterations at dt 0.01 (6.1 mm and 2.2 mm with 4 iterations;
+/// 0.6 mm with dt 0.005). Vertex depth misses edge-edge overlap, so this is a lower bound.
+const PENETRATION_TOL: f32 = 0.003;
+const TABLE_TOL: f32 = 0.002;
+
+fn recipe(text: &str) -> Recipe {
+    Recipe::resolve(
+        &RecipeFile::parse(text, "test").unwrap(),
+        &graspforge_stages::registry(),
+    )
+    .unwrap()
+}
+
+const RECIPE: &str = "seed = 3\n[stages.objects]\nbuiltin_count = 24\n[stages.scenes]\ncount = 6\n";
+
+struct Placed {
+    object: String,
+    mesh: TriMesh,
+    pose: Pose,
+}
+
+fn placed(engine: &Engine, r: &Recipe) -> BTreeMap<String, Vec<Placed>> {
+    let mut meshes: BTreeMap<String, (Vec<Vec3>, Vec<[u32; 3]>)> = BTreeMap::new();
+    for b in engine.read_table(r, "objects", "object_meshes").unwrap() {
+        let rows = Rows::new("object_meshes", &b);
+        for i in 0..rows.len() {
+            let v = rows.f32_list("vertices", i).unwrap();
+            let t = rows.u32_list("triangles", i).unwrap();
+            meshes.insert(
+                rows.str("object_id", i).unwrap(),
+                (
+                    v.chunks_exact(3)
+                        .map(|c| Vec3::new(c[0], c[1], c[2]))
+                        .collect(),
+                    t.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+                ),
+            );
+        }
+    }
+    let mut out: BTreeMap<String, Vec<Placed>> = BTreeMap::new();
+    for b in engine.read_table(r, "scenes", "scene_objects").unwrap() {
+        let rows = Rows::new("scene_objects", &b);
+        for i in 0..rows.len() {
+            if rows.bool("removed", i).unwrap() {
+                continue;
+            }
+            let p = rows.f64s("position", i).unwrap().unwrap();
+            let q = rows.f64s("orientation", i).unwrap().unwrap();
+            let object = rows.str("object_id", i).unwrap();
+            let (v, t) = meshes[&object].clone();
+            let mesh = TriMesh::with_flags(v, t, TriMeshFlags::ORIENTED).unwrap();
+            let pose = Pose::from_parts(
+                Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32),
+                Quat::from_xyzw(q[0] as f32, q[1] as f32, q[2] as f32, q[3] as f32),
+            );
+            out.entry(rows.str("scene_id", i).unwrap())
+                .or_default()
+                .push(Placed { object, mesh, pose });
+        }
+    }
+    out
+}
+
+#[test]
+fn dropped_objects_do_not_interpenetrate_and_rest_on_the_table() {
+    let r = recipe(RECIPE);
+    let engine = Engine::new(Store::memory(), graspforge_stages::registry());
+    let rep = engine.run(&r, &RunOptions::default()).unwrap();
+    assert!(!rep.failed());
+    assert_eq!(rep.stages[1].built, 6);
+    let scenes = placed(&engine, &r);
+    assert!(
+        scenes.len() >= 5,
+        "at most one scene may be rejected: {:?}",
+        rep.stages[1].rejects_by_reason
+    );
+    let (mut worst, mut lowest, mut pairs) = (0.0f32, f32::MAX, 0);
+    for (scene, objs) in &scenes {
+        for a in objs {
+            let world: Vec<Vec3> = a.mesh.vertices().iter().map(|v| a.pose * *v).collect();
+            let low = world.iter().map(|v| v.z).fold(f32::MAX, f32::min);
+            lowest = lowest.min(low);
+            assert!(
+                low > -TABLE_TOL,
+                "scene {scene}: {} sinks {low} m into the table",
+                a.object
+            );
+            assert!(
+                a.pose.translation.z > 0.0,
+                "scene {scene}: {} rests below the table",
+                a.object
+            );
+            for b in objs {
+                if std::ptr::eq(a, b) {
+                    continue;
+                }
+                pairs += 1;
+                for v in &world {
+                    let local = b.pose.inverse() * *v;
+                    let proj = b.mesh.project_local_point(local, false);
+                    if proj.is_inside {
+                        let depth = (proj.point - local).length();
+                        worst = worst.max(depth);
+                        assert!(
+                            depth < PENETRATION_TOL,
+                            "scene {scene}: a vertex of {} is {depth} m inside {}",
+                            a.object,
+                            b.object
+                        );
+                    }
+                }
+            }
+        }
+    }
+    assert!(
+        pairs > 20,
+        "too few object pairs ({pairs}) to test anything"
+    );
+    eprintln!(
+        "deepest interpenetration {worst} m over {pairs} ordered pairs; lowest vertex {lowest} m"
+    );
+}
+
+#[test]
+fn same_seed_same_poses_bit_for_bit_at_any_thread_count() {
+    let r = recipe(RECIPE);
+    let poses = |threads| {
+        let engine = Engine::new(Store::memory(), graspforge_stages::registry());
+        engine
+            .run(
+                &r,
+                &RunOptions {
+                    threads,
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+        let mut out = Vec::new();
+        for b in engine.read_table(&r, "scenes", "scene_objects").unwrap() {
+            let rows = Rows::new("scene_objects", &b);
+            for i in 0..rows.len() {
+                let bits = |v: Option<Vec<f64>>| {
+                    v.map(|v| v.iter().map(|x| x.to_bits()).collect::<Vec<u64>>())
+                };
+                out.push((
+                    rows.str("scene_id", i).unwrap(),
+                    rows.str("object_id", i).unwrap(),
+                    bits(rows.f64s("position", i).unwrap()),
+                    bits(rows.f64s("orientation", i).unwrap()),
+                ));
+            }
+        }
+        out
+    };
+    let one = poses(1);
+    assert!(one.len() > 20);
+    assert_eq!(one, poses(2));
+    assert_eq!(one, poses(1));
+    // A different seed gives different scenes.
+    let other = recipe(&RECIPE.replace("seed = 3", "seed = 4"));
+    let engine = Engine::new(Store::memory(), graspforge_stages::registry());
+    engine.run(&other, &RunOptions::default()).unwrap();
+    let b = engine
+        .read_table(&other, "scenes", "scene_objects")
+        .unwrap();
+    let first = Rows::new("scene_objects", &b[0])
+        .f64s("position", 0)
+        .unwrap();
+    assert_ne!(
+        Some(one[0].2.clone().unwrap()),
+        first.map(|v| v.iter().map(|x| x.to_bits()).collect())
+    );
+}
