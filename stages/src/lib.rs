@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 use graspforge_pipeline::{Registry, boxed};
 
 pub mod arrays;
+pub mod clouds;
 pub mod columns;
 pub mod objects;
 pub mod scenes;
@@ -15,6 +16,7 @@ pub fn registry() -> Registry {
     let mut r = Registry::new();
     r.register(boxed(objects::Objects));
     r.register(boxed(scenes::Scenes));
+    r.register(boxed(clouds::Clouds));
     r.numerics = numerics();
     r
 }

@@ -1,0 +1,827 @@
+//! Stage `clouds`: virtual depth cameras over each scene (parry3d ray casting). One shard per
+//! scene; it reads the scene and the meshes of the objects the scene uses.
+//!
+//! Multi-view (MV): the released preset's five cameras at (0,0,2.2), (0,±3,1.5), (±3,0,1.5)
+//! looking at the origin, merged in the world frame into one cloud. Single-view (SV): K random
+//! views per scene (released 100, paper 200), radius U(1,4), at least 0.5 m above the table.
+//! Intrinsics default to the released fx = fy = 1466, cx = 640, cy = 360 at 1280×720; a
+//! resolution scale keeps the field of view.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use arrow_array::types::{Float32Type, UInt32Type};
+use arrow_array::{ArrayRef, Float64Array, RecordBatch, StringArray, UInt32Array};
+use graspforge_pipeline::{
+    ParamDoc, ParamProblem, PlanContext, Reject, ShardContext, ShardOutput, ShardPlan, Stage,
+    StageError,
+};
+use graspforge_schemas::{TableSchema, clouds as schema, objects as oschema, scenes as sschema};
+use parry3d::bounding_volume::Aabb;
+use parry3d::math::{Pose, Vector as Vec3};
+use parry3d::query::{Ray, RayCast};
+use parry3d::shape::TriMesh;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr_free::normal;
+use rapier3d::glamx::{Mat3, Quat};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::arrays::{fixed_f64, lists};
+use crate::columns::Rows;
+
+pub const NAME: &str = "clouds";
+
+/// The released code's multi-view rig.
+pub const MV_CAMERAS: [[f64; 3]; 5] = [
+    [0.0, 0.0, 2.2],
+    [0.0, 3.0, 1.5],
+    [0.0, -3.0, 1.5],
+    [3.0, 0.0, 1.5],
+    [-3.0, 0.0, 1.5],
+];
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CloudsParams {
+    /// `released` (100 single views) or `paper` (200).
+    pub preset: String,
+    /// Single views per scene (negative: the preset's).
+    pub sv_views: i64,
+    pub mv: bool,
+    pub mv_cameras: Vec<[f64; 3]>,
+    pub width: u32,
+    pub height: u32,
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+    pub resolution_scale: f64,
+    pub sv_radius: [f64; 2],
+    pub sv_min_height: f64,
+    /// Depth noise: σ = noise_k · depth² (m), along each ray; 0 = none.
+    pub noise_k: f64,
+    /// Voxel-grid downsampling cell (m); 0 = none.
+    pub voxel_size: f64,
+    /// Random (seeded) subsample to at most this many points per cloud; 0 = all.
+    pub max_points: u32,
+    pub table_half: f64,
+}
+
+impl Default for CloudsParams {
+    fn default() -> Self {
+        CloudsParams {
+            preset: "released".into(),
+            sv_views: -1,
+            mv: true,
+            mv_cameras: MV_CAMERAS.to_vec(),
+            width: 1280,
+            height: 720,
+            fx: 1466.0,
+            fy: 1466.0,
+            cx: 640.0,
+            cy: 360.0,
+            resolution_scale: 1.0,
+            sv_radius: [1.0, 4.0],
+            sv_min_height: 0.5,
+            noise_k: 0.0,
+            voxel_size: 0.0,
+            max_points: 0,
+            table_half: 0.6,
+        }
+    }
+}
+
+impl CloudsParams {
+    pub fn sv_count(&self) -> usize {
+        if self.sv_views >= 0 {
+            self.sv_views as usize
+        } else if self.preset == "paper" {
+            200
+        } else {
+            100
+        }
+    }
+    fn intrinsics(&self) -> (u32, u32, f32, f32, f32, f32) {
+        let s = self.resolution_scale;
+        (
+            ((self.width as f64 * s).round() as u32).max(1),
+            ((self.height as f64 * s).round() as u32).max(1),
+            (self.fx * s) as f32,
+            (self.fy * s) as f32,
+            (self.cx * s) as f32,
+            (self.cy * s) as f32,
+        )
+    }
+}
+
+/// A pinhole camera; axes x right, y down, z forward (OpenCV).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Camera {
+    pub position: Vec3,
+    /// Camera-to-world rotation.
+    pub rotation: Quat,
+    pub width: u32,
+    pub height: u32,
+    pub fx: f32,
+    pub fy: f32,
+    pub cx: f32,
+    pub cy: f32,
+}
+
+impl Camera {
+    /// A camera at `position` looking at `target`, world z up.
+    pub fn look_at(position: Vec3, target: Vec3, intr: (u32, u32, f32, f32, f32, f32)) -> Camera {
+        let f = (target - position).normalize();
+        let mut right = f.cross(Vec3::Z);
+        if right.length() < 1e-6 {
+            right = f.cross(Vec3::Y);
+        }
+        let right = right.normalize();
+        let down = f.cross(right);
+        let rotation = Quat::from_mat3(&Mat3::from_cols(right, down, f));
+        let (width, height, fx, fy, cx, cy) = intr;
+        Camera {
+            position,
+            rotation,
+            width,
+            height,
+            fx,
+            fy,
+            cx,
+            cy,
+        }
+    }
+    /// The world-frame ray through pixel (u, v)'s centre.
+    pub fn ray(&self, u: u32, v: u32) -> Ray {
+        let d = Vec3::new(
+            (u as f32 + 0.5 - self.cx) / self.fx,
+            (v as f32 + 0.5 - self.cy) / self.fy,
+            1.0,
+        );
+        Ray::new(self.position, self.rotation * d.normalize())
+    }
+}
+
+/// An object placed in a scene.
+pub struct Instance {
+    pub id: u32,
+    pub mesh: Arc<TriMesh>,
+    pub pose: Pose,
+    aabb: Aabb,
+}
+
+impl Instance {
+    pub fn new(id: u32, mesh: Arc<TriMesh>, pose: Pose) -> Self {
+        let aabb = mesh.aabb(&pose);
+        Instance {
+            id,
+            mesh,
+            pose,
+            aabb,
+        }
+    }
+}
+
+/// What a camera can see: placed meshes and a square table top at z = 0.
+pub struct SceneGeometry {
+    pub instances: Vec<Instance>,
+    pub table_half: f32,
+}
+
+/// One pixel's hit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hit {
+    pub point: Vec3,
+    /// Unit normal of the hit triangle, facing the camera.
+    pub normal: Vec3,
+    /// 0 = table.
+    pub instance: u32,
+    /// Distance along the ray.
+    pub depth: f32,
+}
+
+const MAX_DEPTH: f32 = 100.0;
+
+impl SceneGeometry {
+    /// The nearest hit along `ray`.
+    pub fn cast(&self, ray: &Ray) -> Option<Hit> {
+        let mut best: Option<Hit> = None;
+        if ray.dir.z < 0.0 {
+            let t = -ray.origin.z / ray.dir.z;
+            let p = ray.point_at(t);
+            if t > 0.0 && p.x.abs() <= self.table_half && p.y.abs() <= self.table_half {
+                best = Some(Hit {
+                    point: p,
+                    normal: Vec3::Z,
+                    instance: 0,
+                    depth: t,
+                });
+            }
+        }
+        for inst in &self.instances {
+            let limit = best.map_or(MAX_DEPTH, |b| b.depth);
+            if !inst.aabb.intersects_local_ray(ray, limit) {
+                continue;
+            }
+            if let Some(h) = inst
+                .mesh
+                .cast_ray_and_get_normal(&inst.pose, ray, limit, true)
+                && h.time_of_impact < limit
+            {
+                let n = h.normal.normalize_or_zero();
+                let n = if n.dot(ray.dir) > 0.0 { -n } else { n };
+                best = Some(Hit {
+                    point: ray.point_at(h.time_of_impact),
+                    normal: n,
+                    instance: inst.id,
+                    depth: h.time_of_impact,
+                });
+            }
+        }
+        best
+    }
+
+    /// Every pixel of `cam`, row-major; rows are cast in parallel.
+    pub fn render(&self, cam: &Camera) -> Vec<Option<Hit>> {
+        (0..cam.height)
+            .into_par_iter()
+            .flat_map_iter(|v| (0..cam.width).map(move |u| self.cast(&cam.ray(u, v))))
+            .collect()
+    }
+}
+
+/// Remove all but one point per voxel (the first in scan order: deterministic).
+pub fn voxel_downsample(hits: Vec<Hit>, size: f32) -> Vec<Hit> {
+    let mut seen = std::collections::HashSet::new();
+    hits.into_iter()
+        .filter(|h| {
+            seen.insert((
+                (h.point.x / size).floor() as i64,
+                (h.point.y / size).floor() as i64,
+                (h.point.z / size).floor() as i64,
+            ))
+        })
+        .collect()
+}
+
+pub struct Clouds;
+
+impl Stage for Clouds {
+    type Params = CloudsParams;
+
+    fn name(&self) -> &'static str {
+        NAME
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn description(&self) -> &'static str {
+        "Render each scene with virtual depth cameras (ray casting): a merged multi-view cloud and random single views, with normals and instance ids."
+    }
+    fn inputs(&self) -> Vec<&'static str> {
+        vec!["scenes", "objects"]
+    }
+    fn tables(&self) -> Vec<TableSchema> {
+        vec![schema::views(), schema::clouds()]
+    }
+    fn param_docs(&self) -> Vec<ParamDoc> {
+        let d = |name, unit, doc| ParamDoc { name, unit, doc };
+        vec![
+            d(
+                "preset",
+                "",
+                "`released` (100 single views per scene) or `paper` (200)",
+            ),
+            d(
+                "sv_views",
+                "",
+                "single views per scene (negative: the preset's)",
+            ),
+            d(
+                "mv",
+                "",
+                "render the multi-view rig and merge it into cloud 0",
+            ),
+            d(
+                "mv_cameras",
+                "m",
+                "multi-view camera positions, all looking at the origin (released: 5 cameras)",
+            ),
+            d(
+                "width",
+                "px",
+                "image width before resolution_scale (released: 1280)",
+            ),
+            d(
+                "height",
+                "px",
+                "image height before resolution_scale (released: 720)",
+            ),
+            d("fx", "px", "focal length x (released: 1466)"),
+            d("fy", "px", "focal length y (released: 1466)"),
+            d("cx", "px", "principal point x (released: 640)"),
+            d("cy", "px", "principal point y (released: 360)"),
+            d(
+                "resolution_scale",
+                "",
+                "scales width, height and intrinsics together (the field of view stays)",
+            ),
+            d(
+                "sv_radius",
+                "m",
+                "single-view camera distance from the origin, uniform in this range (released: 1..4)",
+            ),
+            d(
+                "sv_min_height",
+                "m",
+                "single-view cameras are at least this high (released: 0.5)",
+            ),
+            d(
+                "noise_k",
+                "1/m",
+                "depth noise σ = noise_k · depth² along each ray (0: none)",
+            ),
+            d("voxel_size", "m", "voxel-grid downsampling cell (0: none)"),
+            d(
+                "max_points",
+                "",
+                "seeded random subsample to at most this many points per cloud (0: all)",
+            ),
+            d("table_half", "m", "half size of the rendered table top"),
+        ]
+    }
+    fn check(&self, p: &CloudsParams) -> Result<(), ParamProblem> {
+        let bad = |path: &str, message: String| {
+            Err(ParamProblem {
+                path: path.into(),
+                message,
+            })
+        };
+        if !["released", "paper"].contains(&p.preset.as_str()) {
+            return bad(
+                "preset",
+                format!("{:?}: expected `released` or `paper`", p.preset),
+            );
+        }
+        if !(p.resolution_scale.is_finite()
+            && p.resolution_scale > 0.0
+            && p.resolution_scale <= 4.0)
+        {
+            return bad(
+                "resolution_scale",
+                format!("{} must be in (0, 4]", p.resolution_scale),
+            );
+        }
+        if p.fx <= 0.0 || p.fy <= 0.0 || p.width == 0 || p.height == 0 {
+            return bad("fx", "intrinsics and image size must be positive".into());
+        }
+        if !(p.sv_radius[0] > 0.0 && p.sv_radius[0] <= p.sv_radius[1]) {
+            return bad(
+                "sv_radius",
+                format!("{:?} is not a positive range", p.sv_radius),
+            );
+        }
+        if p.sv_min_height >= p.sv_radius[1] {
+            return bad("sv_min_height", "must be below the largest radius".into());
+        }
+        if p.noise_k < 0.0 || p.voxel_size < 0.0 {
+            return bad("noise_k", "noise_k and voxel_size must be ≥ 0".into());
+        }
+        Ok(())
+    }
+    fn plan(&self, _p: &CloudsParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
+        Ok(ctx.upstream["scenes"]
+            .iter()
+            .map(|s| {
+                let mut reads = vec![("scenes".to_string(), s.id.clone())];
+                reads.extend(s.reads.iter().cloned());
+                ShardPlan {
+                    id: s.id.clone(),
+                    fingerprint: None,
+                    reads,
+                    data: serde_json::Value::Null,
+                }
+            })
+            .collect())
+    }
+    fn run_shard(
+        &self,
+        p: &CloudsParams,
+        shard: &ShardPlan,
+        ctx: &ShardContext,
+    ) -> Result<ShardOutput, StageError> {
+        let mut out = ShardOutput::default();
+        let placed = ctx
+            .inputs
+            .read("scenes", &shard.id, sschema::SCENE_OBJECTS)?;
+        if placed.iter().all(|b| b.num_rows() == 0) {
+            out.rejects.push(Reject {
+                item: shard.id.clone(),
+                file: None,
+                field: None,
+                reason: "scene_rejected".into(),
+                detail: format!(
+                    "scene {} has no objects (rejected by `scenes`; see its rejects)",
+                    shard.id
+                ),
+            });
+            return Ok(out);
+        }
+        let mut meshes: BTreeMap<String, Arc<TriMesh>> = BTreeMap::new();
+        let geometry = scene_geometry(&placed, p.table_half as f32, |object| {
+            if let Some(m) = meshes.get(object) {
+                return Ok(m.clone());
+            }
+            let m = Arc::new(load_mesh(ctx, object)?);
+            meshes.insert(object.to_string(), m.clone());
+            Ok(m)
+        })?;
+        let cams = cameras(p, ctx.seed);
+        let mut view_rows = Vec::new();
+        let mut clouds: Vec<(&'static str, Vec<u32>, Vec<Hit>)> = Vec::new();
+        let mut mv_hits = Vec::new();
+        let mut mv_ids = Vec::new();
+        for (i, (kind, cam)) in cams.iter().enumerate() {
+            let mut hits: Vec<Hit> = geometry.render(cam).into_iter().flatten().collect();
+            if p.noise_k > 0.0 {
+                let mut r = ChaCha8Rng::seed_from_u64(ctx.seed ^ (0x9E37_79B9 + i as u64));
+                for h in hits.iter_mut() {
+                    let sigma = p.noise_k as f32 * h.depth * h.depth;
+                    let dir = (h.point - cam.position).normalize();
+                    h.point += dir * sigma * normal(&mut r) as f32;
+                }
+            }
+            view_rows.push((i as u32, *kind, *cam));
+            if *kind == "mv" {
+                mv_hits.extend(hits);
+                mv_ids.push(i as u32);
+            } else {
+                clouds.push(("sv", vec![i as u32], hits));
+            }
+        }
+        if p.mv {
+            clouds.insert(0, ("mv", mv_ids, mv_hits));
+        }
+        for (k, c) in clouds.iter_mut().enumerate() {
+            if p.voxel_size > 0.0 {
+                c.2 = voxel_downsample(std::mem::take(&mut c.2), p.voxel_size as f32);
+            }
+            if p.max_points > 0 && c.2.len() > p.max_points as usize {
+                let mut r = ChaCha8Rng::seed_from_u64(ctx.seed ^ (0xC10D + k as u64));
+                c.2 = subsample(std::mem::take(&mut c.2), p.max_points as usize, &mut r);
+            }
+        }
+        out.metrics.insert("views".into(), view_rows.len() as f64);
+        out.metrics.insert(
+            "points".into(),
+            clouds.iter().map(|c| c.2.len()).sum::<usize>() as f64,
+        );
+        let (v, c) =
+            tables(&shard.id, &view_rows, &clouds).map_err(|e| StageError::new(e.to_string()))?;
+        out.tables.insert(schema::VIEWS.into(), vec![v]);
+        out.tables.insert(schema::CLOUDS.into(), vec![c]);
+        Ok(out)
+    }
+}
+
+/// The cameras of a scene: the MV rig (if on), then the seeded single views.
+pub fn cameras(p: &CloudsParams, seed: u64) -> Vec<(&'static str, Camera)> {
+    let intr = p.intrinsics();
+    let mut out = Vec::new();
+    if p.mv {
+        for c in &p.mv_cameras {
+            out.push((
+                "mv",
+                Camera::look_at(
+                    Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32),
+                    Vec3::ZERO,
+                    intr,
+                ),
+            ));
+        }
+    }
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    for _ in 0..p.sv_count() {
+        let radius = r.random_range(p.sv_radius[0]..=p.sv_radius[1]);
+        let min_el = (p.sv_min_height / radius).clamp(0.0, 1.0).asin();
+        let el = r.random_range(min_el..=(std::f64::consts::FRAC_PI_2 - 0.05).max(min_el));
+        let az = r.random_range(0.0..std::f64::consts::TAU);
+        let pos = Vec3::new(
+            (radius * el.cos() * az.cos()) as f32,
+            (radius * el.cos() * az.sin()) as f32,
+            (radius * el.sin()) as f32,
+        );
+        out.push(("sv", Camera::look_at(pos, Vec3::ZERO, intr)));
+    }
+    out
+}
+
+fn subsample(hits: Vec<Hit>, n: usize, r: &mut ChaCha8Rng) -> Vec<Hit> {
+    // Partial Fisher-Yates on indices, then keep scan order.
+    let mut idx: Vec<usize> = (0..hits.len()).collect();
+    for i in 0..n {
+        let j = r.random_range(i..idx.len());
+        idx.swap(i, j);
+    }
+    let mut keep = idx[..n].to_vec();
+    keep.sort_unstable();
+    keep.into_iter().map(|i| hits[i]).collect()
+}
+
+/// The placed meshes of a scene from its `scene_objects` rows (kept instances only).
+pub fn scene_geometry(
+    placed: &[RecordBatch],
+    table_half: f32,
+    mut mesh: impl FnMut(&str) -> Result<Arc<TriMesh>, StageError>,
+) -> Result<SceneGeometry, StageError> {
+    let mut instances = Vec::new();
+    for b in placed {
+        let r = Rows::new(sschema::SCENE_OBJECTS, b);
+        for i in 0..r.len() {
+            if r.bool("removed", i)? {
+                continue;
+            }
+            let (Some(t), Some(q)) = (r.f64s("position", i)?, r.f64s("orientation", i)?) else {
+                continue;
+            };
+            let pose = Pose::from_parts(
+                Vec3::new(t[0] as f32, t[1] as f32, t[2] as f32),
+                Quat::from_xyzw(q[0] as f32, q[1] as f32, q[2] as f32, q[3] as f32),
+            );
+            instances.push(Instance::new(
+                r.u32("instance_id", i)?,
+                mesh(&r.str("object_id", i)?)?,
+                pose,
+            ));
+        }
+    }
+    Ok(SceneGeometry {
+        instances,
+        table_half,
+    })
+}
+
+/// An object's render mesh from `object_meshes`.
+pub fn mesh_from_rows(r: &Rows, i: usize) -> Result<TriMesh, StageError> {
+    let v = r.f32_list("vertices", i)?;
+    let t = r.u32_list("triangles", i)?;
+    TriMesh::new(
+        v.chunks_exact(3)
+            .map(|c| Vec3::new(c[0], c[1], c[2]))
+            .collect(),
+        t.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+    )
+    .map_err(|e| StageError::new(format!("object mesh: {e}")))
+}
+
+fn load_mesh(ctx: &ShardContext, object: &str) -> Result<TriMesh, StageError> {
+    for b in ctx.inputs.read("objects", object, oschema::OBJECT_MESHES)? {
+        if b.num_rows() > 0 {
+            return mesh_from_rows(&Rows::new(oschema::OBJECT_MESHES, &b), 0);
+        }
+    }
+    Err(StageError::new(format!("objects/{object} has no mesh")))
+}
+
+type CloudRow = (&'static str, Vec<u32>, Vec<Hit>);
+
+fn tables(
+    scene: &str,
+    views: &[(u32, &str, Camera)],
+    clouds: &[CloudRow],
+) -> Result<(RecordBatch, RecordBatch), arrow_schema::ArrowError> {
+    let n = views.len();
+    let f = |g: &dyn Fn(&Camera) -> f32| {
+        Arc::new(Float64Array::from_iter_values(
+            views.iter().map(|v| g(&v.2) as f64),
+        )) as ArrayRef
+    };
+    let pos: Vec<[f64; 3]> = views
+        .iter()
+        .map(|v| v.2.position.to_array().map(|x| x as f64))
+        .collect();
+    let rot: Vec<[f64; 4]> = views
+        .iter()
+        .map(|v| v.2.rotation.to_array().map(|x| x as f64))
+        .collect();
+    let vb = RecordBatch::try_new(
+        schema::views().schema,
+        vec![
+            Arc::new(StringArray::from(vec![scene; n])),
+            Arc::new(UInt32Array::from_iter_values(views.iter().map(|v| v.0))),
+            Arc::new(StringArray::from_iter_values(views.iter().map(|v| v.1))),
+            fixed_f64(pos.iter().map(|p| Some(&p[..])), 3),
+            fixed_f64(rot.iter().map(|q| Some(&q[..])), 4),
+            Arc::new(UInt32Array::from_iter_values(
+                views.iter().map(|v| v.2.width),
+            )),
+            Arc::new(UInt32Array::from_iter_values(
+                views.iter().map(|v| v.2.height),
+            )),
+            f(&|c| c.fx),
+            f(&|c| c.fy),
+            f(&|c| c.cx),
+            f(&|c| c.cy),
+        ],
+    )?;
+    let m = clouds.len();
+    let pts: Vec<Vec<f32>> = clouds
+        .iter()
+        .map(|c| c.2.iter().flat_map(|h| h.point.to_array()).collect())
+        .collect();
+    let nrm: Vec<Vec<f32>> = clouds
+        .iter()
+        .map(|c| c.2.iter().flat_map(|h| h.normal.to_array()).collect())
+        .collect();
+    let ins: Vec<Vec<u32>> = clouds
+        .iter()
+        .map(|c| c.2.iter().map(|h| h.instance).collect())
+        .collect();
+    let cb = RecordBatch::try_new(
+        schema::clouds().schema,
+        vec![
+            Arc::new(StringArray::from(vec![scene; m])),
+            Arc::new(UInt32Array::from_iter_values(0..m as u32)),
+            Arc::new(StringArray::from_iter_values(clouds.iter().map(|c| c.0))),
+            lists::<UInt32Type>(clouds.iter().map(|c| c.1.as_slice())),
+            Arc::new(UInt32Array::from_iter_values(
+                clouds.iter().map(|c| c.2.len() as u32),
+            )),
+            lists::<Float32Type>(pts.iter().map(Vec::as_slice)),
+            lists::<Float32Type>(nrm.iter().map(Vec::as_slice)),
+            lists::<UInt32Type>(ins.iter().map(Vec::as_slice)),
+        ],
+    )?;
+    Ok((vb, cb))
+}
+
+/// A standard normal draw (Box–Muller), so no distribution crate is needed for one function.
+mod rand_distr_free {
+    use rand::Rng;
+    pub fn normal(r: &mut impl Rng) -> f64 {
+        let u1: f64 = r.random_range(f64::EPSILON..1.0);
+        let u2: f64 = r.random_range(0.0..1.0);
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn box_mesh(h: [f32; 3]) -> Arc<TriMesh> {
+        let m = graspforge_datasets::builtin::cuboid(h[0] as f64, h[1] as f64, h[2] as f64);
+        Arc::new(
+            TriMesh::new(
+                m.vertices
+                    .iter()
+                    .map(|v| Vec3::new(v[0] as f32, v[1] as f32, v[2] as f32))
+                    .collect(),
+                m.triangles.iter().map(|t| t.map(|i| i as u32)).collect(),
+            )
+            .unwrap(),
+        )
+    }
+
+    fn intr(w: u32, h: u32) -> (u32, u32, f32, f32, f32, f32) {
+        (
+            w,
+            h,
+            1466.0 * w as f32 / 1280.0,
+            1466.0 * w as f32 / 1280.0,
+            w as f32 / 2.0,
+            h as f32 / 2.0,
+        )
+    }
+
+    #[test]
+    fn a_box_renders_on_its_visible_faces_with_their_normals() {
+        let h = [0.05f32, 0.04, 0.03];
+        let centre = Vec3::new(0.0, 0.0, 0.03);
+        let scene = SceneGeometry {
+            instances: vec![Instance::new(
+                1,
+                box_mesh(h),
+                Pose::from_translation(centre),
+            )],
+            table_half: 0.6,
+        };
+        let cam_pos = Vec3::new(0.5, 0.35, 0.6);
+        let cam = Camera::look_at(cam_pos, Vec3::ZERO, intr(320, 180));
+        let hits: Vec<Hit> = scene.render(&cam).into_iter().flatten().collect();
+        let on_box: Vec<&Hit> = hits.iter().filter(|x| x.instance == 1).collect();
+        assert!(on_box.len() > 500, "{} box points", on_box.len());
+        let mut faces = std::collections::BTreeSet::new();
+        for x in &on_box {
+            let p = x.point - centre;
+            // On the surface: the largest normalised coordinate is 1 (within 1e-4 m).
+            let gaps = [p.x.abs() - h[0], p.y.abs() - h[1], p.z.abs() - h[2]];
+            let (axis, gap) = gaps
+                .iter()
+                .enumerate()
+                .map(|(i, g)| (i, *g))
+                .max_by(|a, b| a.1.total_cmp(&b.1))
+                .unwrap();
+            assert!(gap.abs() < 1e-4, "point {p:?} is {gap} m off the box");
+            let mut n = Vec3::ZERO;
+            n[axis] = p[axis].signum();
+            assert!(
+                (x.normal - n).length() < 1e-4,
+                "normal {:?} on face {n:?}",
+                x.normal
+            );
+            assert!(
+                x.normal.dot(cam_pos - x.point) > 0.0,
+                "normal faces away from the camera"
+            );
+            faces.insert((axis, p[axis] > 0.0));
+        }
+        // The camera (at +x, +y, +z) sees exactly the +x, +y and +z faces; the others are occluded.
+        assert_eq!(
+            faces.into_iter().collect::<Vec<_>>(),
+            vec![(0, true), (1, true), (2, true)]
+        );
+        // Everything else is table, at z = 0 facing up.
+        for x in hits.iter().filter(|x| x.instance == 0) {
+            assert!(x.point.z.abs() < 1e-5 && (x.normal - Vec3::Z).length() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn occluded_objects_render_nothing_and_ids_match_the_object_hit() {
+        // A small box hidden behind a large one, seen from +x.
+        let big = Instance::new(
+            1,
+            box_mesh([0.05, 0.1, 0.1]),
+            Pose::from_translation(Vec3::new(0.0, 0.0, 0.1)),
+        );
+        let small = Instance::new(
+            7,
+            box_mesh([0.02, 0.02, 0.02]),
+            Pose::from_translation(Vec3::new(-0.15, 0.0, 0.02)),
+        );
+        let scene = SceneGeometry {
+            instances: vec![big, small],
+            table_half: 0.6,
+        };
+        let side = Camera::look_at(
+            Vec3::new(1.0, 0.0, 0.1),
+            Vec3::new(0.0, 0.0, 0.1),
+            intr(320, 180),
+        );
+        let hits: Vec<Hit> = scene.render(&side).into_iter().flatten().collect();
+        assert!(hits.iter().any(|x| x.instance == 1));
+        assert!(
+            !hits.iter().any(|x| x.instance == 7),
+            "the hidden box rendered points"
+        );
+        // From above, both show, and every point carries the id of the box it lies in.
+        let top = Camera::look_at(Vec3::new(0.0, 0.0, 1.5), Vec3::ZERO, intr(320, 180));
+        let hits: Vec<Hit> = scene.render(&top).into_iter().flatten().collect();
+        for x in hits.iter().filter(|x| x.instance != 0) {
+            let inside_small = (x.point.x + 0.15).abs() <= 0.0201 && x.point.y.abs() <= 0.0201;
+            assert_eq!(
+                x.instance == 7,
+                inside_small,
+                "point {:?} has id {}",
+                x.point,
+                x.instance
+            );
+        }
+        assert!(hits.iter().any(|x| x.instance == 7));
+    }
+
+    #[test]
+    fn cameras_follow_the_preset_and_stay_above_the_table() {
+        let p = CloudsParams {
+            sv_views: 50,
+            ..Default::default()
+        };
+        let cams = cameras(&p, 9);
+        assert_eq!(cams.len(), 55);
+        assert_eq!(cams.iter().filter(|c| c.0 == "mv").count(), 5);
+        for (_, c) in &cams[5..] {
+            let r = c.position.length();
+            assert!(
+                (0.999..=4.001).contains(&r) && c.position.z >= 0.5 - 1e-5,
+                "{:?}",
+                c.position
+            );
+            // The optical axis points at the origin.
+            let axis = c.rotation * Vec3::Z;
+            assert!((axis - (-c.position).normalize()).length() < 1e-4);
+        }
+        assert_eq!(cams, cameras(&p, 9));
+        assert_eq!(CloudsParams::default().sv_count(), 100);
+        assert_eq!(
+            CloudsParams {
+                preset: "paper".into(),
+                ..Default::default()
+            }
+            .sv_count(),
+            200
+        );
+    }
+}
