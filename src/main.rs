@@ -100,6 +100,25 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Write a PNG of one view of a committed scene: depth (near = bright) beside instances.
+    RenderScene {
+        #[arg(long)]
+        store: Option<String>,
+        /// Recipe (default: the last run's).
+        #[arg(long)]
+        recipe: Option<PathBuf>,
+        /// Scene id (scenes.scene_id, e.g. 0000).
+        #[arg(long)]
+        scene: String,
+        /// View id (views.view_id; 0 is the first multi-view camera).
+        #[arg(long, default_value_t = 0)]
+        view: u32,
+        /// Rescale the view's resolution.
+        #[arg(long, default_value_t = 1.0)]
+        scale: f32,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Every stage with its parameters, defaults and units.
     Stages {
         #[arg(long)]
@@ -403,6 +422,36 @@ fn run(cli: Cli) -> Result<ExitCode> {
                     }
                 );
             }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::RenderScene {
+            store,
+            recipe,
+            scene,
+            view,
+            scale,
+            out,
+        } => {
+            let (r, rs) = match &recipe {
+                Some(p) => {
+                    let (r, rs) = load_recipe(p, &[], &registry)?;
+                    (Some(r), rs)
+                }
+                None => (None, None),
+            };
+            let engine = Engine::new(open_store(store, rs)?, registry);
+            let r = match r {
+                Some(r) => r,
+                None => engine.recorded_recipe()?.ok_or_else(|| {
+                    PipelineError::Usage("the store has no recorded run: pass --recipe".into())
+                })?,
+            };
+            let png = graspforge_stages::render_scene_png(&engine, &r, &scene, view, scale)?;
+            std::fs::write(&out, png).with_context(|| format!("writing {}", out.display()))?;
+            println!(
+                "wrote {} (scene {scene}, view {view}: depth | instances)",
+                out.display()
+            );
             Ok(ExitCode::SUCCESS)
         }
         Command::Stages { json } => {

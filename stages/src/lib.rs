@@ -9,7 +9,92 @@ pub mod arrays;
 pub mod clouds;
 pub mod columns;
 pub mod objects;
+pub mod render;
 pub mod scenes;
+
+/// Render one view of a committed scene to a PNG (depth | instances): the scene's placed
+/// objects, their meshes and the view's camera are read from the store. `scale` rescales the
+/// view's resolution (and intrinsics).
+pub fn render_scene_png(
+    engine: &graspforge_pipeline::Engine,
+    recipe: &graspforge_pipeline::Recipe,
+    scene: &str,
+    view: u32,
+    scale: f32,
+) -> Result<Vec<u8>, graspforge_pipeline::PipelineError> {
+    use columns::Rows;
+    use graspforge_pipeline::PipelineError;
+    use graspforge_schemas::{clouds as cs, objects as os, scenes as ss};
+    let usage = |m: String| PipelineError::Usage(m);
+    let stage_err = |e: graspforge_pipeline::StageError| PipelineError::Stage {
+        stage: "render".into(),
+        shard: scene.into(),
+        message: e.message,
+    };
+    let first_is = |b: &arrow_array::RecordBatch, table: &str| {
+        b.num_rows() > 0 && Rows::new(table, b).str("scene_id", 0).ok().as_deref() == Some(scene)
+    };
+    let views = engine.read_table(recipe, "clouds", cs::VIEWS)?;
+    let mut cam = None;
+    for b in views.iter().filter(|b| first_is(b, cs::VIEWS)) {
+        let r = Rows::new(cs::VIEWS, b);
+        for i in 0..r.len() {
+            if r.u32("view_id", i).map_err(stage_err)? == view {
+                let p = r
+                    .f64s("position", i)
+                    .map_err(stage_err)?
+                    .unwrap_or_default();
+                let q = r
+                    .f64s("orientation", i)
+                    .map_err(stage_err)?
+                    .unwrap_or_default();
+                let f = |n: &str| r.f64(n, i).map(|x| x as f32 * scale).map_err(stage_err);
+                cam = Some(clouds::Camera {
+                    position: parry3d::math::Vector::new(p[0] as f32, p[1] as f32, p[2] as f32),
+                    rotation: rapier3d::glamx::Quat::from_xyzw(
+                        q[0] as f32,
+                        q[1] as f32,
+                        q[2] as f32,
+                        q[3] as f32,
+                    ),
+                    width: ((r.u32("width", i).map_err(stage_err)? as f32 * scale).round() as u32)
+                        .max(1),
+                    height: ((r.u32("height", i).map_err(stage_err)? as f32 * scale).round()
+                        as u32)
+                        .max(1),
+                    fx: f("fx")?,
+                    fy: f("fy")?,
+                    cx: f("cx")?,
+                    cy: f("cy")?,
+                });
+            }
+        }
+    }
+    let cam = cam.ok_or_else(|| {
+        usage(format!(
+            "no committed view {view} of scene {scene} (see table `views`)"
+        ))
+    })?;
+    let placed: Vec<_> = engine
+        .read_table(recipe, "scenes", ss::SCENE_OBJECTS)?
+        .into_iter()
+        .filter(|b| first_is(b, ss::SCENE_OBJECTS))
+        .collect();
+    let meshes = engine.read_table(recipe, "objects", os::OBJECT_MESHES)?;
+    let geometry = clouds::scene_geometry(&placed, 0.6, |object| {
+        for b in &meshes {
+            let r = Rows::new(os::OBJECT_MESHES, b);
+            if r.len() > 0 && r.str("object_id", 0)? == object {
+                return Ok(std::sync::Arc::new(clouds::mesh_from_rows(&r, 0)?));
+            }
+        }
+        Err(graspforge_pipeline::StageError::new(format!(
+            "no mesh for {object}"
+        )))
+    })
+    .map_err(stage_err)?;
+    render::render_png(&geometry, &cam).map_err(stage_err)
+}
 
 /// Every stage this build knows, with the numeric crates' versions for provenance.
 pub fn registry() -> Registry {
