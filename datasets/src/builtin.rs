@@ -230,7 +230,8 @@ fn revolve(profile: &[(f64, f64)], seg: usize) -> RawMesh {
     }
 }
 
-fn torus(big: f64, small: f64, nu: usize, nv: usize) -> RawMesh {
+/// A torus of major radius `big` and tube radius `small`: nu × nv quads, 2·nu·nv triangles.
+pub fn torus(big: f64, small: f64, nu: usize, nv: usize) -> RawMesh {
     let mut v = Vec::new();
     for i in 0..nu {
         let u = 2.0 * std::f64::consts::PI * i as f64 / nu as f64;

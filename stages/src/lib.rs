@@ -84,7 +84,7 @@ pub fn render_scene_png(
     let geometry = clouds::scene_geometry(&placed, 0.6, |object| {
         for b in &meshes {
             let r = Rows::new(os::OBJECT_MESHES, b);
-            if r.len() > 0 && r.str("object_id", 0)? == object {
+            if !r.is_empty() && r.str("object_id", 0)? == object {
                 return Ok(std::sync::Arc::new(clouds::mesh_from_rows(&r, 0)?));
             }
         }

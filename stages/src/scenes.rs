@@ -324,7 +324,7 @@ impl Stage for Scenes {
                     .iter()
                     .filter(|(k, _)| o.id.starts_with(k.as_str()))
                     .map(|(_, w)| *w)
-                    .last()
+                    .next_back()
                     .unwrap_or(1.0)
             })
             .collect();
@@ -573,7 +573,7 @@ pub fn assemble(
     let mut settled = false;
     let last_drop = instances.len().saturating_sub(1) as u32 * p.drop_interval_steps;
     loop {
-        if steps % p.drop_interval_steps == 0 {
+        if steps.is_multiple_of(p.drop_interval_steps) {
             let k = (steps / p.drop_interval_steps) as usize;
             if k < instances.len()
                 && let Some(body) = &instances[k].1
@@ -678,23 +678,23 @@ pub fn assemble(
         } else {
             None
         };
+        if !settled && (b.linvel().length() as f64) > p.moving_speed {
+            return Err(DropFailure {
+                reason: "not_settled",
+                detail: format!(
+                    "instance {} ({}) still moves at {:.3} m/s after {} settling steps",
+                    k + 1,
+                    instances[k].0,
+                    b.linvel().length(),
+                    p.settle_max_steps
+                ),
+                body: Some(k),
+            });
+        }
         if reason.is_none() {
             max_v = max_v.max(b.linvel().length() as f64);
             max_w = max_w.max(b.angvel().length() as f64);
             energy += b.kinetic_energy() as f64;
-            if !settled && (b.linvel().length() as f64) > p.moving_speed {
-                return Err(DropFailure {
-                    reason: "not_settled",
-                    detail: format!(
-                        "instance {} ({}) still moves at {:.3} m/s after {} settling steps",
-                        k + 1,
-                        instances[k].0,
-                        b.linvel().length(),
-                        p.settle_max_steps
-                    ),
-                    body: Some(k),
-                });
-            }
         }
         removed.push(reason);
     }

@@ -186,3 +186,47 @@ fn same_seed_same_poses_bit_for_bit_at_any_thread_count() {
         first.map(|v| v.iter().map(|x| x.to_bits()).collect())
     );
 }
+
+/// A failed drop is a reject with its reason, not a crash: the other scenes go on, and
+/// `clouds` records the scene as rejected upstream.
+#[test]
+fn failed_drops_become_rejects_and_the_run_goes_on() {
+    let text = "seed = 3\n[stages.objects]\nbuiltin_count = 12\n[stages.scenes]\ncount = 3\nexplode_speed = 0.5\n[stages.clouds]\nsv_views = 0\nresolution_scale = 0.05\n";
+    let r = recipe(text);
+    let engine = Engine::new(Store::memory(), graspforge_stages::registry());
+    let rep = engine.run(&r, &RunOptions::default()).unwrap();
+    assert!(!rep.failed(), "rejects are not failures");
+    assert_eq!(
+        rep.stages[1].rejects, 3,
+        "every scene's falling objects exceed 0.5 m/s: {:?}",
+        rep.stages[1]
+    );
+    assert_eq!(rep.stages[1].rejects_by_reason.get("exploded"), Some(&3));
+    assert_eq!(
+        rep.stages[2].rejects_by_reason.get("scene_rejected"),
+        Some(&3)
+    );
+    let rejects = engine.read_table(&r, "scenes", "rejects").unwrap();
+    let rows = Rows::new("rejects", &rejects[0]);
+    assert!(rows.str("detail", 0).unwrap().contains("m/s"));
+    assert!(
+        rows.opt_str("field", 0)
+            .unwrap()
+            .unwrap()
+            .starts_with("instance ")
+    );
+
+    // A step cap too short to settle, with bodies still moving: not_settled.
+    let r = recipe(&text.replace(
+        "explode_speed = 0.5",
+        "settle_max_steps = 1\nmoving_speed = 0.0\ndrop_interval_steps = 1",
+    ));
+    let engine = Engine::new(Store::memory(), graspforge_stages::registry());
+    let rep = engine.run(&r, &RunOptions::default()).unwrap();
+    assert_eq!(
+        rep.stages[1].rejects_by_reason.get("not_settled"),
+        Some(&3),
+        "{:?}",
+        rep.stages[1]
+    );
+}
