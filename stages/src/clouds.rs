@@ -439,10 +439,31 @@ impl Stage for Clouds {
             Ok(m)
         })?;
         let cams = cameras(p, ctx.seed);
+        // Each cloud becomes a record batch as soon as it is rendered and its hits are
+        // dropped, so a shard holds one view's hits plus the compact columns of the finished
+        // clouds. The MV cameras come first, so the merged cloud is cloud 0.
         let mut view_rows = Vec::new();
-        let mut clouds: Vec<(&'static str, Vec<u32>, Vec<Hit>)> = Vec::new();
+        let mut batches = Vec::new();
         let mut mv_hits = Vec::new();
         let mut mv_ids = Vec::new();
+        let mut points = 0usize;
+        let mut finish = |kind: &'static str,
+                          ids: Vec<u32>,
+                          mut hits: Vec<Hit>,
+                          batches: &mut Vec<RecordBatch>| {
+            let k = batches.len() as u32;
+            if p.voxel_size > 0.0 {
+                hits = voxel_downsample(hits, p.voxel_size as f32);
+            }
+            if p.max_points > 0 && hits.len() > p.max_points as usize {
+                let mut r = ChaCha8Rng::seed_from_u64(ctx.seed ^ (0xC10D + k as u64));
+                hits = subsample(hits, p.max_points as usize, &mut r);
+            }
+            points += hits.len();
+            cloud_batch(&shard.id, k, kind, &ids, &hits)
+                .map(|b| batches.push(b))
+                .map_err(|e| StageError::new(e.to_string()))
+        };
         for (i, (kind, cam)) in cams.iter().enumerate() {
             let mut hits: Vec<Hit> = geometry.render(cam).into_iter().flatten().collect();
             if p.noise_k > 0.0 {
@@ -457,31 +478,24 @@ impl Stage for Clouds {
             if *kind == "mv" {
                 mv_hits.extend(hits);
                 mv_ids.push(i as u32);
+                let last_mv = cams.get(i + 1).is_none_or(|c| c.0 != "mv");
+                if last_mv {
+                    finish(
+                        "mv",
+                        std::mem::take(&mut mv_ids),
+                        std::mem::take(&mut mv_hits),
+                        &mut batches,
+                    )?;
+                }
             } else {
-                clouds.push(("sv", vec![i as u32], hits));
-            }
-        }
-        if p.mv {
-            clouds.insert(0, ("mv", mv_ids, mv_hits));
-        }
-        for (k, c) in clouds.iter_mut().enumerate() {
-            if p.voxel_size > 0.0 {
-                c.2 = voxel_downsample(std::mem::take(&mut c.2), p.voxel_size as f32);
-            }
-            if p.max_points > 0 && c.2.len() > p.max_points as usize {
-                let mut r = ChaCha8Rng::seed_from_u64(ctx.seed ^ (0xC10D + k as u64));
-                c.2 = subsample(std::mem::take(&mut c.2), p.max_points as usize, &mut r);
+                finish("sv", vec![i as u32], hits, &mut batches)?;
             }
         }
         out.metrics.insert("views".into(), view_rows.len() as f64);
-        out.metrics.insert(
-            "points".into(),
-            clouds.iter().map(|c| c.2.len()).sum::<usize>() as f64,
-        );
-        let (v, c) =
-            tables(&shard.id, &view_rows, &clouds).map_err(|e| StageError::new(e.to_string()))?;
+        out.metrics.insert("points".into(), points as f64);
+        let v = views_batch(&shard.id, &view_rows).map_err(|e| StageError::new(e.to_string()))?;
         out.tables.insert(schema::VIEWS.into(), vec![v]);
-        out.tables.insert(schema::CLOUDS.into(), vec![c]);
+        out.tables.insert(schema::CLOUDS.into(), batches);
         Ok(out)
     }
 }
@@ -585,13 +599,10 @@ fn load_mesh(ctx: &ShardContext, object: &str) -> Result<TriMesh, StageError> {
     Err(StageError::new(format!("objects/{object} has no mesh")))
 }
 
-type CloudRow = (&'static str, Vec<u32>, Vec<Hit>);
-
-fn tables(
+fn views_batch(
     scene: &str,
     views: &[(u32, &str, Camera)],
-    clouds: &[CloudRow],
-) -> Result<(RecordBatch, RecordBatch), arrow_schema::ArrowError> {
+) -> Result<RecordBatch, arrow_schema::ArrowError> {
     let n = views.len();
     let f = |g: &dyn Fn(&Camera) -> f32| {
         Arc::new(Float64Array::from_iter_values(
@@ -606,7 +617,7 @@ fn tables(
         .iter()
         .map(|v| v.2.rotation.to_array().map(|x| x as f64))
         .collect();
-    let vb = RecordBatch::try_new(
+    RecordBatch::try_new(
         schema::views().schema,
         vec![
             Arc::new(StringArray::from(vec![scene; n])),
@@ -625,36 +636,33 @@ fn tables(
             f(&|c| c.cx),
             f(&|c| c.cy),
         ],
-    )?;
-    let m = clouds.len();
-    let pts: Vec<Vec<f32>> = clouds
-        .iter()
-        .map(|c| c.2.iter().flat_map(|h| h.point.to_array()).collect())
-        .collect();
-    let nrm: Vec<Vec<f32>> = clouds
-        .iter()
-        .map(|c| c.2.iter().flat_map(|h| h.normal.to_array()).collect())
-        .collect();
-    let ins: Vec<Vec<u32>> = clouds
-        .iter()
-        .map(|c| c.2.iter().map(|h| h.instance).collect())
-        .collect();
-    let cb = RecordBatch::try_new(
+    )
+}
+
+/// One row of `clouds`.
+fn cloud_batch(
+    scene: &str,
+    cloud_id: u32,
+    kind: &str,
+    view_ids: &[u32],
+    hits: &[Hit],
+) -> Result<RecordBatch, arrow_schema::ArrowError> {
+    let pts: Vec<f32> = hits.iter().flat_map(|h| h.point.to_array()).collect();
+    let nrm: Vec<f32> = hits.iter().flat_map(|h| h.normal.to_array()).collect();
+    let ins: Vec<u32> = hits.iter().map(|h| h.instance).collect();
+    RecordBatch::try_new(
         schema::clouds().schema,
         vec![
-            Arc::new(StringArray::from(vec![scene; m])),
-            Arc::new(UInt32Array::from_iter_values(0..m as u32)),
-            Arc::new(StringArray::from_iter_values(clouds.iter().map(|c| c.0))),
-            lists::<UInt32Type>(clouds.iter().map(|c| c.1.as_slice())),
-            Arc::new(UInt32Array::from_iter_values(
-                clouds.iter().map(|c| c.2.len() as u32),
-            )),
-            lists::<Float32Type>(pts.iter().map(Vec::as_slice)),
-            lists::<Float32Type>(nrm.iter().map(Vec::as_slice)),
-            lists::<UInt32Type>(ins.iter().map(Vec::as_slice)),
+            Arc::new(StringArray::from(vec![scene])),
+            Arc::new(UInt32Array::from(vec![cloud_id])),
+            Arc::new(StringArray::from(vec![kind])),
+            lists::<UInt32Type>(std::iter::once(view_ids)),
+            Arc::new(UInt32Array::from(vec![hits.len() as u32])),
+            lists::<Float32Type>(std::iter::once(pts.as_slice())),
+            lists::<Float32Type>(std::iter::once(nrm.as_slice())),
+            lists::<UInt32Type>(std::iter::once(ins.as_slice())),
         ],
-    )?;
-    Ok((vb, cb))
+    )
 }
 
 /// A standard normal draw (Box–Muller), so no distribution crate is needed for one function.
