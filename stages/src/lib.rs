@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 use graspforge_pipeline::{Registry, boxed};
 
 pub mod arrays;
+pub mod centres;
 pub mod clouds;
 pub mod columns;
 pub mod objects;
@@ -102,6 +103,7 @@ pub fn registry() -> Registry {
     r.register(boxed(objects::Objects));
     r.register(boxed(scenes::Scenes));
     r.register(boxed(clouds::Clouds));
+    r.register(boxed(centres::Centres));
     r.numerics = numerics();
     r
 }

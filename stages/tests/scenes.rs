@@ -230,3 +230,51 @@ fn failed_drops_become_rejects_and_the_run_goes_on() {
         rep.stages[1]
     );
 }
+
+/// `centres` on real clouds: per instance min(K, points) centres, each a point of that
+/// instance in the merged cloud with its normal; the first is the instance's first point.
+#[test]
+fn centres_are_fps_picks_of_each_instances_cloud_points() {
+    let text = "seed = 3\n[stages.objects]\nbuiltin_count = 12\n[stages.scenes]\ncount = 2\n[stages.clouds]\nsv_views = 0\nresolution_scale = 0.15\n[stages.centres]\nper_object = 40\n";
+    let r = recipe(text);
+    let engine = Engine::new(Store::memory(), graspforge_stages::registry());
+    let rep = engine.run(&r, &RunOptions::default()).unwrap();
+    assert!(!rep.failed(), "{rep:?}");
+    let clouds = engine.read_table(&r, "clouds", "clouds").unwrap();
+    let centres = engine.read_table(&r, "centres", "centres").unwrap();
+    let mut checked = 0;
+    for (cb, kb) in clouds.iter().zip(&centres) {
+        let c = Rows::new("clouds", cb);
+        assert_eq!(c.str("kind", 0).unwrap(), "mv");
+        let (pts, nrm, ids) = (
+            c.f32_list("points", 0).unwrap(),
+            c.f32_list("normals", 0).unwrap(),
+            c.u32_list("instance_ids", 0).unwrap(),
+        );
+        let k = Rows::new("centres", kb);
+        let mut per: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
+        for i in 0..k.len() {
+            let inst = k.u32("instance_id", i).unwrap();
+            let g = k.u32("point_index", i).unwrap() as usize;
+            assert_eq!(ids[g], inst, "a centre of instance {inst} is not its point");
+            let pos = k.f64s("position", i).unwrap().unwrap();
+            let n = k.f64s("normal", i).unwrap().unwrap();
+            for a in 0..3 {
+                assert_eq!(pos[a], pts[3 * g + a] as f64);
+                assert_eq!(n[a], nrm[3 * g + a] as f64);
+            }
+            assert!((n.iter().map(|v| v * v).sum::<f64>().sqrt() - 1.0).abs() < 1e-4);
+            per.entry(inst).or_default().push(g);
+        }
+        for (inst, picks) in &per {
+            let members: Vec<usize> = (0..ids.len()).filter(|&i| ids[i] == *inst).collect();
+            assert_eq!(picks.len(), members.len().min(40));
+            assert_eq!(
+                picks[0], members[0],
+                "FPS starts at the instance's first point"
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked >= 5, "only {checked} instances checked");
+}

@@ -1,0 +1,364 @@
+//! Stage `centres`: grasp centres by exact farthest point sampling (FPS) over each object
+//! instance's points in the scene's merged multi-view cloud. One shard per scene.
+//!
+//! FPS starts from the instance's first point in cloud order (deterministic) and repeatedly
+//! picks the point farthest from all picks so far; ties go to the lowest index. The hot loop
+//! keeps coordinates and running distances in separate f32 arrays (structure of arrays), so
+//! the distance update vectorises, and finds the maximum with an 8-lane reduction; nothing is
+//! allocated per pick.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use arrow_array::{RecordBatch, StringArray, UInt32Array};
+use graspforge_pipeline::{
+    ParamDoc, ParamProblem, PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError,
+};
+use graspforge_schemas::{TableSchema, centres as schema, clouds as cschema};
+use serde::{Deserialize, Serialize};
+
+use crate::arrays::fixed_f64;
+use crate::columns::Rows;
+
+pub const NAME: &str = "centres";
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CentresParams {
+    /// Centres per object instance (all points if fewer; released: 300).
+    pub per_object: u32,
+    /// Instances with fewer points than this get no centres.
+    pub min_points: u32,
+}
+
+impl Default for CentresParams {
+    fn default() -> Self {
+        CentresParams {
+            per_object: 300,
+            min_points: 1,
+        }
+    }
+}
+
+/// Exact FPS: indices of `k` picks (all points if fewer) from `start`.
+pub fn fps(x: &[f32], y: &[f32], z: &[f32], k: usize, start: usize) -> Vec<u32> {
+    let n = x.len();
+    assert!(
+        y.len() == n && z.len() == n,
+        "coordinate arrays differ in length"
+    );
+    let k = k.min(n);
+    let mut out = Vec::with_capacity(k);
+    if k == 0 {
+        return out;
+    }
+    let mut d = vec![f32::INFINITY; n];
+    let mut cur = start.min(n - 1);
+    for _ in 0..k {
+        out.push(cur as u32);
+        let (cx, cy, cz) = (x[cur], y[cur], z[cur]);
+        // Update: a branch-free loop over equal-length slices, which the compiler vectorises.
+        for (((di, xi), yi), zi) in d.iter_mut().zip(x).zip(y).zip(z) {
+            let (dx, dy, dz) = (xi - cx, yi - cy, zi - cz);
+            let dist = dx * dx + dy * dy + dz * dz;
+            *di = di.min(dist);
+        }
+        cur = argmax(&d);
+    }
+    out
+}
+
+/// Index of the first maximum, by 8 independent lanes then a reduction.
+fn argmax(d: &[f32]) -> usize {
+    const L: usize = 8;
+    let mut best = [f32::NEG_INFINITY; L];
+    let mut idx = [0usize; L];
+    let chunks = d.chunks_exact(L);
+    let tail = chunks.remainder();
+    for (c, chunk) in chunks.enumerate() {
+        for j in 0..L {
+            if chunk[j] > best[j] {
+                best[j] = chunk[j];
+                idx[j] = c * L + j;
+            }
+        }
+    }
+    let (mut bv, mut bi) = (f32::NEG_INFINITY, usize::MAX);
+    for j in 0..L {
+        if best[j] > bv || (best[j] == bv && idx[j] < bi) {
+            bv = best[j];
+            bi = idx[j];
+        }
+    }
+    let base = d.len() - tail.len();
+    for (j, v) in tail.iter().enumerate() {
+        if *v > bv {
+            bv = *v;
+            bi = base + j;
+        }
+    }
+    if bi == usize::MAX { 0 } else { bi }
+}
+
+/// The textbook O(N·K) algorithm, kept plain as the reference the fast one must equal.
+pub fn fps_reference(p: &[[f32; 3]], k: usize, start: usize) -> Vec<u32> {
+    let n = p.len();
+    let k = k.min(n);
+    let mut picks = Vec::new();
+    let mut d = vec![f32::INFINITY; n];
+    let mut cur = start.min(n.saturating_sub(1));
+    while picks.len() < k {
+        picks.push(cur as u32);
+        let mut best = 0;
+        for i in 0..n {
+            let (dx, dy, dz) = (
+                p[i][0] - p[cur][0],
+                p[i][1] - p[cur][1],
+                p[i][2] - p[cur][2],
+            );
+            let dist = dx * dx + dy * dy + dz * dz;
+            if dist < d[i] {
+                d[i] = dist;
+            }
+            if d[i] > d[best] {
+                best = i;
+            }
+        }
+        cur = best;
+    }
+    picks
+}
+
+pub struct Centres;
+
+impl Stage for Centres {
+    type Params = CentresParams;
+
+    fn name(&self) -> &'static str {
+        NAME
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn description(&self) -> &'static str {
+        "Pick grasp centres per object instance by exact farthest point sampling on the merged multi-view cloud."
+    }
+    fn inputs(&self) -> Vec<&'static str> {
+        vec!["clouds"]
+    }
+    fn tables(&self) -> Vec<TableSchema> {
+        vec![schema::centres()]
+    }
+    fn param_docs(&self) -> Vec<ParamDoc> {
+        vec![
+            ParamDoc {
+                name: "per_object",
+                unit: "",
+                doc: "centres per object instance, all points if fewer (released: 300)",
+            },
+            ParamDoc {
+                name: "min_points",
+                unit: "",
+                doc: "instances with fewer cloud points get no centres",
+            },
+        ]
+    }
+    fn check(&self, p: &CentresParams) -> Result<(), ParamProblem> {
+        if p.per_object == 0 {
+            return Err(ParamProblem {
+                path: "per_object".into(),
+                message: "must be ≥ 1".into(),
+            });
+        }
+        Ok(())
+    }
+    fn plan(&self, _p: &CentresParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
+        Ok(ctx.upstream["clouds"]
+            .iter()
+            .map(|c| ShardPlan {
+                id: c.id.clone(),
+                fingerprint: None,
+                reads: vec![("clouds".to_string(), c.id.clone())],
+                data: serde_json::Value::Null,
+            })
+            .collect())
+    }
+    fn run_shard(
+        &self,
+        p: &CentresParams,
+        shard: &ShardPlan,
+        ctx: &ShardContext,
+    ) -> Result<ShardOutput, StageError> {
+        let mut out = ShardOutput::default();
+        let batches = ctx.inputs.read("clouds", &shard.id, cschema::CLOUDS)?;
+        // The merged multi-view cloud is cloud 0 of kind `mv`.
+        let mut mv = None;
+        for b in &batches {
+            let r = Rows::new(cschema::CLOUDS, b);
+            for i in 0..r.len() {
+                if r.u32("cloud_id", i)? == 0 && r.str("kind", i)? == "mv" {
+                    mv = Some((
+                        r.f32_list("points", i)?,
+                        r.f32_list("normals", i)?,
+                        r.u32_list("instance_ids", i)?,
+                    ));
+                }
+            }
+        }
+        let Some((pts, nrm, ids)) = mv else {
+            if batches.iter().all(|b| b.num_rows() == 0) {
+                // The scene or its clouds were rejected upstream; nothing to sample.
+                out.rejects.push(graspforge_pipeline::Reject {
+                    item: shard.id.clone(),
+                    file: None,
+                    field: None,
+                    reason: "no_cloud".into(),
+                    detail: format!("scene {} has no clouds (rejected upstream)", shard.id),
+                });
+                return Ok(out);
+            }
+            return Err(StageError::new(format!(
+                "scene {}: no merged multi-view cloud (clouds.mv = false?)",
+                shard.id
+            )));
+        };
+        let mut by_instance: BTreeMap<u32, Vec<u32>> = BTreeMap::new();
+        for (i, id) in ids.iter().enumerate() {
+            if *id != 0 {
+                by_instance.entry(*id).or_default().push(i as u32);
+            }
+        }
+        let (mut inst_col, mut cid_col, mut pidx_col, mut pos, mut nor) =
+            (vec![], vec![], vec![], vec![], vec![]);
+        let (mut x, mut y, mut z) = (Vec::new(), Vec::new(), Vec::new());
+        for (inst, members) in &by_instance {
+            if members.len() < p.min_points as usize {
+                continue;
+            }
+            x.clear();
+            y.clear();
+            z.clear();
+            for &m in members {
+                let m = m as usize * 3;
+                x.push(pts[m]);
+                y.push(pts[m + 1]);
+                z.push(pts[m + 2]);
+            }
+            for (c, pick) in fps(&x, &y, &z, p.per_object as usize, 0)
+                .into_iter()
+                .enumerate()
+            {
+                let g = members[pick as usize] as usize;
+                inst_col.push(*inst);
+                cid_col.push(c as u32);
+                pidx_col.push(g as u32);
+                pos.push([
+                    pts[3 * g] as f64,
+                    pts[3 * g + 1] as f64,
+                    pts[3 * g + 2] as f64,
+                ]);
+                nor.push([
+                    nrm[3 * g] as f64,
+                    nrm[3 * g + 1] as f64,
+                    nrm[3 * g + 2] as f64,
+                ]);
+            }
+        }
+        out.metrics.insert("centres".into(), cid_col.len() as f64);
+        out.metrics
+            .insert("instances".into(), by_instance.len() as f64);
+        let n = cid_col.len();
+        let b = RecordBatch::try_new(
+            schema::centres().schema,
+            vec![
+                Arc::new(StringArray::from(vec![shard.id.as_str(); n])),
+                Arc::new(UInt32Array::from(inst_col)),
+                Arc::new(UInt32Array::from(cid_col)),
+                Arc::new(UInt32Array::from(pidx_col)),
+                fixed_f64(pos.iter().map(|v| Some(&v[..])), 3),
+                fixed_f64(nor.iter().map(|v| Some(&v[..])), 3),
+            ],
+        )
+        .map_err(|e| StageError::new(e.to_string()))?;
+        out.tables.insert(schema::CENTRES.into(), vec![b]);
+        Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    fn cloud(n: usize, seed: u64) -> Vec<[f32; 3]> {
+        let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        (0..n)
+            .map(|_| {
+                [
+                    r.random_range(-0.1..0.1),
+                    r.random_range(-0.1..0.1),
+                    r.random_range(0.0..0.1),
+                ]
+            })
+            .collect()
+    }
+
+    fn soa(p: &[[f32; 3]]) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+        (
+            p.iter().map(|q| q[0]).collect(),
+            p.iter().map(|q| q[1]).collect(),
+            p.iter().map(|q| q[2]).collect(),
+        )
+    }
+
+    #[test]
+    fn fast_fps_equals_the_textbook_algorithm() {
+        for (n, k, seed) in [
+            (1, 1, 0),
+            (7, 3, 1),
+            (8, 8, 2),
+            (9, 20, 3),
+            (1000, 100, 4),
+            (5003, 300, 5),
+            (20_000, 64, 6),
+        ] {
+            let p = cloud(n, seed);
+            let (x, y, z) = soa(&p);
+            for start in [0, n / 2] {
+                assert_eq!(
+                    fps(&x, &y, &z, k, start),
+                    fps_reference(&p, k, start),
+                    "n {n} k {k} start {start}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn ties_and_duplicates_follow_the_reference() {
+        // A grid has many equal distances; duplicates make zeros.
+        let mut p = Vec::new();
+        for i in 0..10 {
+            for j in 0..10 {
+                p.push([i as f32 * 0.01, j as f32 * 0.01, 0.0]);
+            }
+        }
+        p.extend(p.clone());
+        let (x, y, z) = soa(&p);
+        assert_eq!(fps(&x, &y, &z, 150, 0), fps_reference(&p, 150, 0));
+        // Picks are spread: the first two are the farthest pair from the start.
+        let picks = fps(&x, &y, &z, 2, 0);
+        assert_eq!(p[picks[1] as usize], [9.0 * 0.01, 9.0 * 0.01, 0.0]);
+    }
+
+    #[test]
+    fn fewer_points_than_k_gives_every_point_once() {
+        let p = cloud(50, 9);
+        let (x, y, z) = soa(&p);
+        let mut picks = fps(&x, &y, &z, 300, 0);
+        assert_eq!(picks.len(), 50);
+        picks.sort();
+        picks.dedup();
+        assert_eq!(picks.len(), 50);
+    }
+}
