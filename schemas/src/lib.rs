@@ -716,6 +716,145 @@ pub mod centres {
     }
 }
 
+/// The approach-direction classes: a Fibonacci lattice of `CLASSES` unit vectors, exactly as
+/// the released Sim-Grasp loader builds it. Candidates, scores and training all use it.
+pub mod lattice {
+    pub const CLASSES: usize = 800;
+
+    /// Direction `i` of an `n`-point lattice: z = (2i+1)/n − 1, x = √(1−z²)·cos(2πiφ),
+    /// y = √(1−z²)·sin(2πiφ), φ = (√5−1)/2.
+    pub fn direction(i: usize, n: usize) -> [f64; 3] {
+        let phi = (5f64.sqrt() - 1.0) / 2.0;
+        let z = (2.0 * i as f64 + 1.0) / n as f64 - 1.0;
+        let r = (1.0 - z * z).max(0.0).sqrt();
+        let a = 2.0 * std::f64::consts::PI * i as f64 * phi;
+        [r * a.cos(), r * a.sin(), z]
+    }
+
+    /// The class of `v` (any length > 0): the lattice direction with the largest dot product;
+    /// ties go to the lower index.
+    pub fn nearest(v: [f64; 3], n: usize) -> usize {
+        let mut best = (f64::NEG_INFINITY, 0);
+        for i in 0..n {
+            let d = direction(i, n);
+            let dot = d[0] * v[0] + d[1] * v[1] + d[2] * v[2];
+            if dot > best.0 {
+                best = (dot, i);
+            }
+        }
+        best.1
+    }
+
+    #[cfg(test)]
+    mod tests {
+        use super::*;
+
+        #[test]
+        fn lattice_points_are_unit_and_their_own_class() {
+            for i in 0..CLASSES {
+                let d = direction(i, CLASSES);
+                assert!(((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() - 1.0).abs() < 1e-12);
+                assert_eq!(nearest(d, CLASSES), i);
+            }
+            // Pinned values of the released definition.
+            let d = direction(0, CLASSES);
+            assert!(
+                (d[2] - (1.0 / 800.0 - 1.0)).abs() < 1e-15
+                    && (d[0] - (1.0 - d[2] * d[2]).sqrt()).abs() < 1e-15
+            );
+            assert_eq!(nearest([0.0, 0.0, 1.0], CLASSES), 799);
+            assert_eq!(nearest([0.0, 0.0, -5.0], CLASSES), 0);
+        }
+    }
+}
+
+/// Tables of the `candidates` stage.
+pub mod candidates {
+    use super::*;
+
+    pub const CANDIDATES: &str = "candidates";
+
+    pub fn candidates() -> TableSchema {
+        TableSchema {
+            name: CANDIDATES,
+            version: 1,
+            doc: "One row per grasp candidate: a centre's approach direction × in-plane angle × standoff. Key: (scene_id, instance_id, centre_id, direction_index, angle_index, depth_index); within a centre, candidate j = direction·(angles·depths) + angle·depths + depth (the released loader's order).",
+            schema: Arc::new(Schema::new(vec![
+                field(
+                    "scene_id",
+                    DataType::Utf8,
+                    false,
+                    "",
+                    "joins scenes.scene_id",
+                ),
+                field(
+                    "instance_id",
+                    DataType::UInt32,
+                    false,
+                    "",
+                    "joins scene_objects.instance_id",
+                ),
+                field(
+                    "centre_id",
+                    DataType::UInt32,
+                    false,
+                    "",
+                    "joins centres.centre_id",
+                ),
+                field(
+                    "direction_index",
+                    DataType::UInt8,
+                    false,
+                    "",
+                    "index of the approach direction V at this centre",
+                ),
+                field(
+                    "angle_index",
+                    DataType::UInt8,
+                    false,
+                    "",
+                    "in-plane rotation A = π·angle_index/angles",
+                ),
+                field(
+                    "depth_index",
+                    DataType::UInt8,
+                    false,
+                    "",
+                    "standoff D = depth_min + depth_index·depth_step",
+                ),
+                field(
+                    "approach",
+                    fixed_list_of(DataType::Float32, 3),
+                    false,
+                    "",
+                    "unit approach vector V (gripper z), world frame",
+                ),
+                field(
+                    "approach_class",
+                    DataType::UInt16,
+                    false,
+                    "",
+                    "nearest of the 800 Fibonacci-lattice directions (schemas::lattice)",
+                ),
+                field(
+                    "position",
+                    fixed_list_of(DataType::Float32, 3),
+                    false,
+                    "m",
+                    "gripper origin = centre − D·V, world frame",
+                ),
+                field(
+                    "orientation",
+                    fixed_list_of(DataType::Float32, 4),
+                    false,
+                    "",
+                    "gripper frame [x y z]·Rz(A) as a unit quaternion x, y, z, w",
+                ),
+            ])),
+        }
+    }
+}
+
 /// Every table graspforge writes, in documentation order.
 pub fn catalog() -> Vec<TableSchema> {
     vec![
@@ -727,6 +866,7 @@ pub fn catalog() -> Vec<TableSchema> {
         clouds::views(),
         clouds::clouds(),
         centres::centres(),
+        candidates::candidates(),
         engine::rejects(),
     ]
 }
@@ -794,6 +934,7 @@ fn type_name(dt: &DataType) -> String {
         DataType::Utf8 => "string".into(),
         DataType::Boolean => "bool".into(),
         DataType::UInt64 => "uint64".into(),
+        DataType::UInt16 => "uint16".into(),
         other => format!("{other}").to_lowercase(),
     }
 }

@@ -29,6 +29,17 @@ pub fn fixed_f64<'a>(rows: impl Iterator<Item = Option<&'a [f64]>>, n: i32) -> A
     Arc::new(b.finish())
 }
 
+/// A fixed-size list column of f32 (vectors, quaternions), no nulls.
+pub fn fixed_f32<'a>(rows: impl Iterator<Item = &'a [f32]>, n: i32) -> ArrayRef {
+    let mut b = FixedSizeListBuilder::new(arrow_array::builder::Float32Builder::new(), n)
+        .with_field(Arc::new(Field::new("item", DataType::Float32, false)));
+    for r in rows {
+        b.values().append_slice(r);
+        b.append(true);
+    }
+    Arc::new(b.finish())
+}
+
 /// A list column, one row per element of `rows`.
 pub fn lists<'a, T: ArrowPrimitiveType>(rows: impl Iterator<Item = &'a [T::Native]>) -> ArrayRef
 where

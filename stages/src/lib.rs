@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 use graspforge_pipeline::{Registry, boxed};
 
 pub mod arrays;
+pub mod candidates;
 pub mod centres;
 pub mod clouds;
 pub mod columns;
@@ -104,6 +105,7 @@ pub fn registry() -> Registry {
     r.register(boxed(scenes::Scenes));
     r.register(boxed(clouds::Clouds));
     r.register(boxed(centres::Centres));
+    r.register(boxed(candidates::Candidates));
     r.numerics = numerics();
     r
 }

@@ -278,3 +278,117 @@ fn centres_are_fps_picks_of_each_instances_cloud_points() {
     }
     assert!(checked >= 5, "only {checked} instances checked");
 }
+
+/// `candidates` on real scenes: every centre either fails the line of sight (a reject naming
+/// it) or gets exactly 3 × 12 × 7 candidates whose pose follows the reference construction.
+#[test]
+fn candidates_cover_every_clear_centre_with_the_released_grid() {
+    use graspforge_schemas::lattice;
+    let text = "seed = 3\n[stages.objects]\nbuiltin_count = 12\n[stages.scenes]\ncount = 2\n[stages.clouds]\nsv_views = 0\nresolution_scale = 0.15\n[stages.centres]\nper_object = 8\n[stages.candidates]\n";
+    let r = recipe(text);
+    let engine = Engine::new(Store::memory(), graspforge_stages::registry());
+    let rep = engine.run(&r, &RunOptions::default()).unwrap();
+    assert!(!rep.failed(), "{rep:?}");
+    type Centre = ([f64; 3], [f64; 3]);
+    let mut centres: BTreeMap<(String, u32, u32), Centre> = BTreeMap::new();
+    for b in engine.read_table(&r, "centres", "centres").unwrap() {
+        let k = Rows::new("centres", &b);
+        for i in 0..k.len() {
+            let p = k.f64s("position", i).unwrap().unwrap();
+            let n = k.f64s("normal", i).unwrap().unwrap();
+            centres.insert(
+                (
+                    k.str("scene_id", i).unwrap(),
+                    k.u32("instance_id", i).unwrap(),
+                    k.u32("centre_id", i).unwrap(),
+                ),
+                ([p[0], p[1], p[2]], [n[0], n[1], n[2]]),
+            );
+        }
+    }
+    let mut dropped = std::collections::BTreeSet::new();
+    for b in engine.read_table(&r, "candidates", "rejects").unwrap() {
+        let k = Rows::new("rejects", &b);
+        for i in 0..k.len() {
+            assert_eq!(k.str("reason", i).unwrap(), "line_of_sight");
+            let item = k.str("item", i).unwrap();
+            let (inst, cid) = item.split_once('/').unwrap();
+            dropped.insert((
+                k.str("shard_id", i).unwrap(),
+                inst.parse::<u32>().unwrap(),
+                cid.parse::<u32>().unwrap(),
+            ));
+        }
+    }
+    let mut per: BTreeMap<(String, u32, u32), usize> = BTreeMap::new();
+    for b in engine.read_table(&r, "candidates", "candidates").unwrap() {
+        let c = Rows::new("candidates", &b);
+        let col = |name: &str| b.column_by_name(name).unwrap().clone();
+        let (dir, ang, dep) = (
+            col("direction_index"),
+            col("angle_index"),
+            col("depth_index"),
+        );
+        use arrow_array::cast::AsArray;
+        use arrow_array::types::{Float32Type, UInt8Type, UInt16Type};
+        let (dir, ang, dep) = (
+            dir.as_primitive::<UInt8Type>(),
+            ang.as_primitive::<UInt8Type>(),
+            dep.as_primitive::<UInt8Type>(),
+        );
+        let class = b
+            .column_by_name("approach_class")
+            .unwrap()
+            .as_primitive::<UInt16Type>()
+            .clone();
+        let f3 = |name: &str, i: usize| {
+            let a = b
+                .column_by_name(name)
+                .unwrap()
+                .as_fixed_size_list()
+                .value(i);
+            a.as_primitive::<Float32Type>().values().to_vec()
+        };
+        for i in 0..c.len() {
+            let key = (
+                c.str("scene_id", i).unwrap(),
+                c.u32("instance_id", i).unwrap(),
+                c.u32("centre_id", i).unwrap(),
+            );
+            let (p, n) = centres[&key];
+            *per.entry(key).or_default() += 1;
+            assert!(dir.value(i) < 3 && ang.value(i) < 12 && dep.value(i) < 7);
+            let v = f3("approach", i);
+            let cosang = -(v[0] as f64 * n[0] + v[1] as f64 * n[1] + v[2] as f64 * n[2]);
+            assert!(
+                cosang >= (8.0f64).to_radians().cos() - 1e-5,
+                "approach outside the 8° cone"
+            );
+            assert_eq!(
+                class.value(i) as usize,
+                lattice::nearest([v[0] as f64, v[1] as f64, v[2] as f64], lattice::CLASSES)
+            );
+            let pos = f3("position", i);
+            let d = 0.01 * (dep.value(i) as f64 + 1.0);
+            for a in 0..3 {
+                assert!(
+                    (pos[a] as f64 - (p[a] - d * v[a] as f64)).abs() < 1e-5,
+                    "origin must be centre − D·V"
+                );
+            }
+        }
+    }
+    assert!(
+        !per.is_empty() && !dropped.is_empty(),
+        "need both kept and dropped centres: {} / {}",
+        per.len(),
+        dropped.len()
+    );
+    for key in centres.keys() {
+        match (per.get(key), dropped.contains(key)) {
+            (Some(&n), false) => assert_eq!(n, 3 * 12 * 7),
+            (None, true) => {}
+            other => panic!("centre {key:?}: {other:?}"),
+        }
+    }
+}

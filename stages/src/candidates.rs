@@ -1,0 +1,531 @@
+//! Stage `candidates`: approach-based grasp sampling at every centre. One shard per scene.
+//!
+//! For a centre p with normal n (facing out of the object):
+//! - line of sight: a ray from p + 0.015·n along n (length `los_length`); any hit — another
+//!   object, the object itself, the table — drops the centre (a reject `line_of_sight`);
+//! - approach directions V around the inward normal −n: preset `released` draws 3 directions
+//!   uniformly in an 8° cone; preset `paper` takes cone angles α = 0, π/6, … up to
+//!   `cone_max_deg`, each at azimuths every `azimuth_step_deg` (α = 0 once);
+//! - gripper frame: z = V; y = normalize(V × (0,0,1)) (fallback (0,1,0)); x = y × z;
+//!   R = [x y z]·Rz(A) with A = π·j/12, j < 12; origin = p − D·V with D = 0.01…0.07 (7 values);
+//! - each V's class is its nearest direction of the 800-direction Fibonacci lattice.
+//!
+//! Candidate j of a centre is (direction j / 84, angle (j / 7) % 12, depth j % 7) for the
+//! released grid, the released loader's order.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use arrow_array::{RecordBatch, StringArray, UInt8Array, UInt16Array, UInt32Array};
+use graspforge_pipeline::{
+    ParamDoc, ParamProblem, PlanContext, Reject, ShardContext, ShardOutput, ShardPlan, Stage,
+    StageError,
+};
+use graspforge_schemas::{
+    TableSchema, candidates as schema, centres as kschema, lattice, scenes as sschema,
+};
+use parry3d::math::Vector as Vec3;
+use parry3d::query::Ray;
+use parry3d::shape::TriMesh;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rapier3d::glamx::{Mat3, Quat};
+use serde::{Deserialize, Serialize};
+
+use crate::arrays::fixed_f32;
+use crate::clouds::{SceneGeometry, scene_geometry};
+use crate::columns::Rows;
+
+pub const NAME: &str = "candidates";
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CandidatesParams {
+    /// `released` (3 random directions in an 8° cone) or `paper` (cone angles in π/6 steps).
+    pub preset: String,
+    pub los_offset: f64,
+    pub los_length: f64,
+    /// released: directions per centre and the cone's half angle.
+    pub random_directions: u32,
+    pub random_cone_deg: f64,
+    /// paper: largest cone angle (multiples of 30° are taken up to it) and the azimuth step.
+    pub cone_max_deg: f64,
+    pub cone_step_deg: f64,
+    pub azimuth_step_deg: f64,
+    pub angles: u32,
+    pub depth_min: f64,
+    pub depth_step: f64,
+    pub depths: u32,
+    pub table_half: f64,
+}
+
+impl Default for CandidatesParams {
+    fn default() -> Self {
+        CandidatesParams {
+            preset: "released".into(),
+            los_offset: 0.015,
+            los_length: 1.0,
+            random_directions: 3,
+            random_cone_deg: 8.0,
+            cone_max_deg: 60.0,
+            cone_step_deg: 30.0,
+            azimuth_step_deg: 60.0,
+            angles: 12,
+            depth_min: 0.01,
+            depth_step: 0.01,
+            depths: 7,
+            table_half: 0.6,
+        }
+    }
+}
+
+/// The gripper frame for approach `v` and in-plane angle `a` (radians).
+pub fn gripper_rotation(v: Vec3, a: f32) -> Quat {
+    let z = v.normalize();
+    let mut y = z.cross(Vec3::Z);
+    if y.length() < 1e-6 {
+        y = Vec3::Y;
+    } else {
+        y = y.normalize();
+    }
+    let x = y.cross(z);
+    let base = Mat3::from_cols(x, y, z);
+    Quat::from_mat3(&(base * Mat3::from_rotation_z(a))).normalize()
+}
+
+/// Approach directions at a centre with outward normal `n`.
+pub fn directions(p: &CandidatesParams, n: Vec3, rng: &mut ChaCha8Rng) -> Vec<Vec3> {
+    let u = -n.normalize();
+    // An orthonormal basis (e1, e2) perpendicular to u.
+    let helper = if u.z.abs() < 0.9 { Vec3::Z } else { Vec3::X };
+    let e1 = u.cross(helper).normalize();
+    let e2 = u.cross(e1);
+    let around = |alpha: f64, phi: f64| {
+        let (sa, ca) = (alpha.sin() as f32, alpha.cos() as f32);
+        (u * ca + (e1 * phi.cos() as f32 + e2 * phi.sin() as f32) * sa).normalize()
+    };
+    if p.preset == "paper" {
+        let mut out = Vec::new();
+        let mut alpha = 0.0f64;
+        while alpha <= p.cone_max_deg + 1e-9 {
+            if alpha == 0.0 {
+                out.push(u);
+            } else {
+                let mut phi = 0.0f64;
+                while phi < 360.0 - 1e-9 {
+                    out.push(around(alpha.to_radians(), phi.to_radians()));
+                    phi += p.azimuth_step_deg;
+                }
+            }
+            alpha += p.cone_step_deg;
+        }
+        out
+    } else {
+        let cmin = p.random_cone_deg.to_radians().cos();
+        (0..p.random_directions)
+            .map(|_| {
+                // Uniform on the spherical cap: cos α uniform in [cos θ, 1].
+                let c: f64 = rng.random_range(cmin..=1.0);
+                let phi: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+                around(c.acos(), phi)
+            })
+            .collect()
+    }
+}
+
+/// Whether the line of sight from `p` along the outward normal `n` is clear.
+pub fn line_of_sight(scene: &SceneGeometry, p: Vec3, n: Vec3, offset: f32, length: f32) -> bool {
+    let n = n.normalize();
+    let ray = Ray::new(p + n * offset, n);
+    scene.cast(&ray).is_none_or(|h| h.depth > length)
+}
+
+pub struct Candidates;
+
+impl Stage for Candidates {
+    type Params = CandidatesParams;
+
+    fn name(&self) -> &'static str {
+        NAME
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn description(&self) -> &'static str {
+        "Approach-based grasp sampling: line of sight along the normal, approach directions around the inward normal, in-plane angles × standoffs."
+    }
+    fn inputs(&self) -> Vec<&'static str> {
+        vec!["centres", "scenes", "objects"]
+    }
+    fn tables(&self) -> Vec<TableSchema> {
+        vec![schema::candidates()]
+    }
+    fn param_docs(&self) -> Vec<ParamDoc> {
+        let d = |name, unit, doc| ParamDoc { name, unit, doc };
+        vec![
+            d(
+                "preset",
+                "",
+                "`released` (random directions in a cone) or `paper` (cone angles in steps, azimuth steps)",
+            ),
+            d(
+                "los_offset",
+                "m",
+                "line-of-sight ray starts this far out along the normal (released: 0.015)",
+            ),
+            d(
+                "los_length",
+                "m",
+                "line-of-sight ray length; any hit drops the centre (released: 1)",
+            ),
+            d(
+                "random_directions",
+                "",
+                "released: approach directions per centre (3)",
+            ),
+            d(
+                "random_cone_deg",
+                "deg",
+                "released: half angle of the cone around the inward normal (8)",
+            ),
+            d("cone_max_deg", "deg", "paper: largest cone angle α"),
+            d(
+                "cone_step_deg",
+                "deg",
+                "paper: step between cone angles (π/6 = 30)",
+            ),
+            d(
+                "azimuth_step_deg",
+                "deg",
+                "paper: step between azimuths at each α > 0",
+            ),
+            d(
+                "angles",
+                "",
+                "in-plane rotations A = π·j/angles (released: 12)",
+            ),
+            d("depth_min", "m", "smallest standoff D (released: 0.01)"),
+            d("depth_step", "m", "standoff step (released: 0.01)"),
+            d("depths", "", "standoffs (released: 7, so 0.01..0.07)"),
+            d(
+                "table_half",
+                "m",
+                "half size of the table the line of sight can hit",
+            ),
+        ]
+    }
+    fn check(&self, p: &CandidatesParams) -> Result<(), ParamProblem> {
+        let bad = |path: &str, message: String| {
+            Err(ParamProblem {
+                path: path.into(),
+                message,
+            })
+        };
+        if !["released", "paper"].contains(&p.preset.as_str()) {
+            return bad(
+                "preset",
+                format!("{:?}: expected `released` or `paper`", p.preset),
+            );
+        }
+        if p.angles == 0 || p.depths == 0 || p.angles > 255 || p.depths > 255 {
+            return bad("angles", "angles and depths must be in 1..=255".into());
+        }
+        if p.preset == "paper" && (p.cone_step_deg <= 0.0 || p.azimuth_step_deg <= 0.0) {
+            return bad(
+                "cone_step_deg",
+                "cone_step_deg and azimuth_step_deg must be positive".into(),
+            );
+        }
+        if !(0.0..90.0).contains(&p.random_cone_deg) || !(0.0..90.0).contains(&p.cone_max_deg) {
+            return bad(
+                "random_cone_deg",
+                "cone angles must be in [0, 90) degrees".into(),
+            );
+        }
+        Ok(())
+    }
+    fn plan(&self, _p: &CandidatesParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
+        let scenes: BTreeMap<&str, &graspforge_pipeline::stage::PlannedShard> =
+            ctx.upstream["scenes"]
+                .iter()
+                .map(|s| (s.id.as_str(), s))
+                .collect();
+        ctx.upstream["centres"]
+            .iter()
+            .map(|c| {
+                let scene = scenes
+                    .get(c.id.as_str())
+                    .ok_or_else(|| StageError::new(format!("centres/{} has no scene", c.id)))?;
+                let mut reads = vec![
+                    ("centres".to_string(), c.id.clone()),
+                    ("scenes".to_string(), c.id.clone()),
+                ];
+                reads.extend(scene.reads.iter().cloned());
+                Ok(ShardPlan {
+                    id: c.id.clone(),
+                    fingerprint: None,
+                    reads,
+                    data: serde_json::Value::Null,
+                })
+            })
+            .collect()
+    }
+    fn run_shard(
+        &self,
+        p: &CandidatesParams,
+        shard: &ShardPlan,
+        ctx: &ShardContext,
+    ) -> Result<ShardOutput, StageError> {
+        let mut out = ShardOutput::default();
+        let placed = ctx
+            .inputs
+            .read("scenes", &shard.id, sschema::SCENE_OBJECTS)?;
+        let centres = ctx.inputs.read("centres", &shard.id, kschema::CENTRES)?;
+        let mut meshes: BTreeMap<String, Arc<TriMesh>> = BTreeMap::new();
+        let geometry = scene_geometry(&placed, p.table_half as f32, |object| {
+            if let Some(m) = meshes.get(object) {
+                return Ok(m.clone());
+            }
+            let mut found = None;
+            for b in ctx.inputs.read(
+                "objects",
+                object,
+                graspforge_schemas::objects::OBJECT_MESHES,
+            )? {
+                if b.num_rows() > 0 {
+                    found = Some(Arc::new(crate::clouds::mesh_from_rows(
+                        &Rows::new("object_meshes", &b),
+                        0,
+                    )?));
+                }
+            }
+            let m =
+                found.ok_or_else(|| StageError::new(format!("objects/{object} has no mesh")))?;
+            meshes.insert(object.to_string(), m.clone());
+            Ok(m)
+        })?;
+        let mut cols = Columns::default();
+        let (mut kept, mut dropped) = (0u32, 0u32);
+        for b in &centres {
+            let r = Rows::new(kschema::CENTRES, b);
+            for i in 0..r.len() {
+                let inst = r.u32("instance_id", i)?;
+                let cid = r.u32("centre_id", i)?;
+                let pos = r.f64s("position", i)?.unwrap_or_default();
+                let nor = r.f64s("normal", i)?.unwrap_or_default();
+                let pt = Vec3::new(pos[0] as f32, pos[1] as f32, pos[2] as f32);
+                let n = Vec3::new(nor[0] as f32, nor[1] as f32, nor[2] as f32);
+                if !line_of_sight(&geometry, pt, n, p.los_offset as f32, p.los_length as f32) {
+                    dropped += 1;
+                    out.rejects.push(Reject {
+                        item: format!("{inst}/{cid}"),
+                        file: None,
+                        field: Some("line_of_sight".into()),
+                        reason: "line_of_sight".into(),
+                        detail: format!("the ray from centre {cid} of instance {inst} along its normal hits the scene"),
+                    });
+                    continue;
+                }
+                kept += 1;
+                let seed =
+                    graspforge_pipeline::derive_seed(ctx.seed, NAME, &format!("{inst}/{cid}"));
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                for (a, v) in directions(p, n, &mut rng).into_iter().enumerate() {
+                    let class =
+                        lattice::nearest([v.x as f64, v.y as f64, v.z as f64], lattice::CLASSES)
+                            as u16;
+                    for j in 0..p.angles {
+                        let q =
+                            gripper_rotation(v, std::f32::consts::PI * j as f32 / p.angles as f32);
+                        for d in 0..p.depths {
+                            let depth = (p.depth_min + p.depth_step * d as f64) as f32;
+                            cols.push(
+                                inst,
+                                cid,
+                                a as u8,
+                                j as u8,
+                                d as u8,
+                                v,
+                                class,
+                                pt - v * depth,
+                                q,
+                            );
+                        }
+                    }
+                }
+            }
+        }
+        out.metrics.insert("centres_kept".into(), kept as f64);
+        out.metrics
+            .insert("centres_dropped_line_of_sight".into(), dropped as f64);
+        out.metrics
+            .insert("candidates".into(), cols.inst.len() as f64);
+        out.tables.insert(
+            schema::CANDIDATES.into(),
+            vec![
+                cols.batch(&shard.id)
+                    .map_err(|e| StageError::new(e.to_string()))?,
+            ],
+        );
+        Ok(out)
+    }
+}
+
+#[derive(Default)]
+struct Columns {
+    inst: Vec<u32>,
+    centre: Vec<u32>,
+    dir: Vec<u8>,
+    angle: Vec<u8>,
+    depth: Vec<u8>,
+    approach: Vec<[f32; 3]>,
+    class: Vec<u16>,
+    position: Vec<[f32; 3]>,
+    orientation: Vec<[f32; 4]>,
+}
+
+impl Columns {
+    #[allow(clippy::too_many_arguments)]
+    fn push(
+        &mut self,
+        inst: u32,
+        centre: u32,
+        dir: u8,
+        angle: u8,
+        depth: u8,
+        v: Vec3,
+        class: u16,
+        pos: Vec3,
+        q: Quat,
+    ) {
+        self.inst.push(inst);
+        self.centre.push(centre);
+        self.dir.push(dir);
+        self.angle.push(angle);
+        self.depth.push(depth);
+        self.approach.push(v.to_array());
+        self.class.push(class);
+        self.position.push(pos.to_array());
+        self.orientation.push(q.to_array());
+    }
+    fn batch(self, scene: &str) -> Result<RecordBatch, arrow_schema::ArrowError> {
+        let n = self.inst.len();
+        RecordBatch::try_new(
+            schema::candidates().schema,
+            vec![
+                Arc::new(StringArray::from(vec![scene; n])),
+                Arc::new(UInt32Array::from(self.inst)),
+                Arc::new(UInt32Array::from(self.centre)),
+                Arc::new(UInt8Array::from(self.dir)),
+                Arc::new(UInt8Array::from(self.angle)),
+                Arc::new(UInt8Array::from(self.depth)),
+                fixed_f32(self.approach.iter().map(|v| &v[..]), 3),
+                Arc::new(UInt16Array::from(self.class)),
+                fixed_f32(self.position.iter().map(|v| &v[..]), 3),
+                fixed_f32(self.orientation.iter().map(|v| &v[..]), 4),
+            ],
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::clouds::Instance;
+    use parry3d::math::Pose;
+
+    #[test]
+    fn gripper_frame_follows_the_reference() {
+        for v in [
+            Vec3::new(0.0, 0.0, -1.0),
+            Vec3::new(0.3, -0.2, -0.9),
+            Vec3::new(1.0, 0.0, 0.0),
+        ] {
+            let v = v.normalize();
+            for j in 0..12 {
+                let a = std::f32::consts::PI * j as f32 / 12.0;
+                let q = gripper_rotation(v, a);
+                let (x, y, z) = (q * Vec3::X, q * Vec3::Y, q * Vec3::Z);
+                assert!((z - v).length() < 1e-5, "z must be V");
+                assert!(
+                    x.dot(y).abs() < 1e-5 && (x.cross(y) - z).length() < 1e-5,
+                    "right-handed orthonormal"
+                );
+                // j = 0: y = normalize(V × up), or (0,1,0) when V is vertical.
+                if j == 0 {
+                    let want = if v.cross(Vec3::Z).length() < 1e-6 {
+                        Vec3::Y
+                    } else {
+                        v.cross(Vec3::Z).normalize()
+                    };
+                    assert!((y - want).length() < 1e-5);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn directions_follow_each_preset() {
+        let n = Vec3::new(0.2, 0.1, 1.0).normalize();
+        let mut r = ChaCha8Rng::seed_from_u64(1);
+        let released = CandidatesParams::default();
+        let d = directions(&released, n, &mut r);
+        assert_eq!(d.len(), 3);
+        for v in &d {
+            let angle = v.dot(-n).clamp(-1.0, 1.0).acos().to_degrees();
+            assert!(angle <= 8.0 + 1e-3, "{angle}° outside the 8° cone");
+        }
+        let paper = CandidatesParams {
+            preset: "paper".into(),
+            ..Default::default()
+        };
+        let d = directions(&paper, n, &mut r);
+        assert_eq!(d.len(), 1 + 6 + 6);
+        let mut angles: Vec<i32> = d
+            .iter()
+            .map(|v| v.dot(-n).clamp(-1.0, 1.0).acos().to_degrees().round() as i32)
+            .collect();
+        angles.dedup();
+        assert_eq!(angles, [0, 30, 60]);
+    }
+
+    #[test]
+    fn blocked_line_of_sight_drops_the_centre() {
+        let m = graspforge_datasets::builtin::cuboid(0.05, 0.05, 0.01);
+        let mesh = Arc::new(
+            TriMesh::new(
+                m.vertices
+                    .iter()
+                    .map(|v| Vec3::new(v[0] as f32, v[1] as f32, v[2] as f32))
+                    .collect(),
+                m.triangles.iter().map(|t| t.map(|i| i as u32)).collect(),
+            )
+            .unwrap(),
+        );
+        // A slab 0.2 m above a point on the table-level object.
+        let scene = SceneGeometry {
+            instances: vec![Instance::new(
+                2,
+                mesh,
+                Pose::from_translation(Vec3::new(0.0, 0.0, 0.2)),
+            )],
+            table_half: 0.6,
+        };
+        assert!(
+            !line_of_sight(&scene, Vec3::new(0.0, 0.0, 0.05), Vec3::Z, 0.015, 1.0),
+            "the slab blocks it"
+        );
+        assert!(
+            line_of_sight(&scene, Vec3::new(0.3, 0.0, 0.05), Vec3::Z, 0.015, 1.0),
+            "clear beside the slab"
+        );
+        assert!(
+            line_of_sight(&scene, Vec3::new(0.0, 0.0, 0.05), Vec3::Z, 0.015, 0.1),
+            "too short to reach it"
+        );
+        assert!(
+            !line_of_sight(&scene, Vec3::new(0.3, 0.0, 0.05), -Vec3::Z, 0.015, 1.0),
+            "facing the table"
+        );
+    }
+}
