@@ -3,11 +3,17 @@
 //! For a centre p with normal n (facing out of the object):
 //! - line of sight: a ray from p + 0.015·n along n (length `los_length`); any hit — another
 //!   object, the object itself, the table — drops the centre (a reject `line_of_sight`);
-//! - approach directions V around the inward normal −n: preset `released` draws 3 directions
+//! - approach vectors V around the (outward) normal n: preset `released` draws 3 directions
 //!   uniformly in an 8° cone; preset `paper` takes cone angles α = 0, π/6, … up to
 //!   `cone_max_deg`, each at azimuths every `azimuth_step_deg` (α = 0 once);
 //! - gripper frame: z = V; y = normalize(V × (0,0,1)) (fallback (0,1,0)); x = y × z;
-//!   R = [x y z]·Rz(A) with A = π·j/12, j < 12; origin = p − D·V with D = 0.01…0.07 (7 values);
+//!   R = [x y z]·Rz(A) with A = π·j/12, j < 12; origin = p − D·V with D = 0.01…0.07 (7 values).
+//!
+//! Convention: as in the released code, V points from the fingertips back towards the palm,
+//! so the gripper moves along −V to grasp. Its origin is at the fingertips, D past the centre
+//! into the object, and the reference gripper's boxes sit at z ≥ 0 (fingers 0–0.06, palm
+//! 0.06–0.18): with V around the outward normal the palm stays outside the object. (An inward
+//! V with the same origin rule would put the palm inside every object.)
 //! - each V's class is its nearest direction of the 800-direction Fibonacci lattice.
 //!
 //! Candidate j of a centre is (direction j / 84, angle (j / 7) % 12, depth j % 7) for the
@@ -93,9 +99,9 @@ pub fn gripper_rotation(v: Vec3, a: f32) -> Quat {
     Quat::from_mat3(&(base * Mat3::from_rotation_z(a))).normalize()
 }
 
-/// Approach directions at a centre with outward normal `n`.
+/// Approach vectors at a centre with outward normal `n` (see the module's convention).
 pub fn directions(p: &CandidatesParams, n: Vec3, rng: &mut ChaCha8Rng) -> Vec<Vec3> {
-    let u = -n.normalize();
+    let u = n.normalize();
     // An orthonormal basis (e1, e2) perpendicular to u.
     let helper = if u.z.abs() < 0.9 { Vec3::Z } else { Vec3::X };
     let e1 = u.cross(helper).normalize();
@@ -152,7 +158,7 @@ impl Stage for Candidates {
         1
     }
     fn description(&self) -> &'static str {
-        "Approach-based grasp sampling: line of sight along the normal, approach directions around the inward normal, in-plane angles × standoffs."
+        "Approach-based grasp sampling: line of sight along the normal, approach vectors around the normal, in-plane angles × standoffs."
     }
     fn inputs(&self) -> Vec<&'static str> {
         vec!["centres", "scenes", "objects"]
@@ -472,7 +478,7 @@ mod tests {
         let d = directions(&released, n, &mut r);
         assert_eq!(d.len(), 3);
         for v in &d {
-            let angle = v.dot(-n).clamp(-1.0, 1.0).acos().to_degrees();
+            let angle = v.dot(n).clamp(-1.0, 1.0).acos().to_degrees();
             assert!(angle <= 8.0 + 1e-3, "{angle}° outside the 8° cone");
         }
         let paper = CandidatesParams {
@@ -483,7 +489,7 @@ mod tests {
         assert_eq!(d.len(), 1 + 6 + 6);
         let mut angles: Vec<i32> = d
             .iter()
-            .map(|v| v.dot(-n).clamp(-1.0, 1.0).acos().to_degrees().round() as i32)
+            .map(|v| v.dot(n).clamp(-1.0, 1.0).acos().to_degrees().round() as i32)
             .collect();
         angles.dedup();
         assert_eq!(angles, [0, 30, 60]);

@@ -359,7 +359,7 @@ fn candidates_cover_every_clear_centre_with_the_released_grid() {
             *per.entry(key).or_default() += 1;
             assert!(dir.value(i) < 3 && ang.value(i) < 12 && dep.value(i) < 7);
             let v = f3("approach", i);
-            let cosang = -(v[0] as f64 * n[0] + v[1] as f64 * n[1] + v[2] as f64 * n[2]);
+            let cosang = v[0] as f64 * n[0] + v[1] as f64 * n[1] + v[2] as f64 * n[2];
             assert!(
                 cosang >= (8.0f64).to_radians().cos() - 1e-5,
                 "approach outside the 8° cone"
