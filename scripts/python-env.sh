@@ -7,7 +7,7 @@ set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 venv="$root/.venv"
 stamp="$venv/.graspforge-reqs"
-reqs="pyarrow==26.0.1 duckdb==2.0.1"
+reqs="pyarrow==26.0.1 duckdb==2.0.1 python-fcl==0.7.0.11 numpy==2.4.6"
 if [ ! -x "$venv/bin/python" ] || [ "$(cat "$stamp" 2>/dev/null)" != "$reqs" ]; then
   python3 -m venv "$venv" >&2
   "$venv/bin/python" -m pip install --quiet --disable-pip-version-check $reqs >&2

@@ -221,7 +221,7 @@ fn ycb_meshes_ingest_with_centres_of_mass_away_from_their_origins() {
     let o = gf(
         dir.path(),
         &[
-            "run", recipe, "--store", "s", "--quiet", "--json", "--set", &src,
+            "run", recipe, "--store", "s", "--quiet", "--json", "--until", "objects", "--set", &src,
         ],
     );
     assert_eq!(code(&o), 0, "{}", text(&o));

@@ -5,6 +5,7 @@
 pub mod builtin;
 pub mod error;
 pub mod folder;
+pub mod gripper;
 pub mod mesh;
 pub mod process;
 

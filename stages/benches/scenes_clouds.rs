@@ -1,5 +1,6 @@
-//! Scene assembly (scenes/s at 10 objects) and ray casting (rays/s on a 10k-triangle mesh at
-//! 640×480).
+//! Scene assembly (scenes/s at 10 objects), ray casting (rays/s on a 10k-triangle mesh at
+//! 640×480) and four-box gripper checks (checks/s against a 10k-triangle mesh; python-fcl does
+//! ~16.6k/s on this machine).
 //!
 //!   cargo bench -p graspforge-stages --bench scenes_clouds
 
@@ -112,5 +113,71 @@ fn raycast(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, assembly, raycast);
+fn collision(c: &mut Criterion) {
+    use graspforge_datasets::gripper::Gripper;
+    use graspforge_stages::candidates::gripper_rotation;
+    use graspforge_stages::collision::{Scene, Solid, check};
+    use parry3d::shape::TriMeshFlags;
+    use rand::{Rng, SeedableRng};
+    let m = builtin::torus(0.06, 0.02, 100, 50);
+    let mesh = TriMesh::with_flags(
+        m.vertices
+            .iter()
+            .map(|v| Vec3::new(v[0] as f32, v[1] as f32, v[2] as f32))
+            .collect(),
+        m.triangles.iter().map(|t| t.map(|i| i as u32)).collect(),
+        TriMeshFlags::ORIENTED,
+    )
+    .unwrap();
+    let scene = Scene {
+        solids: vec![Solid::new(
+            1,
+            Arc::new(mesh),
+            Pose::from_translation(Vec3::new(0.0, 0.0, 0.02)),
+        )],
+        table_half: 0.6,
+    };
+    let gripper = Gripper::load("fetch").unwrap();
+    // 1,000 candidate poses around the torus: origins within its extent, approaches over the
+    // upper hemisphere, any in-plane angle (a realistic mix of passes and collisions).
+    let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let poses: Vec<Pose> = (0..1000)
+        .map(|_| {
+            let o = Vec3::new(
+                r.random_range(-0.09..0.09),
+                r.random_range(-0.09..0.09),
+                r.random_range(0.0..0.06),
+            );
+            let v = Vec3::new(
+                r.random_range(-1.0..1.0),
+                r.random_range(-1.0..1.0),
+                r.random_range(0.2..1.0),
+            )
+            .normalize();
+            Pose::from_parts(
+                o,
+                gripper_rotation(v, r.random_range(0.0..std::f32::consts::PI)),
+            )
+        })
+        .collect();
+    let passes = poses
+        .iter()
+        .filter(|p| check(&scene, 1, &gripper, p, 4).pass)
+        .count();
+    eprintln!("collision: {passes} of 1000 poses pass");
+    let mut g = c.benchmark_group("collision");
+    g.sample_size(10).measurement_time(Duration::from_secs(8));
+    g.throughput(Throughput::Elements(poses.len() as u64));
+    g.bench_function("four-box-checks-torus-10k-tris/threads-1", |b| {
+        b.iter(|| {
+            poses
+                .iter()
+                .filter(|p| check(&scene, 1, &gripper, p, 4).pass)
+                .count()
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, assembly, raycast, collision);
 criterion_main!(benches);

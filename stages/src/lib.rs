@@ -9,6 +9,7 @@ pub mod arrays;
 pub mod candidates;
 pub mod centres;
 pub mod clouds;
+pub mod collision;
 pub mod columns;
 pub mod objects;
 pub mod render;
@@ -106,6 +107,7 @@ pub fn registry() -> Registry {
     r.register(boxed(clouds::Clouds));
     r.register(boxed(centres::Centres));
     r.register(boxed(candidates::Candidates));
+    r.register(boxed(collision::Collision));
     r.numerics = numerics();
     r
 }

@@ -1,0 +1,702 @@
+//! Stage `collision`: the four-box gripper check. For each candidate, in the gripper frame of
+//! its pose: finger and base boxes must overlap no scene geometry (every object, the target
+//! too, and the table); the closing region must overlap the target. Exact box-vs-TriMesh tests
+//! (parry3d, BVH per mesh built once per scene), plus point containment for a box wholly inside
+//! a closed mesh.
+//!
+//! Overlap quality ("IoU" in the paper): for each box, the fraction of its volume inside the
+//! target, estimated on a regular grid of `overlap_samples`³ cell centres tested for
+//! containment in the target's oriented mesh. Each sample stands for one cell; the estimate is
+//! exact when no cell is cut by the surface, and is off by at most the fraction of cells the
+//! surface cuts (≤ 1 − (1 − 2/n)³ of the box for n samples per axis, in the worst case). A box
+//! that does not touch the target has overlap 0 without sampling.
+//!
+//! Collision quality = checks passed / 4 (two fingers, base, closing region), as the released
+//! code; the first failing check is the reason. An object stops being checked once
+//! `object_cap` of its candidates pass (released: 500); the rest are recorded as `object_cap`.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use arrow_array::types::Float32Type;
+use arrow_array::{BooleanArray, Float32Array, RecordBatch, StringArray, UInt8Array, UInt32Array};
+use graspforge_datasets::gripper::{Gripper, Role};
+use graspforge_pipeline::{
+    ParamDoc, ParamProblem, PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError,
+};
+use graspforge_schemas::{
+    TableSchema, candidates as cschema, collisions as schema, scenes as sschema,
+};
+use parry3d::bounding_volume::{Aabb, BoundingVolume};
+use parry3d::math::{Pose, Vector as Vec3};
+use parry3d::query::RayCast;
+use parry3d::shape::{Cuboid, TriMesh, TriMeshFlags};
+use rapier3d::glamx::Quat;
+use serde::{Deserialize, Serialize};
+
+use crate::arrays::lists;
+use crate::columns::Rows;
+
+pub const NAME: &str = "collision";
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CollisionParams {
+    /// `fetch`, `franka_panda`, or a path to a gripper TOML.
+    pub gripper: String,
+    /// Stop checking an object once this many of its candidates pass (0 = no cap).
+    pub object_cap: u32,
+    /// Samples per axis for the overlap fraction.
+    pub overlap_samples: u32,
+    pub table_half: f64,
+}
+
+impl Default for CollisionParams {
+    fn default() -> Self {
+        CollisionParams {
+            gripper: "fetch".into(),
+            object_cap: 500,
+            overlap_samples: 4,
+            table_half: 0.6,
+        }
+    }
+}
+
+/// A placed, closed mesh.
+pub struct Solid {
+    pub id: u32,
+    pub mesh: Arc<TriMesh>,
+    pub pose: Pose,
+    aabb: Aabb,
+}
+
+impl Solid {
+    pub fn new(id: u32, mesh: Arc<TriMesh>, pose: Pose) -> Self {
+        let aabb = mesh.aabb(&pose);
+        Solid {
+            id,
+            mesh,
+            pose,
+            aabb,
+        }
+    }
+    fn touches(&self, pose: &Pose, b: &Cuboid) -> bool {
+        let bb = b.aabb(pose);
+        if !bb.intersects(&self.aabb) {
+            return false;
+        }
+        // In the mesh's frame: the triangles whose bounding boxes meet the box's, then an exact
+        // separating-axis test of each against the box.
+        let rel = self.pose.inv_mul(pose);
+        let local_aabb = b.aabb(&rel);
+        let h = b.half_extents;
+        self.mesh.bvh().intersect_aabb(&local_aabb).any(|i| {
+            let t = self.mesh.triangle(i);
+            let (a, bb, c) = (
+                rel.inverse_transform_point(t.a),
+                rel.inverse_transform_point(t.b),
+                rel.inverse_transform_point(t.c),
+            );
+            triangle_meets_box(a, bb, c, h)
+        }) || self.contains(pose.translation)
+    }
+    /// Point containment by ray-crossing parity (the mesh is closed): cheaper than a
+    /// closest-point projection, one BVH ray cast per crossing.
+    pub fn contains(&self, world: Vec3) -> bool {
+        if !self.aabb.contains_local_point(world) {
+            return false;
+        }
+        let local = self.pose.inverse_transform_point(world);
+        let dir = Vec3::new(0.577_350_3, 0.577_349_1, 0.577_351_5);
+        let mut origin = local;
+        let mut crossings = 0;
+        for _ in 0..64 {
+            match self
+                .mesh
+                .cast_local_ray(&parry3d::query::Ray::new(origin, dir), f32::MAX, false)
+            {
+                Some(t) => {
+                    crossings += 1;
+                    origin += dir * (t + 1e-5);
+                }
+                None => break,
+            }
+        }
+        crossings % 2 == 1
+    }
+}
+
+/// Exact triangle vs axis-aligned box (centred at the origin, half extents `h`) overlap by
+/// the separating axis theorem: the box's 3 face normals, the triangle's normal and the 9 edge
+/// cross products (Akenine-Möller's test).
+pub fn triangle_meets_box(v0: Vec3, v1: Vec3, v2: Vec3, h: Vec3) -> bool {
+    for k in 0..3 {
+        let (lo, hi) = (v0[k].min(v1[k]).min(v2[k]), v0[k].max(v1[k]).max(v2[k]));
+        if lo > h[k] || hi < -h[k] {
+            return false;
+        }
+    }
+    let (e0, e1, e2) = (v1 - v0, v2 - v1, v0 - v2);
+    let n = e0.cross(e1);
+    let radius = |a: Vec3| h.x * a.x.abs() + h.y * a.y.abs() + h.z * a.z.abs();
+    if n.dot(v0).abs() > radius(n) {
+        return false;
+    }
+    for e in [e0, e1, e2] {
+        for u in [Vec3::X, Vec3::Y, Vec3::Z] {
+            let a = u.cross(e);
+            let (p0, p1, p2) = (a.dot(v0), a.dot(v1), a.dot(v2));
+            let r = radius(a);
+            if p0.min(p1).min(p2) > r || p0.max(p1).max(p2) < -r {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+pub struct Scene {
+    pub solids: Vec<Solid>,
+    pub table_half: f32,
+}
+
+/// The verdict on one candidate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Verdict {
+    pub pass: bool,
+    /// Checks passed / number of boxes.
+    pub quality: f32,
+    /// First failing check, e.g. `finger_left_collision`, `closing_region_empty`.
+    pub reason: Option<String>,
+    /// Per gripper box, the fraction of its volume inside the target.
+    pub overlap: Vec<f32>,
+}
+
+/// Check the gripper at `pose` (gripper frame → world) against `scene`, grasping `target`.
+pub fn check(scene: &Scene, target: u32, gripper: &Gripper, pose: &Pose, samples: u32) -> Verdict {
+    let mut passed = 0;
+    let mut reason = None;
+    let mut overlap = Vec::with_capacity(gripper.boxes.len());
+    let tgt = scene.solids.iter().find(|s| s.id == target);
+    for b in &gripper.boxes {
+        let half = Vec3::new(
+            b.size[0] as f32 / 2.0,
+            b.size[1] as f32 / 2.0,
+            b.size[2] as f32 / 2.0,
+        );
+        let cub = Cuboid::new(half);
+        let bp = *pose
+            * Pose::from_translation(Vec3::new(
+                b.centre[0] as f32,
+                b.centre[1] as f32,
+                b.centre[2] as f32,
+            ));
+        let touches_target = tgt.is_some_and(|t| t.touches(&bp, &cub));
+        overlap.push(if touches_target {
+            tgt.map_or(0.0, |t| fraction_inside(t, &bp, half, samples))
+        } else {
+            0.0
+        });
+        let ok = match b.role {
+            Role::Closing => touches_target,
+            Role::Finger | Role::Base => {
+                !touches_target
+                    && !scene
+                        .solids
+                        .iter()
+                        .any(|s| s.id != target && s.touches(&bp, &cub))
+                    && !below_table(&bp, half, scene.table_half)
+            }
+        };
+        if ok {
+            passed += 1;
+        } else if reason.is_none() {
+            reason = Some(match b.role {
+                Role::Closing => format!("{}_empty", b.name),
+                _ => format!("{}_collision", b.name),
+            });
+        }
+    }
+    let n = gripper.boxes.len() as f32;
+    Verdict {
+        pass: reason.is_none(),
+        quality: passed as f32 / n,
+        reason,
+        overlap,
+    }
+}
+
+/// Any corner of the box below the table top, over the table.
+fn below_table(pose: &Pose, half: Vec3, table_half: f32) -> bool {
+    (0..8).any(|i| {
+        let c = Vec3::new(
+            if i & 1 == 0 { -half.x } else { half.x },
+            if i & 2 == 0 { -half.y } else { half.y },
+            if i & 4 == 0 { -half.z } else { half.z },
+        );
+        let w = *pose * c;
+        w.z < 0.0 && w.x.abs() <= table_half && w.y.abs() <= table_half
+    })
+}
+
+fn fraction_inside(t: &Solid, pose: &Pose, half: Vec3, n: u32) -> f32 {
+    let n = n.max(1);
+    let mut inside = 0;
+    for i in 0..n {
+        for j in 0..n {
+            for k in 0..n {
+                let f = |m: u32, h: f32| -h + (2.0 * m as f32 + 1.0) * h / n as f32;
+                let p = *pose * Vec3::new(f(i, half.x), f(j, half.y), f(k, half.z));
+                if t.contains(p) {
+                    inside += 1;
+                }
+            }
+        }
+    }
+    inside as f32 / (n * n * n) as f32
+}
+
+pub struct Collision;
+
+impl Stage for Collision {
+    type Params = CollisionParams;
+
+    fn name(&self) -> &'static str {
+        NAME
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn description(&self) -> &'static str {
+        "Four-box gripper check per candidate: fingers and base free of the scene and table, closing region on the target; overlap fractions and collision quality."
+    }
+    fn inputs(&self) -> Vec<&'static str> {
+        vec!["candidates", "scenes", "objects"]
+    }
+    fn tables(&self) -> Vec<TableSchema> {
+        vec![schema::collisions()]
+    }
+    fn param_docs(&self) -> Vec<ParamDoc> {
+        let d = |name, unit, doc| ParamDoc { name, unit, doc };
+        vec![
+            d(
+                "gripper",
+                "",
+                "`fetch` (the reference's four boxes), `franka_panda`, or a path to a gripper TOML",
+            ),
+            d(
+                "object_cap",
+                "",
+                "stop checking an object once this many of its candidates pass (released: 500; 0 = no cap)",
+            ),
+            d(
+                "overlap_samples",
+                "",
+                "samples per axis for each box's overlap fraction",
+            ),
+            d(
+                "table_half",
+                "m",
+                "half size of the table top the boxes must stay above",
+            ),
+        ]
+    }
+    fn check(&self, p: &CollisionParams) -> Result<(), ParamProblem> {
+        Gripper::load(&p.gripper)
+            .map(|_| ())
+            .map_err(|e| ParamProblem {
+                path: "gripper".into(),
+                message: e.to_string(),
+            })?;
+        if p.overlap_samples == 0 || p.overlap_samples > 16 {
+            return Err(ParamProblem {
+                path: "overlap_samples".into(),
+                message: "must be in 1..=16".into(),
+            });
+        }
+        Ok(())
+    }
+    fn plan(&self, _p: &CollisionParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
+        let scenes: BTreeMap<&str, &graspforge_pipeline::stage::PlannedShard> =
+            ctx.upstream["scenes"]
+                .iter()
+                .map(|s| (s.id.as_str(), s))
+                .collect();
+        ctx.upstream["candidates"]
+            .iter()
+            .map(|c| {
+                let scene = scenes
+                    .get(c.id.as_str())
+                    .ok_or_else(|| StageError::new(format!("candidates/{} has no scene", c.id)))?;
+                let mut reads = vec![
+                    ("candidates".to_string(), c.id.clone()),
+                    ("scenes".to_string(), c.id.clone()),
+                ];
+                reads.extend(scene.reads.iter().cloned());
+                Ok(ShardPlan {
+                    id: c.id.clone(),
+                    fingerprint: None,
+                    reads,
+                    data: serde_json::Value::Null,
+                })
+            })
+            .collect()
+    }
+    fn run_shard(
+        &self,
+        p: &CollisionParams,
+        shard: &ShardPlan,
+        ctx: &ShardContext,
+    ) -> Result<ShardOutput, StageError> {
+        let gripper = Gripper::load(&p.gripper).map_err(|e| StageError::new(e.to_string()))?;
+        let placed = ctx
+            .inputs
+            .read("scenes", &shard.id, sschema::SCENE_OBJECTS)?;
+        let mut meshes: BTreeMap<String, Arc<TriMesh>> = BTreeMap::new();
+        let mut solids = Vec::new();
+        for b in &placed {
+            let r = Rows::new(sschema::SCENE_OBJECTS, b);
+            for i in 0..r.len() {
+                if r.bool("removed", i)? {
+                    continue;
+                }
+                let (Some(t), Some(q)) = (r.f64s("position", i)?, r.f64s("orientation", i)?) else {
+                    continue;
+                };
+                let object = r.str("object_id", i)?;
+                let mesh = match meshes.get(&object) {
+                    Some(m) => m.clone(),
+                    None => {
+                        let m = Arc::new(load_solid_mesh(ctx, &object)?);
+                        meshes.insert(object.clone(), m.clone());
+                        m
+                    }
+                };
+                let pose = Pose::from_parts(
+                    Vec3::new(t[0] as f32, t[1] as f32, t[2] as f32),
+                    Quat::from_xyzw(q[0] as f32, q[1] as f32, q[2] as f32, q[3] as f32),
+                );
+                solids.push(Solid::new(r.u32("instance_id", i)?, mesh, pose));
+            }
+        }
+        let scene = Scene {
+            solids,
+            table_half: p.table_half as f32,
+        };
+        let mut out = ShardOutput::default();
+        let mut c = Cols::default();
+        let mut passes: BTreeMap<u32, u32> = BTreeMap::new();
+        let mut by_reason: BTreeMap<String, f64> = BTreeMap::new();
+        for b in ctx
+            .inputs
+            .read("candidates", &shard.id, cschema::CANDIDATES)?
+        {
+            let r = Rows::new(cschema::CANDIDATES, &b);
+            use arrow_array::cast::AsArray;
+            use arrow_array::types::UInt8Type;
+            let idx = |n: &str| {
+                b.column_by_name(n)
+                    .map(|a| a.as_primitive::<UInt8Type>().clone())
+                    .ok_or_else(|| StageError::new(format!("candidates: no {n}")))
+            };
+            let (dir, ang, dep) = (
+                idx("direction_index")?,
+                idx("angle_index")?,
+                idx("depth_index")?,
+            );
+            let f32s = |n: &str, i: usize| -> Result<Vec<f32>, StageError> {
+                let a = b
+                    .column_by_name(n)
+                    .ok_or_else(|| StageError::new(format!("candidates: no {n}")))?;
+                Ok(a.as_fixed_size_list()
+                    .value(i)
+                    .as_primitive::<Float32Type>()
+                    .values()
+                    .to_vec())
+            };
+            for i in 0..r.len() {
+                let inst = r.u32("instance_id", i)?;
+                c.keys.push((
+                    inst,
+                    r.u32("centre_id", i)?,
+                    dir.value(i),
+                    ang.value(i),
+                    dep.value(i),
+                ));
+                if p.object_cap > 0 && passes.get(&inst).copied().unwrap_or(0) >= p.object_cap {
+                    c.verdicts.push(None);
+                    *by_reason.entry("object_cap".into()).or_default() += 1.0;
+                    continue;
+                }
+                let t = f32s("position", i)?;
+                let q = f32s("orientation", i)?;
+                let pose = Pose::from_parts(
+                    Vec3::new(t[0], t[1], t[2]),
+                    Quat::from_xyzw(q[0], q[1], q[2], q[3]),
+                );
+                let v = check(&scene, inst, &gripper, &pose, p.overlap_samples);
+                if v.pass {
+                    *passes.entry(inst).or_default() += 1;
+                }
+                *by_reason
+                    .entry(v.reason.clone().unwrap_or_else(|| "pass".into()))
+                    .or_default() += 1.0;
+                c.verdicts.push(Some(v));
+            }
+        }
+        for (k, v) in by_reason {
+            out.metrics.insert(format!("candidates.{k}"), v);
+        }
+        out.tables.insert(
+            schema::COLLISIONS.into(),
+            vec![
+                c.batch(&shard.id)
+                    .map_err(|e| StageError::new(e.to_string()))?,
+            ],
+        );
+        Ok(out)
+    }
+}
+
+fn load_solid_mesh(ctx: &ShardContext, object: &str) -> Result<TriMesh, StageError> {
+    for b in ctx.inputs.read(
+        "objects",
+        object,
+        graspforge_schemas::objects::OBJECT_MESHES,
+    )? {
+        if b.num_rows() > 0 {
+            let r = Rows::new("object_meshes", &b);
+            let v = r.f32_list("vertices", 0)?;
+            let t = r.u32_list("triangles", 0)?;
+            return TriMesh::with_flags(
+                v.chunks_exact(3)
+                    .map(|c| Vec3::new(c[0], c[1], c[2]))
+                    .collect(),
+                t.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+                TriMeshFlags::ORIENTED,
+            )
+            .map_err(|e| StageError::new(format!("objects/{object}: {e}")));
+        }
+    }
+    Err(StageError::new(format!("objects/{object} has no mesh")))
+}
+
+#[derive(Default)]
+struct Cols {
+    keys: Vec<(u32, u32, u8, u8, u8)>,
+    verdicts: Vec<Option<Verdict>>,
+}
+
+impl Cols {
+    fn batch(self, scene: &str) -> Result<RecordBatch, arrow_schema::ArrowError> {
+        let n = self.keys.len();
+        let empty: Vec<f32> = Vec::new();
+        RecordBatch::try_new(
+            schema::collisions().schema,
+            vec![
+                Arc::new(StringArray::from(vec![scene; n])),
+                Arc::new(UInt32Array::from_iter_values(self.keys.iter().map(|k| k.0))),
+                Arc::new(UInt32Array::from_iter_values(self.keys.iter().map(|k| k.1))),
+                Arc::new(UInt8Array::from_iter_values(self.keys.iter().map(|k| k.2))),
+                Arc::new(UInt8Array::from_iter_values(self.keys.iter().map(|k| k.3))),
+                Arc::new(UInt8Array::from_iter_values(self.keys.iter().map(|k| k.4))),
+                Arc::new(BooleanArray::from_iter(
+                    self.verdicts
+                        .iter()
+                        .map(|v| Some(v.as_ref().is_some_and(|v| v.pass))),
+                )),
+                Arc::new(Float32Array::from_iter(
+                    self.verdicts.iter().map(|v| v.as_ref().map(|v| v.quality)),
+                )),
+                Arc::new(StringArray::from_iter(self.verdicts.iter().map(|v| {
+                    Some(
+                        v.as_ref()
+                            .map_or("object_cap", |v| v.reason.as_deref().unwrap_or("pass")),
+                    )
+                }))),
+                lists::<Float32Type>(self.verdicts.iter().map(|v| {
+                    v.as_ref()
+                        .map_or(empty.as_slice(), |v| v.overlap.as_slice())
+                })),
+            ],
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::candidates::gripper_rotation;
+
+    fn solid_box(id: u32, h: [f64; 3], at: Vec3) -> Solid {
+        let m = graspforge_datasets::builtin::cuboid(h[0], h[1], h[2]);
+        let mesh = TriMesh::with_flags(
+            m.vertices
+                .iter()
+                .map(|v| Vec3::new(v[0] as f32, v[1] as f32, v[2] as f32))
+                .collect(),
+            m.triangles.iter().map(|t| t.map(|i| i as u32)).collect(),
+            TriMeshFlags::ORIENTED,
+        )
+        .unwrap();
+        Solid::new(id, Arc::new(mesh), Pose::from_translation(at))
+    }
+
+    /// The candidate the released sampler makes at centre `p` with approach `v`, angle 0,
+    /// standoff `d`: origin p − d·V.
+    fn pose(p: Vec3, v: Vec3, d: f32) -> Pose {
+        Pose::from_parts(p - v * d, gripper_rotation(v, 0.0))
+    }
+
+    fn fetch() -> Gripper {
+        Gripper::load("fetch").unwrap()
+    }
+
+    #[test]
+    fn the_separating_axis_test_agrees_with_parrys_generic_test() {
+        use parry3d::query::intersection_test;
+        use parry3d::shape::Triangle;
+        use rand::{Rng, SeedableRng};
+        let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let mut hits = 0;
+        for _ in 0..20_000 {
+            let mut v = || {
+                Vec3::new(
+                    r.random_range(-0.1..0.1),
+                    r.random_range(-0.1..0.1),
+                    r.random_range(-0.1..0.1),
+                )
+            };
+            let (a, b, c) = (v(), v(), v());
+            let h = Vec3::new(0.03, 0.02, 0.05);
+            let want = intersection_test(
+                &Pose::IDENTITY,
+                &Cuboid::new(h),
+                &Pose::IDENTITY,
+                &Triangle::new(a, b, c),
+            )
+            .unwrap()
+            .intersecting;
+            assert_eq!(triangle_meets_box(a, b, c, h), want, "{a:?} {b:?} {c:?}");
+            hits += want as u32;
+        }
+        assert!(hits > 2000 && hits < 18_000, "{hits}");
+    }
+
+    #[test]
+    fn a_box_narrower_than_the_opening_grasped_from_above_passes() {
+        // A 5 cm cube on the table; the opening is 7.83 cm.
+        let scene = Scene {
+            solids: vec![solid_box(1, [0.025; 3], Vec3::new(0.0, 0.0, 0.025))],
+            table_half: 0.6,
+        };
+        let v = check(
+            &scene,
+            1,
+            &fetch(),
+            &pose(Vec3::new(0.0, 0.0, 0.05), Vec3::Z, 0.03),
+            4,
+        );
+        assert!(v.pass, "{v:?}");
+        assert_eq!(v.quality, 1.0);
+        // Fingers and base clear of the target; the closing region partly inside it.
+        assert_eq!(&v.overlap[..3], &[0.0, 0.0, 0.0]);
+        assert!(v.overlap[3] > 0.2 && v.overlap[3] < 1.0, "{:?}", v.overlap);
+    }
+
+    #[test]
+    fn the_same_box_wider_than_the_opening_fails_on_a_finger() {
+        let scene = Scene {
+            solids: vec![solid_box(
+                1,
+                [0.045, 0.025, 0.025],
+                Vec3::new(0.0, 0.0, 0.025),
+            )],
+            table_half: 0.6,
+        };
+        let v = check(
+            &scene,
+            1,
+            &fetch(),
+            &pose(Vec3::new(0.0, 0.0, 0.05), Vec3::Z, 0.03),
+            4,
+        );
+        assert!(!v.pass);
+        assert_eq!(v.reason.as_deref(), Some("finger_left_collision"));
+        assert_eq!(
+            v.quality, 0.5,
+            "both fingers fail, base and closing region pass"
+        );
+        assert!(v.overlap[0] > 0.0);
+    }
+
+    #[test]
+    fn a_base_inside_the_table_fails_on_the_base() {
+        // A small box held up in the air, grasped from above with the palm pointing down.
+        let scene = Scene {
+            solids: vec![solid_box(1, [0.01; 3], Vec3::new(0.0, 0.0, 0.15))],
+            table_half: 0.6,
+        };
+        let v = check(
+            &scene,
+            1,
+            &fetch(),
+            &pose(Vec3::new(0.0, 0.0, 0.16), -Vec3::Z, 0.01),
+            4,
+        );
+        assert_eq!(v.reason.as_deref(), Some("base_collision"), "{v:?}");
+        assert_eq!(v.quality, 0.75);
+    }
+
+    #[test]
+    fn a_closing_region_in_empty_air_fails_on_the_closing_rule() {
+        let scene = Scene {
+            solids: vec![solid_box(1, [0.025; 3], Vec3::new(0.0, 0.0, 0.025))],
+            table_half: 0.6,
+        };
+        // Fingertips 5 cm above the cube.
+        let v = check(
+            &scene,
+            1,
+            &fetch(),
+            &Pose::from_parts(Vec3::new(0.0, 0.0, 0.1), gripper_rotation(Vec3::Z, 0.0)),
+            4,
+        );
+        assert_eq!(v.reason.as_deref(), Some("closing_region_empty"), "{v:?}");
+        assert_eq!(v.quality, 0.75);
+        assert!(v.overlap.iter().all(|o| *o == 0.0));
+    }
+
+    #[test]
+    fn another_object_in_the_way_fails_and_a_box_wholly_inside_counts() {
+        // A neighbour right where the left finger goes.
+        let scene = Scene {
+            solids: vec![
+                solid_box(1, [0.02; 3], Vec3::new(0.0, 0.0, 0.02)),
+                solid_box(2, [0.01; 3], Vec3::new(0.046, 0.0, 0.02)),
+            ],
+            table_half: 0.6,
+        };
+        let v = check(
+            &scene,
+            1,
+            &fetch(),
+            &pose(Vec3::new(0.0, 0.0, 0.04), Vec3::Z, 0.03),
+            4,
+        );
+        assert_eq!(v.reason.as_deref(), Some("finger_left_collision"));
+        // A huge object swallowing the whole gripper: no surface crossing, still a collision.
+        let scene = Scene {
+            solids: vec![solid_box(1, [0.5; 3], Vec3::new(0.0, 0.0, 0.5))],
+            table_half: 0.6,
+        };
+        let v = check(
+            &scene,
+            1,
+            &fetch(),
+            &pose(Vec3::new(0.0, 0.0, 0.5), Vec3::Z, 0.0),
+            4,
+        );
+        assert!(!v.pass && v.overlap.iter().all(|o| *o == 1.0), "{v:?}");
+    }
+}
