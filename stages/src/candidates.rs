@@ -19,7 +19,6 @@
 //! Candidate j of a centre is (direction j / 84, angle (j / 7) % 12, depth j % 7) for the
 //! released grid, the released loader's order.
 
-use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use arrow_array::{RecordBatch, StringArray, UInt8Array, UInt16Array, UInt32Array};
@@ -32,7 +31,6 @@ use graspforge_schemas::{
 };
 use parry3d::math::Vector as Vec3;
 use parry3d::query::Ray;
-use parry3d::shape::TriMesh;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rapier3d::glamx::{Mat3, Quat};
@@ -41,6 +39,7 @@ use serde::{Deserialize, Serialize};
 use crate::arrays::fixed_f32;
 use crate::clouds::{SceneGeometry, scene_geometry};
 use crate::columns::Rows;
+use crate::inputs::{MeshCache, plan_per_scene};
 
 pub const NAME: &str = "candidates";
 
@@ -251,30 +250,7 @@ impl Stage for Candidates {
         Ok(())
     }
     fn plan(&self, _p: &CandidatesParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
-        let scenes: BTreeMap<&str, &graspforge_pipeline::stage::PlannedShard> =
-            ctx.upstream["scenes"]
-                .iter()
-                .map(|s| (s.id.as_str(), s))
-                .collect();
-        ctx.upstream["centres"]
-            .iter()
-            .map(|c| {
-                let scene = scenes
-                    .get(c.id.as_str())
-                    .ok_or_else(|| StageError::new(format!("centres/{} has no scene", c.id)))?;
-                let mut reads = vec![
-                    ("centres".to_string(), c.id.clone()),
-                    ("scenes".to_string(), c.id.clone()),
-                ];
-                reads.extend(scene.reads.iter().cloned());
-                Ok(ShardPlan {
-                    id: c.id.clone(),
-                    fingerprint: None,
-                    reads,
-                    data: serde_json::Value::Null,
-                })
-            })
-            .collect()
+        plan_per_scene(ctx, "centres")
     }
     fn run_shard(
         &self,
@@ -287,29 +263,8 @@ impl Stage for Candidates {
             .inputs
             .read("scenes", &shard.id, sschema::SCENE_OBJECTS)?;
         let centres = ctx.inputs.read("centres", &shard.id, kschema::CENTRES)?;
-        let mut meshes: BTreeMap<String, Arc<TriMesh>> = BTreeMap::new();
-        let geometry = scene_geometry(&placed, p.table_half as f32, |object| {
-            if let Some(m) = meshes.get(object) {
-                return Ok(m.clone());
-            }
-            let mut found = None;
-            for b in ctx.inputs.read(
-                "objects",
-                object,
-                graspforge_schemas::objects::OBJECT_MESHES,
-            )? {
-                if b.num_rows() > 0 {
-                    found = Some(Arc::new(crate::clouds::mesh_from_rows(
-                        &Rows::new("object_meshes", &b),
-                        0,
-                    )?));
-                }
-            }
-            let m =
-                found.ok_or_else(|| StageError::new(format!("objects/{object} has no mesh")))?;
-            meshes.insert(object.to_string(), m.clone());
-            Ok(m)
-        })?;
+        let mut meshes = MeshCache::new(ctx, false);
+        let geometry = scene_geometry(&placed, p.table_half as f32, |object| meshes.get(object))?;
         let mut cols = Columns::default();
         let (mut kept, mut dropped) = (0u32, 0u32);
         for b in &centres {
@@ -439,6 +394,7 @@ mod tests {
     use super::*;
     use crate::clouds::Instance;
     use parry3d::math::Pose;
+    use parry3d::shape::TriMesh;
 
     #[test]
     fn gripper_frame_follows_the_reference() {

@@ -7,7 +7,6 @@
 //! Intrinsics default to the released fx = fy = 1466, cx = 640, cy = 360 at 1280×720; a
 //! resolution scale keeps the field of view.
 
-use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use arrow_array::types::{Float32Type, UInt32Type};
@@ -16,7 +15,7 @@ use graspforge_pipeline::{
     ParamDoc, ParamProblem, PlanContext, Reject, ShardContext, ShardOutput, ShardPlan, Stage,
     StageError,
 };
-use graspforge_schemas::{TableSchema, clouds as schema, objects as oschema, scenes as sschema};
+use graspforge_schemas::{TableSchema, clouds as schema, scenes as sschema};
 use parry3d::bounding_volume::Aabb;
 use parry3d::math::{Pose, Vector as Vec3};
 use parry3d::query::{Ray, RayCast};
@@ -30,6 +29,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::arrays::{fixed_f64, lists};
 use crate::columns::Rows;
+use crate::inputs::MeshCache;
 
 pub const NAME: &str = "clouds";
 
@@ -429,15 +429,8 @@ impl Stage for Clouds {
             });
             return Ok(out);
         }
-        let mut meshes: BTreeMap<String, Arc<TriMesh>> = BTreeMap::new();
-        let geometry = scene_geometry(&placed, p.table_half as f32, |object| {
-            if let Some(m) = meshes.get(object) {
-                return Ok(m.clone());
-            }
-            let m = Arc::new(load_mesh(ctx, object)?);
-            meshes.insert(object.to_string(), m.clone());
-            Ok(m)
-        })?;
+        let mut meshes = MeshCache::new(ctx, false);
+        let geometry = scene_geometry(&placed, p.table_half as f32, |object| meshes.get(object))?;
         let cams = cameras(p, ctx.seed);
         // Each cloud becomes a record batch as soon as it is rendered and its hits are
         // dropped, so a shard holds one view's hits plus the compact columns of the finished
@@ -575,28 +568,6 @@ pub fn scene_geometry(
         instances,
         table_half,
     })
-}
-
-/// An object's render mesh from `object_meshes`.
-pub fn mesh_from_rows(r: &Rows, i: usize) -> Result<TriMesh, StageError> {
-    let v = r.f32_list("vertices", i)?;
-    let t = r.u32_list("triangles", i)?;
-    TriMesh::new(
-        v.chunks_exact(3)
-            .map(|c| Vec3::new(c[0], c[1], c[2]))
-            .collect(),
-        t.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
-    )
-    .map_err(|e| StageError::new(format!("object mesh: {e}")))
-}
-
-fn load_mesh(ctx: &ShardContext, object: &str) -> Result<TriMesh, StageError> {
-    for b in ctx.inputs.read("objects", object, oschema::OBJECT_MESHES)? {
-        if b.num_rows() > 0 {
-            return mesh_from_rows(&Rows::new(oschema::OBJECT_MESHES, &b), 0);
-        }
-    }
-    Err(StageError::new(format!("objects/{object} has no mesh")))
 }
 
 fn views_batch(

@@ -30,12 +30,13 @@ use graspforge_schemas::{
 use parry3d::bounding_volume::{Aabb, BoundingVolume};
 use parry3d::math::{Pose, Vector as Vec3};
 use parry3d::query::RayCast;
-use parry3d::shape::{Cuboid, TriMesh, TriMeshFlags};
+use parry3d::shape::{Cuboid, TriMesh};
 use rapier3d::glamx::Quat;
 use serde::{Deserialize, Serialize};
 
 use crate::arrays::lists;
 use crate::columns::Rows;
+use crate::inputs::{MeshCache, plan_per_scene};
 
 pub const NAME: &str = "collision";
 
@@ -317,30 +318,7 @@ impl Stage for Collision {
         Ok(())
     }
     fn plan(&self, _p: &CollisionParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
-        let scenes: BTreeMap<&str, &graspforge_pipeline::stage::PlannedShard> =
-            ctx.upstream["scenes"]
-                .iter()
-                .map(|s| (s.id.as_str(), s))
-                .collect();
-        ctx.upstream["candidates"]
-            .iter()
-            .map(|c| {
-                let scene = scenes
-                    .get(c.id.as_str())
-                    .ok_or_else(|| StageError::new(format!("candidates/{} has no scene", c.id)))?;
-                let mut reads = vec![
-                    ("candidates".to_string(), c.id.clone()),
-                    ("scenes".to_string(), c.id.clone()),
-                ];
-                reads.extend(scene.reads.iter().cloned());
-                Ok(ShardPlan {
-                    id: c.id.clone(),
-                    fingerprint: None,
-                    reads,
-                    data: serde_json::Value::Null,
-                })
-            })
-            .collect()
+        plan_per_scene(ctx, "candidates")
     }
     fn run_shard(
         &self,
@@ -352,7 +330,7 @@ impl Stage for Collision {
         let placed = ctx
             .inputs
             .read("scenes", &shard.id, sschema::SCENE_OBJECTS)?;
-        let mut meshes: BTreeMap<String, Arc<TriMesh>> = BTreeMap::new();
+        let mut meshes = MeshCache::new(ctx, true);
         let mut solids = Vec::new();
         for b in &placed {
             let r = Rows::new(sschema::SCENE_OBJECTS, b);
@@ -364,14 +342,7 @@ impl Stage for Collision {
                     continue;
                 };
                 let object = r.str("object_id", i)?;
-                let mesh = match meshes.get(&object) {
-                    Some(m) => m.clone(),
-                    None => {
-                        let m = Arc::new(load_solid_mesh(ctx, &object)?);
-                        meshes.insert(object.clone(), m.clone());
-                        m
-                    }
-                };
+                let mesh = meshes.get(&object)?;
                 let pose = Pose::from_parts(
                     Vec3::new(t[0] as f32, t[1] as f32, t[2] as f32),
                     Quat::from_xyzw(q[0] as f32, q[1] as f32, q[2] as f32, q[3] as f32),
@@ -458,29 +429,6 @@ impl Stage for Collision {
     }
 }
 
-fn load_solid_mesh(ctx: &ShardContext, object: &str) -> Result<TriMesh, StageError> {
-    for b in ctx.inputs.read(
-        "objects",
-        object,
-        graspforge_schemas::objects::OBJECT_MESHES,
-    )? {
-        if b.num_rows() > 0 {
-            let r = Rows::new("object_meshes", &b);
-            let v = r.f32_list("vertices", 0)?;
-            let t = r.u32_list("triangles", 0)?;
-            return TriMesh::with_flags(
-                v.chunks_exact(3)
-                    .map(|c| Vec3::new(c[0], c[1], c[2]))
-                    .collect(),
-                t.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
-                TriMeshFlags::ORIENTED,
-            )
-            .map_err(|e| StageError::new(format!("objects/{object}: {e}")));
-        }
-    }
-    Err(StageError::new(format!("objects/{object} has no mesh")))
-}
-
 #[derive(Default)]
 struct Cols {
     keys: Vec<(u32, u32, u8, u8, u8)>,
@@ -527,6 +475,7 @@ impl Cols {
 mod tests {
     use super::*;
     use crate::candidates::gripper_rotation;
+    use parry3d::shape::TriMeshFlags;
 
     fn solid_box(id: u32, h: [f64; 3], at: Vec3) -> Solid {
         let m = graspforge_datasets::builtin::cuboid(h[0], h[1], h[2]);

@@ -11,6 +11,7 @@ pub mod centres;
 pub mod clouds;
 pub mod collision;
 pub mod columns;
+pub mod inputs;
 pub mod objects;
 pub mod render;
 pub mod scenes;
@@ -88,7 +89,7 @@ pub fn render_scene_png(
         for b in &meshes {
             let r = Rows::new(os::OBJECT_MESHES, b);
             if !r.is_empty() && r.str("object_id", 0)? == object {
-                return Ok(std::sync::Arc::new(clouds::mesh_from_rows(&r, 0)?));
+                return Ok(std::sync::Arc::new(inputs::mesh_from_rows(&r, 0, false)?));
             }
         }
         Err(graspforge_pipeline::StageError::new(format!(

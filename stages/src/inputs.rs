@@ -1,0 +1,98 @@
+//! What the per-scene stages share: planning a shard that reads a scene and its objects, and
+//! loading the objects' render meshes once per shard.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use graspforge_pipeline::stage::PlannedShard;
+use graspforge_pipeline::{PlanContext, ShardContext, ShardPlan, StageError};
+use parry3d::math::Vector as Vec3;
+use parry3d::shape::{TriMesh, TriMeshFlags};
+
+use crate::columns::Rows;
+
+/// One shard per shard of `stage` (named by scene id), reading it, the scene of the same id and
+/// the objects that scene uses.
+pub fn plan_per_scene(ctx: &PlanContext, stage: &str) -> Result<Vec<ShardPlan>, StageError> {
+    let scenes: BTreeMap<&str, &PlannedShard> = ctx.upstream["scenes"]
+        .iter()
+        .map(|s| (s.id.as_str(), s))
+        .collect();
+    ctx.upstream[stage]
+        .iter()
+        .map(|c| {
+            let scene = scenes
+                .get(c.id.as_str())
+                .ok_or_else(|| StageError::new(format!("{stage}/{} has no scene", c.id)))?;
+            let mut reads = vec![
+                (stage.to_string(), c.id.clone()),
+                ("scenes".to_string(), c.id.clone()),
+            ];
+            reads.extend(scene.reads.iter().cloned());
+            Ok(ShardPlan {
+                id: c.id.clone(),
+                fingerprint: None,
+                reads,
+                data: serde_json::Value::Null,
+            })
+        })
+        .collect()
+}
+
+/// An object's render mesh from row `i` of `object_meshes`; `oriented` adds the pseudo-normals
+/// point containment needs.
+pub fn mesh_from_rows(r: &Rows, i: usize, oriented: bool) -> Result<TriMesh, StageError> {
+    let v = r.f32_list("vertices", i)?;
+    let t = r.u32_list("triangles", i)?;
+    let flags = if oriented {
+        TriMeshFlags::ORIENTED
+    } else {
+        TriMeshFlags::empty()
+    };
+    TriMesh::with_flags(
+        v.chunks_exact(3)
+            .map(|c| Vec3::new(c[0], c[1], c[2]))
+            .collect(),
+        t.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+        flags,
+    )
+    .map_err(|e| StageError::new(format!("object mesh: {e}")))
+}
+
+/// Render meshes read from the `objects` stage, each loaded once per shard.
+pub struct MeshCache<'a> {
+    ctx: &'a ShardContext<'a>,
+    oriented: bool,
+    meshes: BTreeMap<String, Arc<TriMesh>>,
+}
+
+impl<'a> MeshCache<'a> {
+    pub fn new(ctx: &'a ShardContext<'a>, oriented: bool) -> Self {
+        MeshCache {
+            ctx,
+            oriented,
+            meshes: BTreeMap::new(),
+        }
+    }
+    pub fn get(&mut self, object: &str) -> Result<Arc<TriMesh>, StageError> {
+        if let Some(m) = self.meshes.get(object) {
+            return Ok(m.clone());
+        }
+        for b in self.ctx.inputs.read(
+            "objects",
+            object,
+            graspforge_schemas::objects::OBJECT_MESHES,
+        )? {
+            if b.num_rows() > 0 {
+                let m = Arc::new(mesh_from_rows(
+                    &Rows::new(graspforge_schemas::objects::OBJECT_MESHES, &b),
+                    0,
+                    self.oriented,
+                )?);
+                self.meshes.insert(object.to_string(), m.clone());
+                return Ok(m);
+            }
+        }
+        Err(StageError::new(format!("objects/{object} has no mesh")))
+    }
+}
