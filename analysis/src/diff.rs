@@ -348,7 +348,12 @@ pub fn render_text(r: &DiffReport) -> String {
     for (m, n) in &moves {
         let _ = writeln!(s, "  {m}: {n}");
     }
-    if !r.objects.is_empty() {
+    if r.objects.is_empty() {
+        let _ = writeln!(
+            s,
+            "\ntug success rate per object, A → B: no object's rate changed"
+        );
+    } else {
         let _ = writeln!(s, "\ntug success rate per object, A → B:");
         for o in &r.objects {
             let _ = writeln!(

@@ -52,15 +52,27 @@ fn stage_err(scene: &str) -> impl Fn(StageError) -> PipelineError + '_ {
 /// Sparse grasp targets: centre index, class, angle, depth, IGS.
 type GraspLists = (Vec<u32>, Vec<u16>, Vec<u8>, Vec<u8>, Vec<u8>);
 /// One exported cloud: id, kind, points, normals, instance ids, dense GCS.
-type CloudRow = (u32, String, Vec<f32>, Vec<f32>, Vec<u32>, Vec<f32>);
+type CloudRow = (
+    u32,
+    String,
+    Vec<f32>,
+    Vec<f32>,
+    Vec<u32>,
+    (Vec<f32>, Vec<u8>),
+);
+
+/// Per (centre, class): centre index, class, released ADS, binary, known.
+type ApproachLists = (Vec<u32>, Vec<u16>, Vec<f32>, Vec<u8>, Vec<u8>);
 
 /// One scene's targets.
 struct Targets {
     centres: Vec<[f32; 3]>,
     instances: Vec<u32>,
+    /// Normalised GCS per centre (0 where unknown) and whether it is known.
     gcs: Vec<f32>,
+    gcs_known: Vec<u8>,
     index: HashMap<(u32, u32), u32>,
-    approach: (Vec<u32>, Vec<u16>, Vec<f32>, Vec<u8>),
+    approach: ApproachLists,
     grasp: GraspLists,
 }
 
@@ -69,11 +81,12 @@ fn targets(inputs: &dyn InputReader, scene: &str) -> Result<Targets, StageError>
         centres: vec![],
         instances: vec![],
         gcs: vec![],
+        gcs_known: vec![],
         index: HashMap::new(),
         approach: Default::default(),
         grasp: Default::default(),
     };
-    let mut gcs_of: HashMap<(u32, u32), f32> = HashMap::new();
+    let mut gcs_of: HashMap<(u32, u32), Option<f32>> = HashMap::new();
     for b in inputs.read("scores", scene, sc::CENTRE_SCORES)? {
         let r = Rows::new(sc::CENTRE_SCORES, &b);
         use arrow_array::Array;
@@ -84,7 +97,7 @@ fn targets(inputs: &dyn InputReader, scene: &str) -> Result<Targets, StageError>
             .as_primitive::<arrow_array::types::Float64Type>()
             .clone();
         for i in 0..r.len() {
-            let v = if g.is_null(i) { 0.0 } else { g.value(i) as f32 };
+            let v = (!g.is_null(i)).then(|| g.value(i) as f32);
             gcs_of.insert((r.u32("instance_id", i)?, r.u32("centre_id", i)?), v);
         }
     }
@@ -96,38 +109,39 @@ fn targets(inputs: &dyn InputReader, scene: &str) -> Result<Targets, StageError>
             t.index.insert(k, t.centres.len() as u32);
             t.centres.push([p[0] as f32, p[1] as f32, p[2] as f32]);
             t.instances.push(k.0);
-            t.gcs.push(gcs_of.get(&k).copied().unwrap_or(0.0));
+            let g = gcs_of.get(&k).copied().flatten();
+            t.gcs.push(g.unwrap_or(0.0));
+            t.gcs_known.push(g.is_some() as u8);
         }
     }
-    for b in inputs.read("scores", scene, sc::APPROACH_SCORES)? {
-        let r = Rows::new(sc::APPROACH_SCORES, &b);
-        use arrow_array::Array;
-        use arrow_array::cast::AsArray;
-        let cls = b
-            .column_by_name("approach_class")
-            .ok_or_else(|| StageError::new("approach_scores: no approach_class"))?
-            .as_primitive::<UInt16Type>()
-            .clone();
-        let n = b
-            .column_by_name("ads_released_normalised")
-            .ok_or_else(|| StageError::new("approach_scores: no ads_released_normalised"))?
-            .as_primitive::<arrow_array::types::Float64Type>()
-            .clone();
-        let bin = b
-            .column_by_name("ads_binary")
-            .ok_or_else(|| StageError::new("approach_scores: no ads_binary"))?
-            .as_boolean()
-            .clone();
+    // The released loader's ADS per (centre, direction), to (centre, class): where two
+    // directions of a centre share a class, the larger score (and binary: either) is the
+    // class's target; a pair whose score is unknown is listed with known = 0.
+    let mut per_class: std::collections::BTreeMap<(u32, u16), (Option<f32>, bool)> =
+        Default::default();
+    for b in inputs.read("scores", scene, sc::DIRECTION_SCORES)? {
+        let r = Rows::new(sc::DIRECTION_SCORES, &b);
         for i in 0..r.len() {
             let k = (r.u32("instance_id", i)?, r.u32("centre_id", i)?);
             let Some(&c) = t.index.get(&k) else { continue };
-            t.approach.0.push(c);
-            t.approach.1.push(cls.value(i));
-            t.approach
-                .2
-                .push(if n.is_null(i) { 0.0 } else { n.value(i) as f32 });
-            t.approach.3.push((!bin.is_null(i) && bin.value(i)) as u8);
+            let n = r.opt_f64("ads_released_normalised", i)?.map(|x| x as f32);
+            let bin = r.opt_bool("ads_binary", i)? == Some(true);
+            let e = per_class
+                .entry((c, r.u16("approach_class", i)?))
+                .or_insert((n, bin));
+            e.0 = match (e.0, n) {
+                (Some(a), Some(b)) => Some(a.max(b)),
+                (a, b) => a.or(b),
+            };
+            e.1 |= bin;
         }
+    }
+    for ((c, class), (n, bin)) in per_class {
+        t.approach.0.push(c);
+        t.approach.1.push(class);
+        t.approach.2.push(n.unwrap_or(0.0));
+        t.approach.3.push(bin as u8);
+        t.approach.4.push(n.is_some() as u8);
     }
     for b in inputs.read("scores", scene, sc::GRASP_SCORES)? {
         let r = Rows::new(sc::GRASP_SCORES, &b);
@@ -165,32 +179,35 @@ fn targets(inputs: &dyn InputReader, scene: &str) -> Result<Targets, StageError>
     Ok(t)
 }
 
-/// Mean GCS of the 2 nearest centres, for each object point (0 on the table).
-fn dense_gcs(points: &[f32], ids: &[u32], t: &Targets) -> Vec<f32> {
+/// Mean normalised GCS of the 2 nearest centres, for each object point (0 on the table), and
+/// whether it is known: a centre whose GCS is unknown is left out of the mean, and a point
+/// whose 2 nearest centres are both unknown gets 0 with known = 0.
+fn dense_gcs(points: &[f32], ids: &[u32], t: &Targets) -> (Vec<f32>, Vec<u8>) {
     ids.iter()
         .enumerate()
         .map(|(i, &id)| {
-            if id == 0 || t.centres.is_empty() {
-                return 0.0;
+            if id == 0 {
+                return (0.0, 1);
             }
             let p = &points[3 * i..3 * i + 3];
-            let (mut best, mut second) = ((f32::MAX, 0.0f32), (f32::MAX, 0.0f32));
-            for (c, g) in t.centres.iter().zip(&t.gcs) {
+            let (mut best, mut second) = ((f32::MAX, None), (f32::MAX, None));
+            for ((c, g), k) in t.centres.iter().zip(&t.gcs).zip(&t.gcs_known) {
+                let g = (*k == 1).then_some(*g);
                 let d = (c[0] - p[0]).powi(2) + (c[1] - p[1]).powi(2) + (c[2] - p[2]).powi(2);
                 if d < best.0 {
                     second = best;
-                    best = (d, *g);
+                    best = (d, g);
                 } else if d < second.0 {
-                    second = (d, *g);
+                    second = (d, g);
                 }
             }
-            if second.0 == f32::MAX {
-                best.1
-            } else {
-                0.5 * (best.1 + second.1)
+            match (best.1, second.1) {
+                (Some(a), Some(b)) => (0.5 * (a + b), 1),
+                (Some(a), None) | (None, Some(a)) => (a, 1),
+                (None, None) => (0.0, 0),
             }
         })
-        .collect()
+        .unzip()
 }
 
 /// Write the training view of every scene `recipe` has scored.
@@ -278,14 +295,17 @@ pub fn export_training(
                     lists::<Float32Type>(rows.iter().map(|r| r.2.as_slice())),
                     lists::<Float32Type>(rows.iter().map(|r| r.3.as_slice())),
                     lists::<UInt32Type>(rows.iter().map(|r| r.4.as_slice())),
-                    lists::<Float32Type>(rows.iter().map(|r| r.5.as_slice())),
+                    lists::<Float32Type>(rows.iter().map(|r| r.5.0.as_slice())),
+                    lists::<UInt8Type>(rows.iter().map(|r| r.5.1.as_slice())),
                     rep(&|| lists::<Float32Type>((0..n).map(|_| flat_c.as_slice()))),
                     rep(&|| lists::<UInt32Type>((0..n).map(|_| t.instances.as_slice()))),
                     rep(&|| lists::<Float32Type>((0..n).map(|_| t.gcs.as_slice()))),
+                    rep(&|| lists::<UInt8Type>((0..n).map(|_| t.gcs_known.as_slice()))),
                     rep(&|| lists::<UInt32Type>((0..n).map(|_| t.approach.0.as_slice()))),
                     rep(&|| lists::<UInt16Type>((0..n).map(|_| t.approach.1.as_slice()))),
                     rep(&|| lists::<Float32Type>((0..n).map(|_| t.approach.2.as_slice()))),
                     rep(&|| lists::<UInt8Type>((0..n).map(|_| t.approach.3.as_slice()))),
+                    rep(&|| lists::<UInt8Type>((0..n).map(|_| t.approach.4.as_slice()))),
                     rep(&|| lists::<UInt32Type>((0..n).map(|_| t.grasp.0.as_slice()))),
                     rep(&|| lists::<UInt16Type>((0..n).map(|_| t.grasp.1.as_slice()))),
                     rep(&|| lists::<UInt8Type>((0..n).map(|_| t.grasp.2.as_slice()))),

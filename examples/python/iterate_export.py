@@ -4,7 +4,8 @@ pipeline would: pyarrow reads the Parquet row groups, numpy shapes each cloud; n
     python examples/python/iterate_export.py OUT/ [--split train] [--batch 4]
 
 Each batch is a dict of numpy arrays: points (B, N, 3), normals (B, N, 3), gcs (B, N) padded
-to the batch's largest cloud with `mask` (B, N), plus per-cloud lists of the scene's centre,
+to the batch's largest cloud with `mask` (B, N) and `gcs_known` (B, N: where the GCS target is
+known; mask the loss elsewhere), plus per-cloud lists of the scene's centre,
 approach and grasp targets. In PyTorch, wrap `batches()` in an IterableDataset; in JAX, feed
 the arrays to `jax.device_put`.
 """
@@ -33,12 +34,15 @@ def clouds(out, split=None):
                     "normals": np.asarray(row["normals"], dtype=np.float32).reshape(n, 3),
                     "instance_ids": np.asarray(row["instance_ids"], dtype=np.uint32),
                     "gcs": np.asarray(row["gcs"], dtype=np.float32),
+                    "gcs_known": np.asarray(row["gcs_known"], dtype=bool),
                     "centres": np.asarray(row["centre_positions"], dtype=np.float32).reshape(-1, 3),
                     "centre_gcs": np.asarray(row["centre_gcs"], dtype=np.float32),
+                    "centre_gcs_known": np.asarray(row["centre_gcs_known"], dtype=bool),
                     "approach": np.stack(
                         [np.asarray(row["approach_centre"]), np.asarray(row["approach_class"])], axis=1
                     ) if row["approach_centre"] else np.zeros((0, 2), dtype=np.int64),
                     "approach_binary": np.asarray(row["approach_binary"], dtype=np.uint8),
+                    "approach_known": np.asarray(row["approach_known"], dtype=bool),
                     "grasp": np.stack(
                         [np.asarray(row[k]) for k in ("grasp_centre", "grasp_class", "grasp_angle", "grasp_depth")],
                         axis=1,
@@ -67,6 +71,8 @@ def collate(items):
         "normals": np.zeros((b, n, 3), np.float32),
         "gcs": np.zeros((b, n), np.float32),
         "mask": np.zeros((b, n), bool),
+        # Where the dense GCS target is known (mask the loss elsewhere); padding is False.
+        "gcs_known": np.zeros((b, n), bool),
     }
     for i, c in enumerate(items):
         k = len(c["gcs"])
@@ -74,7 +80,9 @@ def collate(items):
         out["normals"][i, :k] = c["normals"]
         out["gcs"][i, :k] = c["gcs"]
         out["mask"][i, :k] = True
-    for key in ("scene_id", "cloud_id", "kind", "split", "centres", "centre_gcs", "approach", "approach_binary", "grasp", "grasp_igs"):
+        out["gcs_known"][i, :k] = c["gcs_known"]
+    for key in ("scene_id", "cloud_id", "kind", "split", "centres", "centre_gcs", "centre_gcs_known",
+                "approach", "approach_binary", "approach_known", "grasp", "grasp_igs"):
         out[key] = [c[key] for c in items]
     return out
 

@@ -480,7 +480,7 @@ pub mod scenes {
     pub fn scene_objects() -> TableSchema {
         TableSchema {
             name: SCENE_OBJECTS,
-            version: 1,
+            version: 2,
             doc: "One row per instance drawn into a scene. Key: (scene_id, instance_id); object_id joins objects.object_id.",
             schema: Arc::new(Schema::new(vec![
                 field(
@@ -517,6 +517,13 @@ pub mod scenes {
                     true,
                     "",
                     "world orientation of the object frame, unit quaternion x, y, z, w; null if never simulated",
+                ),
+                field(
+                    "scale",
+                    DataType::Float64,
+                    false,
+                    "",
+                    "uniform scale of this instance's mesh (mass × scale³): 1, except the seeded draw of scenes.similar_scale for each instance of a similar-test scene",
                 ),
                 field(
                     "removed",
@@ -864,7 +871,7 @@ pub mod collisions {
     pub fn collisions() -> TableSchema {
         TableSchema {
             name: COLLISIONS,
-            version: 1,
+            version: 2,
             doc: "One row per candidate: the four-box gripper check. Key: (scene_id, instance_id, centre_id, direction_index, angle_index, depth_index), as candidates.",
             schema: Arc::new(Schema::new(vec![
                 field("scene_id", DataType::Utf8, false, "", "joins candidates"),
@@ -900,9 +907,9 @@ pub mod collisions {
                 field(
                     "pass",
                     DataType::Boolean,
-                    false,
+                    true,
                     "",
-                    "fingers and base free, closing region on the target: goes on to simulation",
+                    "fingers and base free, closing region on the target: goes on to simulation; null if not checked (object_cap)",
                 ),
                 field(
                     "quality",
@@ -916,7 +923,7 @@ pub mod collisions {
                     DataType::Utf8,
                     false,
                     "",
-                    "`pass`, the first failing check (`<box>_collision`, `<box>_empty`), or `object_cap`",
+                    "`pass`, the first failing check (`<box>_collision`, `<box>_empty`), or `object_cap` (not checked: the object had reached collision.object_cap passes in its seeded check order)",
                 ),
                 field(
                     "overlap",
@@ -1058,7 +1065,7 @@ pub mod export {
         };
         TableSchema {
             name: TRAINING,
-            version: 1,
+            version: 2,
             doc: "One row per point cloud (MV or SV), everything a grasp network trains on, in the world frame. Files: OUT/split=<split>/scene-<id>.parquet. Centre, approach and grasp targets are the scene's (the same for all its clouds); approach and grasp targets are sparse: a (centre, class[, angle, depth]) pair not listed scores 0.",
             schema: Arc::new(Schema::new(vec![
                 field("scene_id", DataType::Utf8, false, "", "joins scenes"),
@@ -1101,7 +1108,13 @@ pub mod export {
                     "gcs",
                     DataType::Float32,
                     "",
-                    "dense GCS target per point: mean normalised GCS of the 2 nearest grasp centres (0 on the table and where the scene's range is zero)",
+                    "dense GCS target per point: mean normalised GCS of the 2 nearest grasp centres, those with an unknown GCS left out (0 on the table, and where gcs_known is 0)",
+                ),
+                l(
+                    "gcs_known",
+                    DataType::UInt8,
+                    "",
+                    "1 where the point's gcs rests on a known centre GCS (always on the table); 0: mask it",
                 ),
                 l(
                     "centre_positions",
@@ -1119,7 +1132,13 @@ pub mod export {
                     "centre_gcs",
                     DataType::Float32,
                     "",
-                    "normalised GCS per centre (0 where the range is zero)",
+                    "normalised GCS per centre (0 where centre_gcs_known is 0)",
+                ),
+                l(
+                    "centre_gcs_known",
+                    DataType::UInt8,
+                    "",
+                    "1 where the centre's normalised GCS is known; 0 where it is null (a centre with passing candidates and no trial, or a zero range)",
                 ),
                 l(
                     "approach_centre",
@@ -1137,13 +1156,19 @@ pub mod export {
                     "approach_score",
                     DataType::Float32,
                     "",
-                    "released-loader ADS, normalised over the centre's classes",
+                    "released-loader ADS, normalised over the centre's directions (two directions in one class: the larger); 0 where approach_known is 0",
                 ),
                 l(
                     "approach_binary",
                     DataType::UInt8,
                     "",
                     "1 where approach_score > scores.binary_threshold",
+                ),
+                l(
+                    "approach_known",
+                    DataType::UInt8,
+                    "",
+                    "1 where the pair's score is known; 0 where it is null: mask it (unlisted pairs are 0)",
                 ),
                 l(
                     "grasp_centre",
@@ -1286,117 +1311,167 @@ pub mod scores {
 
     pub const CENTRE_SCORES: &str = "centre_scores";
     pub const APPROACH_SCORES: &str = "approach_scores";
+    pub const DIRECTION_SCORES: &str = "direction_scores";
     pub const GRASP_SCORES: &str = "grasp_scores";
 
     fn key(n: &'static str, t: DataType, doc: &'static str) -> Field {
         field(n, t, false, "", doc)
     }
 
+    /// The counts a score rests on (scores' module doc: how unknown candidates are estimated).
+    fn tally() -> Vec<Field> {
+        let c = |n: &str, doc: &str| field(n, DataType::UInt32, false, "", doc);
+        vec![
+            c("candidates", "candidates in the group"),
+            c(
+                "checked",
+                "of those, checked by collision (the rest stopped at collision.object_cap)",
+            ),
+            c("passed", "of those checked, passed collision"),
+            c(
+                "simulated",
+                "of those passed, simulated (the rest beyond simulate.max_trials_per_object)",
+            ),
+            c("successes", "of those simulated, successes"),
+        ]
+    }
+
+    /// (scene_id, instance_id, centre_id), joining centres, then `more` key fields.
+    fn centre_key(more: Vec<Field>) -> Vec<Field> {
+        let mut k = vec![
+            key("scene_id", DataType::Utf8, "joins centres"),
+            key("instance_id", DataType::UInt32, "joins centres"),
+            key("centre_id", DataType::UInt32, "joins centres"),
+        ];
+        k.extend(more);
+        k
+    }
+
+    fn with_tally(keys: Vec<Field>, rest: Vec<Field>) -> SchemaRef {
+        Arc::new(Schema::new(
+            keys.into_iter()
+                .chain(tally())
+                .chain(rest)
+                .collect::<Vec<_>>(),
+        ))
+    }
+
     pub fn centre_scores() -> TableSchema {
         TableSchema {
             name: CENTRE_SCORES,
-            version: 1,
+            version: 2,
             doc: "One row per grasp centre with candidates: the Grasp Center Score. Key: (scene_id, instance_id, centre_id), joins centres.",
-            schema: Arc::new(Schema::new(vec![
-                key("scene_id", DataType::Utf8, "joins centres"),
-                key("instance_id", DataType::UInt32, "joins centres"),
-                key("centre_id", DataType::UInt32, "joins centres"),
-                field(
-                    "candidates",
-                    DataType::UInt32,
-                    false,
-                    "",
-                    "candidates of this centre (its direction × angle × depth grid)",
-                ),
-                field(
-                    "simulated",
-                    DataType::UInt32,
-                    false,
-                    "",
-                    "of those, how many were simulated",
-                ),
-                field(
-                    "gcs",
-                    DataType::Float64,
-                    false,
-                    "",
-                    "GCS_k: sum of the simulation scores over the centre's grid (paper and released loader agree)",
-                ),
-                field(
-                    "gcs_normalised",
-                    DataType::Float64,
-                    true,
-                    "",
-                    "min-max normalised across the scene's centres; null when the scene's range is zero (see gcs_range_zero)",
-                ),
-                field(
-                    "gcs_range_zero",
-                    DataType::Boolean,
-                    false,
-                    "",
-                    "max − min of gcs over the scene is 0: no normalisation is defined (the released data dropped such scenes)",
-                ),
-            ])),
+            schema: with_tally(
+                centre_key(vec![]),
+                vec![
+                    field(
+                        "gcs",
+                        DataType::Float64,
+                        true,
+                        "",
+                        "GCS_k: successes over the centre's grid, unknown candidates estimated from the centre's rates (exact when passed = simulated and checked = candidates); null when a needed rate is unknown",
+                    ),
+                    field(
+                        "gcs_normalised",
+                        DataType::Float64,
+                        true,
+                        "",
+                        "min-max normalised across the scene's centres with a known gcs; null when gcs is, or when the scene's range is zero (see gcs_range_zero)",
+                    ),
+                    field(
+                        "gcs_range_zero",
+                        DataType::Boolean,
+                        false,
+                        "",
+                        "max − min of the known gcs over the scene is 0: no normalisation is defined (the released data dropped such scenes)",
+                    ),
+                ],
+            ),
         }
     }
 
     pub fn approach_scores() -> TableSchema {
         TableSchema {
             name: APPROACH_SCORES,
-            version: 1,
-            doc: "One row per (grasp centre, approach class of the 800-direction Fibonacci lattice) with candidates: the Approach Direction Score. Key: (scene_id, instance_id, centre_id, approach_class).",
-            schema: Arc::new(Schema::new(vec![
-                key("scene_id", DataType::Utf8, "joins centres"),
-                key("instance_id", DataType::UInt32, "joins centres"),
-                key("centre_id", DataType::UInt32, "joins centres"),
-                key(
+            version: 2,
+            doc: "One row per (grasp centre, approach class of the 800-direction Fibonacci lattice) with candidates: the paper's Approach Direction Score, a dense K × V tensor of which the unlisted pairs are 0. Key: (scene_id, instance_id, centre_id, approach_class).",
+            schema: with_tally(
+                centre_key(vec![key(
                     "approach_class",
                     DataType::UInt16,
                     "index into schemas::lattice (joins candidates.approach_class)",
-                ),
-                field(
-                    "ads",
-                    DataType::Float64,
-                    false,
-                    "",
-                    "paper: ADS_{k,v}, sum of simulation scores of the centre's candidates in this class",
-                ),
-                field(
-                    "ads_normalised",
-                    DataType::Float64,
-                    true,
-                    "",
-                    "paper: min-max normalised over the scene's centres k for this class v; null when that range is zero",
-                ),
-                field(
-                    "ads_released",
-                    DataType::Float64,
-                    false,
-                    "",
-                    "released loader: sum over the class's candidates of (success_weight if success else collision quality)",
-                ),
-                field(
-                    "ads_released_normalised",
-                    DataType::Float64,
-                    true,
-                    "",
-                    "released loader: min-max normalised over the centre's classes; null when that range is zero",
-                ),
-                field(
-                    "ads_binary",
-                    DataType::Boolean,
-                    true,
-                    "",
-                    "released loader's training target: ads_released_normalised > binary_threshold (null when that is null)",
-                ),
-            ])),
+                )]),
+                vec![
+                    field(
+                        "ads",
+                        DataType::Float64,
+                        true,
+                        "",
+                        "ADS_{k,v}: successes of the centre's candidates in this class, estimated as gcs is; null when a needed rate is unknown",
+                    ),
+                    field(
+                        "ads_normalised",
+                        DataType::Float64,
+                        true,
+                        "",
+                        "min-max normalised over the scene's centres k for this class v, a centre without the class counting 0; 0 where the class scores 0 at every centre; null when ads is, or when every centre has the same positive value",
+                    ),
+                ],
+            ),
+        }
+    }
+
+    pub fn direction_scores() -> TableSchema {
+        TableSchema {
+            name: DIRECTION_SCORES,
+            version: 1,
+            doc: "One row per (grasp centre, sampled approach direction): the released loader's Approach Direction Score. Key: (scene_id, instance_id, centre_id, direction_index).",
+            schema: with_tally(
+                centre_key(vec![
+                    key(
+                        "direction_index",
+                        DataType::UInt8,
+                        "joins candidates.direction_index",
+                    ),
+                    field(
+                        "approach_class",
+                        DataType::UInt16,
+                        false,
+                        "",
+                        "the direction's lattice class (two directions of a centre may share one)",
+                    ),
+                ]),
+                vec![
+                    field(
+                        "ads_released",
+                        DataType::Float64,
+                        true,
+                        "",
+                        "sum over the direction's angle × depth grid of (scores.success_weight if success else collision quality), unknown candidates at their expected term; null when a needed rate is unknown",
+                    ),
+                    field(
+                        "ads_released_normalised",
+                        DataType::Float64,
+                        true,
+                        "",
+                        "min-max normalised over the centre's directions; null when ads_released is, or the range is zero",
+                    ),
+                    field(
+                        "ads_binary",
+                        DataType::Boolean,
+                        true,
+                        "",
+                        "the released loader's training target: ads_released_normalised > scores.binary_threshold (null when that is null)",
+                    ),
+                ],
+            ),
         }
     }
 
     pub fn grasp_scores() -> TableSchema {
         TableSchema {
             name: GRASP_SCORES,
-            version: 1,
+            version: 2,
             doc: "One row per candidate: the Individual Grasp Score. Key: (scene_id, instance_id, centre_id, direction_index, angle_index, depth_index), as candidates.",
             schema: Arc::new(Schema::new(vec![
                 key("scene_id", DataType::Utf8, "joins candidates"),
@@ -1417,14 +1492,14 @@ pub mod scores {
                     DataType::UInt8,
                     true,
                     "",
-                    "IGS_{k,v,a,d}: the simulation score (1/0); 0 for candidates that failed collision; null for candidates that passed but were not simulated (simulate.max_trials_per_object)",
+                    "IGS_{k,v,a,d}: the simulation score (1/0); 0 for candidates that failed collision; null (unknown) for candidates that passed but were not simulated (simulate.max_trials_per_object) or were never checked (collision.object_cap)",
                 ),
                 field(
                     "collision_quality",
                     DataType::Float32,
                     true,
                     "",
-                    "as collisions.quality (null where collision stopped at object_cap)",
+                    "as collisions.quality (null where collision did not check the candidate)",
                 ),
             ])),
         }
@@ -1449,6 +1524,7 @@ pub fn catalog() -> Vec<TableSchema> {
         simulations::simulations(),
         scores::centre_scores(),
         scores::approach_scores(),
+        scores::direction_scores(),
         scores::grasp_scores(),
         export::training(),
         diff::trial_changes(),

@@ -16,7 +16,11 @@
 //!
 //! Collision quality = checks passed / 4 (two fingers, base, closing region), as the released
 //! code; the first failing check is the reason. An object stops being checked once
-//! `object_cap` of its candidates pass (released: 500); the rest are recorded as `object_cap`.
+//! `object_cap` of its candidates pass (released: 500). The released code checks in candidate
+//! order, so the cap falls on the object's last centres in FPS order; here an object with more
+//! candidates than the cap is checked in a seeded random order over all its centres, so the
+//! unchecked remainder (pass and quality null, reason `object_cap`: unknown, not a failure) is
+//! spread evenly and the scores can estimate every centre from its checked share.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -33,7 +37,10 @@ use graspforge_schemas::{
 use parry3d::bounding_volume::{Aabb, BoundingVolume};
 use parry3d::math::{Pose, Vector as Vec3};
 use parry3d::shape::{Cuboid, TriMesh};
-use rapier3d::glamx::Quat;
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+
 use serde::{Deserialize, Serialize};
 
 use crate::arrays::lists;
@@ -281,7 +288,7 @@ impl Stage for Collision {
         NAME
     }
     fn version(&self) -> u32 {
-        2
+        3
     }
     fn description(&self) -> &'static str {
         "Four-box gripper check per candidate: fingers and base free of the scene and table, closing region on the target; overlap fractions and collision quality."
@@ -346,55 +353,64 @@ impl Stage for Collision {
             .inputs
             .read("scenes", &shard.id, sschema::SCENE_OBJECTS)?;
         let mut meshes = MeshCache::new(ctx, true);
-        let mut solids = Vec::new();
-        for b in &placed {
-            let r = Rows::new(sschema::SCENE_OBJECTS, b);
-            for i in 0..r.len() {
-                if r.bool("removed", i)? {
-                    continue;
-                }
-                let (Some(t), Some(q)) = (r.f64s("position", i)?, r.f64s("orientation", i)?) else {
-                    continue;
-                };
-                let object = r.str("object_id", i)?;
-                let mesh = meshes.get(&object)?;
-                let pose = Pose::from_parts(
-                    Vec3::new(t[0] as f32, t[1] as f32, t[2] as f32),
-                    Quat::from_xyzw(q[0] as f32, q[1] as f32, q[2] as f32, q[3] as f32),
-                );
-                solids.push(Solid::new(r.u32("instance_id", i)?, mesh, pose));
-            }
-        }
+        let solids = crate::inputs::placed(&placed)?
+            .into_iter()
+            .map(|o| {
+                Ok(Solid::new(
+                    o.instance,
+                    meshes.get_scaled(&o.object, o.scale)?,
+                    o.pose,
+                ))
+            })
+            .collect::<Result<Vec<_>, StageError>>()?;
         let scene = Scene {
             solids,
             table_half: p.table_half as f32,
         };
         let mut out = ShardOutput::default();
         let mut c = Cols::default();
-        let mut passes: BTreeMap<u32, u32> = BTreeMap::new();
         let mut by_reason: BTreeMap<String, f64> = BTreeMap::new();
+        let mut poses = Vec::new();
+        let mut of_instance: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
         for b in ctx
             .inputs
             .read("candidates", &shard.id, cschema::CANDIDATES)?
         {
             let r = Rows::new(cschema::CANDIDATES, &b);
             for i in 0..r.len() {
-                let inst = r.u32("instance_id", i)?;
+                of_instance
+                    .entry(r.u32("instance_id", i)?)
+                    .or_default()
+                    .push(c.keys.len());
                 c.keys.push(candidate_key(&r, i)?);
-                if p.object_cap > 0 && passes.get(&inst).copied().unwrap_or(0) >= p.object_cap {
-                    c.verdicts.push(None);
+                poses.push(candidate_pose(&r, i)?);
+            }
+        }
+        c.verdicts = vec![None; c.keys.len()];
+        for (inst, mut order) in of_instance {
+            // With a cap, an object's candidates are checked in a seeded random order (from
+            // the recipe seed, the stage and scene/instance), so the candidates left unchecked
+            // are spread over all its centres, not the last centres of the FPS order.
+            if p.object_cap > 0 && order.len() > p.object_cap as usize {
+                let seed = graspforge_pipeline::derive_seed(
+                    ctx.recipe_seed,
+                    NAME,
+                    &format!("{}/{inst}", shard.id),
+                );
+                order.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
+            }
+            let mut passes = 0u32;
+            for i in order {
+                if p.object_cap > 0 && passes >= p.object_cap {
                     *by_reason.entry("object_cap".into()).or_default() += 1.0;
                     continue;
                 }
-                let pose = candidate_pose(&r, i)?;
-                let v = check(&scene, inst, &gripper, &pose, p.overlap_samples);
-                if v.pass {
-                    *passes.entry(inst).or_default() += 1;
-                }
+                let v = check(&scene, inst, &gripper, &poses[i], p.overlap_samples);
+                passes += v.pass as u32;
                 *by_reason
                     .entry(v.reason.clone().unwrap_or_else(|| "pass".into()))
                     .or_default() += 1.0;
-                c.verdicts.push(Some(v));
+                c.verdicts[i] = Some(v);
             }
         }
         for (k, v) in by_reason {
@@ -431,9 +447,7 @@ impl Cols {
                 Arc::new(UInt8Array::from_iter_values(self.keys.iter().map(|k| k.3))),
                 Arc::new(UInt8Array::from_iter_values(self.keys.iter().map(|k| k.4))),
                 Arc::new(BooleanArray::from_iter(
-                    self.verdicts
-                        .iter()
-                        .map(|v| Some(v.as_ref().is_some_and(|v| v.pass))),
+                    self.verdicts.iter().map(|v| v.as_ref().map(|v| v.pass)),
                 )),
                 Arc::new(Float32Array::from_iter(
                     self.verdicts.iter().map(|v| v.as_ref().map(|v| v.quality)),

@@ -92,6 +92,42 @@ impl<'a> Rows<'a> {
             .ok_or_else(|| self.bad(name))?
             .value(i))
     }
+    /// A boolean that may be null (None: not known).
+    pub fn opt_bool(&self, name: &str, i: usize) -> Result<Option<bool>, StageError> {
+        let a = self
+            .col(name)?
+            .as_boolean_opt()
+            .ok_or_else(|| self.bad(name))?;
+        Ok((!a.is_null(i)).then(|| a.value(i)))
+    }
+    /// A primitive that may be null (None: not known).
+    fn opt<T: arrow_array::ArrowPrimitiveType>(
+        &self,
+        name: &str,
+        i: usize,
+    ) -> Result<Option<T::Native>, StageError> {
+        let a = self
+            .col(name)?
+            .as_primitive_opt::<T>()
+            .ok_or_else(|| self.bad(name))?;
+        Ok((!a.is_null(i)).then(|| a.value(i)))
+    }
+    pub fn opt_f64(&self, name: &str, i: usize) -> Result<Option<f64>, StageError> {
+        self.opt::<Float64Type>(name, i)
+    }
+    pub fn opt_f32(&self, name: &str, i: usize) -> Result<Option<f32>, StageError> {
+        self.opt::<Float32Type>(name, i)
+    }
+    pub fn opt_u8(&self, name: &str, i: usize) -> Result<Option<u8>, StageError> {
+        self.opt::<UInt8Type>(name, i)
+    }
+    pub fn u16(&self, name: &str, i: usize) -> Result<u16, StageError> {
+        Ok(self
+            .col(name)?
+            .as_primitive_opt::<arrow_array::types::UInt16Type>()
+            .ok_or_else(|| self.bad(name))?
+            .value(i))
+    }
     /// A fixed-size list of f64 (vectors, quaternions, matrices); None where null.
     pub fn f64s(&self, name: &str, i: usize) -> Result<Option<Vec<f64>>, StageError> {
         let c = self.col(name)?;
