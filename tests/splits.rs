@@ -109,3 +109,56 @@ fn novel_objects_never_leak_into_train_or_val_and_the_holdout_is_stable() {
         assert_eq!(more.get(o), Some(n), "{o} changed sides");
     }
 }
+
+/// Similar test objects "differ in scale": each instance of a similar-test scene has a seeded
+/// scale in `scenes.similar_scale`, every other instance scale 1.
+#[test]
+fn similar_test_instances_are_scaled_and_others_are_not() {
+    let dir = tempfile::tempdir().unwrap();
+    let r = write(
+        dir.path(),
+        "r.toml",
+        &recipe(20).replace("novel_test = 0.5", "novel_test = 0.2"),
+    );
+    let o = gf(
+        dir.path(),
+        &["run", r.to_str().unwrap(), "--store", "s", "--quiet"],
+    );
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let store = dir.path().join("s");
+    let mut split = BTreeMap::new();
+    for b in read_batches(&store, "scenes", "splits") {
+        let c = |k: usize| b.column(k).as_string::<i32>().clone();
+        for i in 0..b.num_rows() {
+            split.insert(
+                c(0).value(i).to_string(),
+                format!("{}/{}", c(1).value(i), c(2).value(i)),
+            );
+        }
+    }
+    let (mut scaled, mut similar) = (0, 0);
+    for b in read_batches(&store, "scenes", "scene_objects") {
+        let scene = b
+            .column_by_name("scene_id")
+            .unwrap()
+            .as_string::<i32>()
+            .clone();
+        let scale = b
+            .column_by_name("scale")
+            .unwrap()
+            .as_primitive::<arrow_array::types::Float64Type>()
+            .clone();
+        for i in 0..b.num_rows() {
+            let (sc, s) = (scene.value(i), scale.value(i));
+            if split[sc] == "test/similar" {
+                similar += 1;
+                assert!((0.8..=1.25).contains(&s), "scene {sc}: scale {s}");
+                scaled += (s != 1.0) as usize;
+            } else {
+                assert_eq!(s, 1.0, "scene {sc} ({}) is not similar-test", split[sc]);
+            }
+        }
+    }
+    assert!(similar > 0, "no similar-test scene in {split:?}");
+    assert_eq!(scaled, similar, "every similar-test instance is scaled");
+}

@@ -1,11 +1,16 @@
 //! Stage `candidates`: approach-based grasp sampling at every centre. One shard per scene.
 //!
 //! For a centre p with normal n (facing out of the object):
-//! - line of sight: a ray from p + 0.015·n along n (length `los_length`); any hit — another
-//!   object, the object itself, the table — drops the centre (a reject `line_of_sight`);
 //! - approach vectors V around the (outward) normal n: preset `released` draws 3 directions
 //!   uniformly in an 8° cone; preset `paper` takes cone angles α = 0, π/6, … up to
-//!   `cone_max_deg`, each at azimuths every `azimuth_step_deg` (α = 0 once);
+//!   `cone_max_deg`, each at azimuths every `azimuth_step_deg` (α = 0 once). The paper gives
+//!   the π/6 step only; the largest angle (60°) and the azimuth step (60°) are our choice
+//!   (docs/reference.md);
+//! - line of sight (length `los_length`, from `los_offset` out of the surface): preset
+//!   `released` casts one ray from p + 0.015·n along n, and any hit — another object, the
+//!   object itself, the table — drops the centre (a reject `line_of_sight`); preset `paper`
+//!   casts a ray along each V ("casting rays along V") and drops only the blocked directions
+//!   (one reject each, item `instance/centre/direction`), the centre when none is left;
 //! - gripper frame: z = V; y = normalize(V × (0,0,1)) (fallback (0,1,0)); x = y × z;
 //!   R = [x y z]·Rz(A) with A = π·j/12, j < 12; origin = p − D·V with D = 0.01…0.07 (7 values).
 //!
@@ -145,6 +150,30 @@ pub fn line_of_sight(scene: &SceneGeometry, p: Vec3, n: Vec3, offset: f32, lengt
     scene.cast(&ray).is_none_or(|h| h.depth > length)
 }
 
+/// The approach directions at centre `p` (outward normal `n`) that the preset's line-of-sight
+/// rule keeps, in direction order, a blocked one as None. `released`: None if the ray along
+/// the normal is blocked (the centre is dropped), else every direction. `paper`: one ray along
+/// each direction, each decided alone.
+pub fn sighted_directions(
+    p: &CandidatesParams,
+    scene: &SceneGeometry,
+    pt: Vec3,
+    n: Vec3,
+    rng: &mut ChaCha8Rng,
+) -> Option<Vec<Option<Vec3>>> {
+    let los = |d: Vec3| line_of_sight(scene, pt, d, p.los_offset as f32, p.los_length as f32);
+    let along_v = p.preset == "paper";
+    if !along_v && !los(n) {
+        return None;
+    }
+    Some(
+        directions(p, n, rng)
+            .into_iter()
+            .map(|v| (!along_v || los(v)).then_some(v))
+            .collect(),
+    )
+}
+
 pub struct Candidates;
 
 impl Stage for Candidates {
@@ -154,7 +183,7 @@ impl Stage for Candidates {
         NAME
     }
     fn version(&self) -> u32 {
-        1
+        2
     }
     fn description(&self) -> &'static str {
         "Approach-based grasp sampling: line of sight along the normal, approach vectors around the normal, in-plane angles × standoffs."
@@ -264,9 +293,11 @@ impl Stage for Candidates {
             .read("scenes", &shard.id, sschema::SCENE_OBJECTS)?;
         let centres = ctx.inputs.read("centres", &shard.id, kschema::CENTRES)?;
         let mut meshes = MeshCache::new(ctx, false);
-        let geometry = scene_geometry(&placed, p.table_half as f32, |object| meshes.get(object))?;
+        let geometry = scene_geometry(&placed, p.table_half as f32, |object, scale| {
+            meshes.get_scaled(object, scale)
+        })?;
         let mut cols = Columns::default();
-        let (mut kept, mut dropped) = (0u32, 0u32);
+        let (mut kept, mut dropped, mut dropped_directions) = (0u32, 0u32, 0u32);
         for b in &centres {
             let r = Rows::new(kschema::CENTRES, b);
             for i in 0..r.len() {
@@ -276,22 +307,35 @@ impl Stage for Candidates {
                 let nor = r.f64s("normal", i)?.unwrap_or_default();
                 let pt = Vec3::new(pos[0] as f32, pos[1] as f32, pos[2] as f32);
                 let n = Vec3::new(nor[0] as f32, nor[1] as f32, nor[2] as f32);
-                if !line_of_sight(&geometry, pt, n, p.los_offset as f32, p.los_length as f32) {
-                    dropped += 1;
-                    out.rejects.push(Reject {
-                        item: format!("{inst}/{cid}"),
-                        file: None,
-                        field: Some("line_of_sight".into()),
-                        reason: "line_of_sight".into(),
-                        detail: format!("the ray from centre {cid} of instance {inst} along its normal hits the scene"),
-                    });
-                    continue;
-                }
-                kept += 1;
                 let seed =
                     graspforge_pipeline::derive_seed(ctx.seed, NAME, &format!("{inst}/{cid}"));
                 let mut rng = ChaCha8Rng::seed_from_u64(seed);
-                for (a, v) in directions(p, n, &mut rng).into_iter().enumerate() {
+                let blocked = |item: String, along: String| Reject {
+                    item,
+                    file: None,
+                    field: Some("line_of_sight".into()),
+                    reason: "line_of_sight".into(),
+                    detail: format!(
+                        "the ray from centre {cid} of instance {inst} along {along} hits the scene"
+                    ),
+                };
+                let Some(dirs) = sighted_directions(p, &geometry, pt, n, &mut rng) else {
+                    dropped += 1;
+                    out.rejects
+                        .push(blocked(format!("{inst}/{cid}"), "its normal".into()));
+                    continue;
+                };
+                let mut clear = 0u32;
+                for (a, v) in dirs.into_iter().enumerate() {
+                    let Some(v) = v else {
+                        dropped_directions += 1;
+                        out.rejects.push(blocked(
+                            format!("{inst}/{cid}/{a}"),
+                            format!("approach direction {a}"),
+                        ));
+                        continue;
+                    };
+                    clear += 1;
                     let class =
                         lattice::nearest([v.x as f64, v.y as f64, v.z as f64], lattice::CLASSES)
                             as u16;
@@ -314,9 +358,20 @@ impl Stage for Candidates {
                         }
                     }
                 }
+                if clear > 0 {
+                    kept += 1;
+                } else {
+                    dropped += 1;
+                }
             }
         }
         out.metrics.insert("centres_kept".into(), kept as f64);
+        if p.preset == "paper" {
+            out.metrics.insert(
+                "directions_dropped_line_of_sight".into(),
+                dropped_directions as f64,
+            );
+        }
         out.metrics
             .insert("centres_dropped_line_of_sight".into(), dropped as f64);
         out.metrics
@@ -449,6 +504,38 @@ mod tests {
             .collect();
         angles.dedup();
         assert_eq!(angles, [0, 30, 60]);
+    }
+
+    /// Released: the normal's ray decides for the centre. Paper: each direction's own ray, so a
+    /// slab right above the centre blocks only the direction along the normal.
+    #[test]
+    fn each_preset_casts_its_line_of_sight() {
+        let m = graspforge_datasets::builtin::cuboid(0.05, 0.05, 0.01);
+        let mesh = Arc::new(crate::inputs::trimesh(&m).unwrap());
+        let scene = SceneGeometry {
+            instances: vec![Instance::new(
+                2,
+                mesh,
+                Pose::from_translation(Vec3::new(0.0, 0.0, 0.2)),
+            )],
+            table_half: 0.6,
+        };
+        let (pt, n) = (Vec3::new(0.0, 0.0, 0.05), Vec3::Z);
+        let mut r = ChaCha8Rng::seed_from_u64(1);
+        let released = CandidatesParams::default();
+        assert_eq!(sighted_directions(&released, &scene, pt, n, &mut r), None);
+        let paper = CandidatesParams {
+            preset: "paper".into(),
+            ..Default::default()
+        };
+        let d = sighted_directions(&paper, &scene, pt, n, &mut r).expect("kept");
+        assert_eq!(d.len(), 13);
+        assert_eq!(d[0], None, "α = 0 looks straight into the slab");
+        assert!(d[1..].iter().all(|v| v.is_some()), "{d:?}");
+        // Beside the slab every direction is clear, and released keeps them all.
+        let beside = Vec3::new(0.3, 0.0, 0.05);
+        let d = sighted_directions(&released, &scene, beside, n, &mut r).expect("clear");
+        assert!(d.len() == 3 && d.iter().all(|v| v.is_some()));
     }
 
     #[test]

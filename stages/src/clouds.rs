@@ -28,7 +28,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::arrays::{fixed_f64, lists};
-use crate::columns::Rows;
+
 use crate::inputs::MeshCache;
 
 pub const NAME: &str = "clouds";
@@ -430,7 +430,9 @@ impl Stage for Clouds {
             return Ok(out);
         }
         let mut meshes = MeshCache::new(ctx, false);
-        let geometry = scene_geometry(&placed, p.table_half as f32, |object| meshes.get(object))?;
+        let geometry = scene_geometry(&placed, p.table_half as f32, |object, scale| {
+            meshes.get_scaled(object, scale)
+        })?;
         let cams = cameras(p, ctx.seed);
         // Each cloud becomes a record batch as soon as it is rendered and its hits are
         // dropped, so a shard holds one view's hits plus the compact columns of the finished
@@ -541,29 +543,12 @@ fn subsample(hits: Vec<Hit>, n: usize, r: &mut ChaCha8Rng) -> Vec<Hit> {
 pub fn scene_geometry(
     placed: &[RecordBatch],
     table_half: f32,
-    mut mesh: impl FnMut(&str) -> Result<Arc<TriMesh>, StageError>,
+    mut mesh: impl FnMut(&str, f32) -> Result<Arc<TriMesh>, StageError>,
 ) -> Result<SceneGeometry, StageError> {
-    let mut instances = Vec::new();
-    for b in placed {
-        let r = Rows::new(sschema::SCENE_OBJECTS, b);
-        for i in 0..r.len() {
-            if r.bool("removed", i)? {
-                continue;
-            }
-            let (Some(t), Some(q)) = (r.f64s("position", i)?, r.f64s("orientation", i)?) else {
-                continue;
-            };
-            let pose = Pose::from_parts(
-                Vec3::new(t[0] as f32, t[1] as f32, t[2] as f32),
-                Quat::from_xyzw(q[0] as f32, q[1] as f32, q[2] as f32, q[3] as f32),
-            );
-            instances.push(Instance::new(
-                r.u32("instance_id", i)?,
-                mesh(&r.str("object_id", i)?)?,
-                pose,
-            ));
-        }
-    }
+    let instances = crate::inputs::placed(placed)?
+        .into_iter()
+        .map(|p| Ok(Instance::new(p.instance, mesh(&p.object, p.scale)?, p.pose)))
+        .collect::<Result<Vec<_>, StageError>>()?;
     Ok(SceneGeometry {
         instances,
         table_half,

@@ -4,10 +4,13 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
+use arrow_array::RecordBatch;
 use graspforge_pipeline::stage::PlannedShard;
 use graspforge_pipeline::{PlanContext, ShardContext, ShardPlan, StageError};
-use parry3d::math::Vector as Vec3;
+use graspforge_schemas::scenes as sschema;
+use parry3d::math::{Pose, Vector as Vec3};
 use parry3d::shape::{TriMesh, TriMeshFlags};
+use rapier3d::glamx::Quat;
 
 use crate::columns::Rows;
 
@@ -79,6 +82,48 @@ pub fn trimesh(m: &graspforge_datasets::mesh::RawMesh) -> Result<TriMesh, StageE
     .map_err(|e| StageError::new(format!("mesh: {e}")))
 }
 
+/// One object instance of a settled scene, as `scene_objects` places it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Placed {
+    pub instance: u32,
+    pub object: String,
+    pub pose: Pose,
+    /// Uniform scale of the instance's mesh (1 but in similar-test scenes).
+    pub scale: f32,
+}
+
+/// The instances of `scene_objects` that are part of the final clutter, in table order.
+pub fn placed(batches: &[RecordBatch]) -> Result<Vec<Placed>, StageError> {
+    let mut out = Vec::new();
+    for b in batches {
+        let r = Rows::new(sschema::SCENE_OBJECTS, b);
+        // scene_objects before version 2 had no scale: every instance was unscaled.
+        let scaled = b.column_by_name("scale").is_some();
+        for i in 0..r.len() {
+            if r.bool("removed", i)? {
+                continue;
+            }
+            let (Some(t), Some(q)) = (r.f64s("position", i)?, r.f64s("orientation", i)?) else {
+                continue;
+            };
+            out.push(Placed {
+                instance: r.u32("instance_id", i)?,
+                object: r.str("object_id", i)?,
+                pose: Pose::from_parts(
+                    Vec3::new(t[0] as f32, t[1] as f32, t[2] as f32),
+                    Quat::from_xyzw(q[0] as f32, q[1] as f32, q[2] as f32, q[3] as f32),
+                ),
+                scale: if scaled {
+                    r.f64("scale", i)? as f32
+                } else {
+                    1.0
+                },
+            });
+        }
+    }
+    Ok(out)
+}
+
 /// Render meshes read from the `objects` stage, each loaded once per shard.
 pub struct MeshCache<'a> {
     ctx: &'a ShardContext<'a>,
@@ -93,6 +138,20 @@ impl<'a> MeshCache<'a> {
             oriented,
             meshes: BTreeMap::new(),
         }
+    }
+    /// The mesh of `object` scaled uniformly by `scale` (each scale built once).
+    pub fn get_scaled(&mut self, object: &str, scale: f32) -> Result<Arc<TriMesh>, StageError> {
+        let base = self.get(object)?;
+        if scale == 1.0 {
+            return Ok(base);
+        }
+        let key = format!("{object}@{:08x}", scale.to_bits());
+        if let Some(m) = self.meshes.get(&key) {
+            return Ok(m.clone());
+        }
+        let m = Arc::new((*base).clone().scaled(Vec3::splat(scale)));
+        self.meshes.insert(key, m.clone());
+        Ok(m)
     }
     pub fn get(&mut self, object: &str) -> Result<Arc<TriMesh>, StageError> {
         if let Some(m) = self.meshes.get(object) {

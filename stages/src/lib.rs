@@ -19,6 +19,7 @@ pub mod replay;
 pub mod scenes;
 pub mod simulate;
 pub mod splits;
+pub mod study;
 pub mod trial;
 
 /// Render one view of a committed scene to a PNG (depth | instances): the scene's placed
@@ -90,11 +91,16 @@ pub fn render_scene_png(
         .filter(|b| first_is(b, ss::SCENE_OBJECTS))
         .collect();
     let meshes = engine.read_table(recipe, "objects", os::OBJECT_MESHES)?;
-    let geometry = clouds::scene_geometry(&placed, 0.6, |object| {
+    let geometry = clouds::scene_geometry(&placed, 0.6, |object, scale| {
         for b in &meshes {
             let r = Rows::new(os::OBJECT_MESHES, b);
             if !r.is_empty() && r.str("object_id", 0)? == object {
-                return Ok(std::sync::Arc::new(inputs::mesh_from_rows(&r, 0, false)?));
+                let m = inputs::mesh_from_rows(&r, 0, false)?;
+                return Ok(std::sync::Arc::new(if scale == 1.0 {
+                    m
+                } else {
+                    m.scaled(parry3d::math::Vector::splat(scale))
+                }));
             }
         }
         Err(graspforge_pipeline::StageError::new(format!(

@@ -1,7 +1,7 @@
 //! Stage `scenes`: cluttered scenes assembled by dropping objects onto a table (rapier3d).
 //! One shard per scene; its key includes the keys of the object shards it uses.
 //!
-//! Presets (../shared/reference/sim-grasp-parameters.md): `released` draws the object count
+//! Presets (docs/reference.md, "Splits and scenes"): `released` draws the object count
 //! from 1..19 with weights of a normal pdf (mean 10.5, sd 5); `paper` uniformly from 1..20.
 //! Both drop one object every 30 steps at x∈U(−0.2,0.2), y∈U(−0.05,0.05), z∈U(0.4,0.8),
 //! tilted up to ±5° about each axis, settle (dt 0.01, at most 10 s), then remove objects whose
@@ -70,6 +70,9 @@ pub struct ScenesParams {
     pub table_friction: f64,
     pub bin_half: [f64; 2],
     pub bin_wall_height: f64,
+    /// Similar-test scenes (a `splits` stage): each instance's mesh is scaled by a seeded
+    /// factor uniform in this range, as the paper's similar objects "differ in scale".
+    pub similar_scale: [f64; 2],
 }
 
 impl Default for ScenesParams {
@@ -101,6 +104,7 @@ impl Default for ScenesParams {
             table_friction: 0.5,
             bin_half: [0.25, 0.2],
             bin_wall_height: 0.15,
+            similar_scale: [0.8, 1.25],
         }
     }
 }
@@ -146,7 +150,7 @@ impl Stage for Scenes {
         NAME
     }
     fn version(&self) -> u32 {
-        1
+        2
     }
     fn description(&self) -> &'static str {
         "Assemble cluttered scenes: drop objects one by one onto a table (rapier3d), settle, keep those at rest in the workspace."
@@ -269,6 +273,11 @@ impl Stage for Scenes {
             d("table_friction", "", "friction of the table and bin"),
             d("bin_half", "m", "inner half size of the bin in x, y"),
             d("bin_wall_height", "m", "height of the bin walls"),
+            d(
+                "similar_scale",
+                "",
+                "similar-test scenes: each instance's mesh is scaled by a seeded factor uniform in this [min, max] (mass × factor³); [1, 1] = unscaled",
+            ),
         ]
     }
     fn check(&self, p: &ScenesParams) -> Result<(), ParamProblem> {
@@ -278,6 +287,16 @@ impl Stage for Scenes {
                 message,
             })
         };
+        let [lo, hi] = p.similar_scale;
+        if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo <= hi) {
+            return bad(
+                "similar_scale",
+                format!(
+                    "{:?}: expected [min, max] with 0 < min ≤ max",
+                    p.similar_scale
+                ),
+            );
+        }
         if !["released", "paper"].contains(&p.preset.as_str()) {
             return bad(
                 "preset",
@@ -411,22 +430,50 @@ impl Stage for Scenes {
                 cache.insert(id.clone(), load_body(ctx, id)?.map(Arc::new));
             }
         }
+        let split = shard.data["split"]
+            .as_array()
+            .map(|v| [0, 1].map(|k| v.get(k).and_then(|x| x.as_str()).unwrap_or("").to_string()));
+        // Similar-test scenes: one seeded scale per instance (recipe seed, stage, scene/instance).
+        let similar = split
+            .as_ref()
+            .is_some_and(|[s, t]| s == "test" && t == "similar");
+        let scales: Vec<f64> = (1..=ids.len())
+            .map(|k| {
+                let [lo, hi] = p.similar_scale;
+                if !similar || lo == hi {
+                    return if similar { lo } else { 1.0 };
+                }
+                let seed = graspforge_pipeline::derive_seed(
+                    ctx.recipe_seed,
+                    NAME,
+                    &format!("{}/{k}", shard.id),
+                );
+                ChaCha8Rng::seed_from_u64(seed).random_range(lo..=hi)
+            })
+            .collect();
         let instances: Vec<(String, Option<Arc<Body>>)> = ids
             .iter()
-            .map(|id| (id.clone(), cache[id].clone()))
+            .zip(&scales)
+            .map(|(id, &s)| {
+                let b = cache[id].clone();
+                let b = if s == 1.0 {
+                    b
+                } else {
+                    b.map(|b| Arc::new(b.scaled(s)))
+                };
+                (id.clone(), b)
+            })
             .collect();
         let mut out = ShardOutput::default();
         match assemble(p, ctx.seed, &instances) {
             Ok(a) => {
                 out.metrics.insert("steps".into(), a.steps as f64);
                 out.metrics.insert("kept".into(), a.kept() as f64);
-                let (s, o) = tables(&shard.id, ctx.seed, p, &instances, &a)
+                let (s, o) = tables(&shard.id, ctx.seed, p, &instances, &scales, &a)
                     .map_err(|e| StageError::new(e.to_string()))?;
                 out.tables.insert(schema::SCENES.into(), vec![s]);
                 out.tables.insert(schema::SCENE_OBJECTS.into(), vec![o]);
-                if let Some([split, tag]) = shard.data["split"].as_array().map(|v| {
-                    [0, 1].map(|k| v.get(k).and_then(|x| x.as_str()).unwrap_or("").to_string())
-                }) {
+                if let Some([split, tag]) = &split {
                     let b = RecordBatch::try_new(
                         graspforge_schemas::splits::splits().schema,
                         vec![
@@ -502,6 +549,25 @@ pub struct Body {
     pub friction: f64,
     /// Convex parts, object frame.
     pub hulls: Vec<Vec<Vec3>>,
+}
+
+impl Body {
+    /// The same object scaled uniformly by `s` at the same density: mass × s³, inertia × s⁵.
+    pub fn scaled(&self, s: f64) -> Body {
+        if s == 1.0 {
+            return self.clone();
+        }
+        Body {
+            mass: self.mass * s.powi(3),
+            inertia: self.inertia.map(|x| x * s.powi(5)),
+            friction: self.friction,
+            hulls: self
+                .hulls
+                .iter()
+                .map(|h| h.iter().map(|v| *v * s as f32).collect())
+                .collect(),
+        }
+    }
 }
 
 pub fn load_body(ctx: &ShardContext, id: &str) -> Result<Option<Body>, StageError> {
@@ -795,6 +861,7 @@ fn tables(
     seed: u64,
     p: &ScenesParams,
     instances: &[(String, Option<Arc<Body>>)],
+    scales: &[f64],
     a: &Assembly,
 ) -> Result<(RecordBatch, RecordBatch), arrow_schema::ArrowError> {
     let one_u = |v: u32| Arc::new(UInt32Array::from(vec![v])) as ArrayRef;
@@ -825,6 +892,7 @@ fn tables(
             )),
             fixed_f64(a.poses.iter().map(|p| p.as_ref().map(|(t, _)| &t[..])), 3),
             fixed_f64(a.poses.iter().map(|p| p.as_ref().map(|(_, q)| &q[..])), 4),
+            Arc::new(Float64Array::from(scales.to_vec())),
             Arc::new(BooleanArray::from_iter(
                 a.removed.iter().map(|r| Some(r.is_some())),
             )),
@@ -832,4 +900,26 @@ fn tables(
         ],
     )?;
     Ok((scenes, objects))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Scaling at constant density: lengths × s, mass × s³, inertia × s⁵.
+    #[test]
+    fn a_scaled_body_keeps_its_density() {
+        let b = Body {
+            mass: 0.2,
+            inertia: [1e-4, 0.0, 0.0, 0.0, 2e-4, 0.0, 0.0, 0.0, 3e-4],
+            friction: 0.7,
+            hulls: vec![vec![Vec3::new(0.01, -0.02, 0.03)]],
+        };
+        let s = b.scaled(1.2);
+        assert!((s.mass - 0.2 * 1.2f64.powi(3)).abs() < 1e-12);
+        assert!((s.inertia[4] - 2e-4 * 1.2f64.powi(5)).abs() < 1e-15);
+        assert_eq!(s.friction, 0.7);
+        assert!((s.hulls[0][0] - Vec3::new(0.012, -0.024, 0.036)).length() < 1e-7);
+        assert_eq!(b.scaled(1.0).mass, b.mass);
+    }
 }
