@@ -158,6 +158,13 @@ enum Command {
         /// Which simulated label to rate: `tug` or `released`.
         #[arg(long, default_value = "tug")]
         label: String,
+        /// Label robustness: re-run this many sampled trials from a pose moved 1 mm and
+        /// turned 1° (0 = skip).
+        #[arg(long, default_value_t = 200)]
+        robustness: usize,
+        /// Flag an object whose labels flip more often than this under that perturbation.
+        #[arg(long, default_value_t = 0.25)]
+        flip_threshold: f64,
         /// Also write an HTML report with PNG plots to this folder (index.html).
         #[arg(long)]
         html: Option<PathBuf>,
@@ -515,6 +522,8 @@ fn run(cli: Cli) -> Result<ExitCode> {
             store,
             recipe,
             label,
+            robustness,
+            flip_threshold,
             html,
             json,
         } => {
@@ -524,7 +533,11 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 )));
             }
             let (engine, r) = engine_and_recipe(store, recipe.as_deref(), registry)?;
-            let a = graspforge_analysis::audit::audit(&engine, &r, &label)?;
+            let check = graspforge_analysis::audit::RobustnessCheck {
+                samples: robustness,
+                threshold: flip_threshold,
+            };
+            let a = graspforge_analysis::audit::audit(&engine, &r, &label, check)?;
             if json {
                 print_json(&a);
             } else {

@@ -110,29 +110,54 @@ fn labels_are_identical_at_1_and_2_threads_and_replay_reproduces_a_trial() {
     let st = json(&gf(dir.path(), &["status", "--store", "a", "--json"]));
     assert_eq!(s_metric(&st, "simulate", "trials") as usize, t.len());
 
-    // The scores add up: per scene, the GCS of its centres sum to its tug successes; every
-    // candidate has an IGS row, null exactly for those that passed but were not simulated.
+    // The scores add up: per scene, the centres' `successes` sum to its tug successes, and
+    // each centre's GCS is exactly its successes where every candidate was decided, and an
+    // estimate at least that large where some passed but were not simulated; every candidate
+    // has an IGS row, null exactly for those that passed but were not simulated.
     let mut successes: std::collections::BTreeMap<String, f64> = Default::default();
     for t in &t {
         *successes.entry(t.scene.clone()).or_default() += t.tug_score as f64;
     }
-    let mut gcs: std::collections::BTreeMap<String, f64> = Default::default();
+    let mut counted: std::collections::BTreeMap<String, f64> = Default::default();
+    let (mut exact, mut estimated) = (0, 0);
     for b in read_batches(&a, "scores", "centre_scores") {
         let scene = b
             .column_by_name("scene_id")
             .unwrap()
             .as_string::<i32>()
             .clone();
+        let u = |n: &str| {
+            b.column_by_name(n)
+                .unwrap()
+                .as_primitive::<UInt32Type>()
+                .clone()
+        };
+        let (ok, passed, simulated) = (u("successes"), u("passed"), u("simulated"));
         let g = b
             .column_by_name("gcs")
             .unwrap()
             .as_primitive::<arrow_array::types::Float64Type>()
             .clone();
         for i in 0..b.num_rows() {
-            *gcs.entry(scene.value(i).to_string()).or_default() += g.value(i);
+            *counted.entry(scene.value(i).to_string()).or_default() += ok.value(i) as f64;
+            if passed.value(i) == simulated.value(i) {
+                assert_eq!(
+                    g.value(i),
+                    ok.value(i) as f64,
+                    "centre {i}: every candidate decided"
+                );
+                exact += 1;
+            } else if !g.is_null(i) {
+                assert!(g.value(i) >= ok.value(i) as f64);
+                estimated += 1;
+            }
         }
     }
-    assert_eq!(gcs, successes);
+    assert_eq!(counted, successes);
+    assert!(
+        exact > 0 && estimated > 0,
+        "{exact} exact, {estimated} estimated"
+    );
     let stage_rows = |st: &str, table: &str| -> usize {
         read_batches(&a, st, table)
             .iter()
@@ -180,6 +205,34 @@ fn labels_are_identical_at_1_and_2_threads_and_replay_reproduces_a_trial() {
         "{}",
         text(&o)
     );
+
+    // Label robustness: every stored trial (fewer than the 200 sampled by default) re-run from
+    // a perturbed pose, counted per object; seeded, so a second audit gives the same counts.
+    let rob = au["robustness"].as_array().unwrap();
+    let sampled: u64 = rob.iter().map(|r| r["sampled"].as_u64().unwrap()).sum();
+    assert_eq!(sampled as usize, t.len().min(200));
+    assert!(
+        rob.iter()
+            .all(|r| r["flipped"].as_u64() <= r["sampled"].as_u64())
+    );
+    let again = json(&gf(
+        dir.path(),
+        &["audit", "--store", "a", "--json", "--flip-threshold=-1"],
+    ));
+    assert_eq!(&again["robustness"], &au["robustness"]);
+    // Every object with 3 or more samples is above a threshold of -1, so each is flagged.
+    let flagged = again["anomalies"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|a| a.as_str().unwrap().contains("labels flip"))
+        .count();
+    let eligible = rob
+        .iter()
+        .filter(|r| r["sampled"].as_u64().unwrap() >= 3)
+        .count();
+    assert!(eligible > 0);
+    assert_eq!(flagged, eligible, "{again}");
 
     // Replaying a stored success gives the same outcome in the same number of steps.
     let one = t.iter().find(|t| t.tug_score == 1).unwrap();

@@ -48,7 +48,88 @@ pub struct AuditReport {
     /// Histograms of normalised GCS and ADS (released) in 10 bins over [0, 1].
     pub gcs_histogram: Vec<u64>,
     pub ads_histogram: Vec<u64>,
+    /// Label robustness: per object, sampled trials re-run from a pose moved 1 mm and turned
+    /// 1°, and how many changed label.
+    pub robustness: Vec<graspforge_stages::study::Robustness>,
+    /// Fraction of flips above which an object is an anomaly.
+    pub flip_threshold: f64,
     pub anomalies: Vec<String>,
+}
+
+/// How the audit checks label robustness.
+#[derive(Debug, Clone, Copy)]
+pub struct RobustnessCheck {
+    /// Simulated candidates to re-run from a perturbed pose (0 = skip the check).
+    pub samples: usize,
+    /// Flip fraction above which an object is flagged (over at least 3 samples).
+    pub threshold: f64,
+}
+
+impl Default for RobustnessCheck {
+    fn default() -> Self {
+        RobustnessCheck {
+            samples: 200,
+            threshold: 0.25,
+        }
+    }
+}
+
+/// Re-run a seeded sample of the stored trials from poses moved 1 mm and turned 1°.
+fn label_robustness(
+    engine: &Engine,
+    recipe: &Recipe,
+    label: &str,
+    check: RobustnessCheck,
+) -> Result<Vec<graspforge_stages::study::Robustness>, PipelineError> {
+    use graspforge_stages::simulate::{NAME as SIM, SimulateParams};
+    use graspforge_stages::study::{robustness, stored_trials};
+    use graspforge_stages::trial::{GripperModel, Procedure};
+    if check.samples == 0 {
+        return Ok(Vec::new());
+    }
+    let Some(stage) = recipe.stages.iter().find(|s| s.name == SIM) else {
+        return Ok(Vec::new());
+    };
+    let p: SimulateParams = serde_json::from_value(stage.params_json.clone())
+        .map_err(|e| PipelineError::Usage(format!("simulate parameters: {e}")))?;
+    let gripper = graspforge_datasets::gripper::Gripper::load(&p.gripper)
+        .map_err(|e| PipelineError::Usage(e.to_string()))?;
+    let model = GripperModel::from_gripper(&gripper).map_err(PipelineError::Usage)?;
+    let procedure =
+        Procedure::parse(label).ok_or_else(|| PipelineError::Usage(format!("label {label:?}")))?;
+    let scenes: Vec<String> = engine
+        .plan(recipe)?
+        .iter()
+        .find(|sp| sp.name() == SIM)
+        .map(|sp| sp.shards.iter().map(|s| s.plan.id.clone()).collect())
+        .unwrap_or_default();
+    let trials = engine.with_inputs(recipe, |inputs| {
+        let mut all = Vec::new();
+        for s in &scenes {
+            let ctx = graspforge_pipeline::ShardContext {
+                recipe_seed: recipe.seed,
+                seed: graspforge_pipeline::derive_seed(recipe.seed, SIM, s),
+                inputs,
+                progress: &graspforge_pipeline::NoProgress,
+            };
+            match stored_trials(&ctx, s) {
+                Ok(t) => all.extend(t),
+                // A scene not simulated yet has no trials to re-run.
+                Err(e) if e.message.contains("is not committed") => {}
+                Err(e) => return Err(serr(e)),
+            }
+        }
+        Ok(all)
+    })??;
+    Ok(robustness(
+        &trials,
+        &model,
+        procedure,
+        &p,
+        check.samples,
+        recipe.seed,
+        (1.0, 1.0),
+    ))
 }
 
 fn perr(e: PolarsError) -> PipelineError {
@@ -115,7 +196,12 @@ fn histogram(values: impl Iterator<Item = f64>) -> Vec<u64> {
 }
 
 /// Audit the dataset `recipe` describes in `engine`'s store, rating the `label` procedure.
-pub fn audit(engine: &Engine, recipe: &Recipe, label: &str) -> Result<AuditReport, PipelineError> {
+pub fn audit(
+    engine: &Engine,
+    recipe: &Recipe,
+    label: &str,
+    check: RobustnessCheck,
+) -> Result<AuditReport, PipelineError> {
     let status = engine.status(recipe)?;
     // instance → object per scene, object → level.
     let mut level: HashMap<String, u32> = HashMap::new();
@@ -316,20 +402,23 @@ pub fn audit(engine: &Engine, recipe: &Recipe, label: &str) -> Result<AuditRepor
             .as_primitive::<arrow_array::types::Float64Type>()
             .clone();
         for i in 0..r.len() {
-            if g.is_null(i) {
+            if r.bool("gcs_range_zero", i).map_err(serr)? {
                 zero_range.insert(r.str("scene_id", i).map_err(serr)?);
-            } else {
+            }
+            if !g.is_null(i) {
                 gcs.push(g.value(i));
             }
         }
     }
     let mut ads = Vec::new();
-    for b in engine.read_table(recipe, "scores", scschema::APPROACH_SCORES)? {
+    for b in engine.read_table(recipe, "scores", scschema::DIRECTION_SCORES)? {
         use arrow_array::Array;
         use arrow_array::cast::AsArray;
         let a = b
             .column_by_name("ads_released_normalised")
-            .ok_or_else(|| PipelineError::Usage("approach_scores: no ads".into()))?
+            .ok_or_else(|| {
+                PipelineError::Usage("direction_scores: no ads_released_normalised".into())
+            })?
             .as_primitive::<arrow_array::types::Float64Type>()
             .clone();
         ads.extend((0..a.len()).filter(|&i| !a.is_null(i)).map(|i| a.value(i)));
@@ -351,6 +440,20 @@ pub fn audit(engine: &Engine, recipe: &Recipe, label: &str) -> Result<AuditRepor
             "scene {s}: zero GCS range (every centre scores the same; normalised GCS is null)"
         ));
     }
+    let robustness = label_robustness(engine, recipe, label, check)?;
+    for r in &robustness {
+        let rate = r.flipped as f64 / r.sampled.max(1) as f64;
+        if r.sampled >= 3 && rate > check.threshold {
+            anomalies.push(format!(
+                "object {}: {} of {} labels flip when the grasp moves 1 mm and turns 1° ({:.0}% > {:.0}%)",
+                r.object,
+                r.flipped,
+                r.sampled,
+                100.0 * rate,
+                100.0 * check.threshold
+            ));
+        }
+    }
     Ok(AuditReport {
         store: status.store.clone(),
         stages: status.stages,
@@ -367,6 +470,8 @@ pub fn audit(engine: &Engine, recipe: &Recipe, label: &str) -> Result<AuditRepor
         angle_depth,
         gcs_histogram: histogram(gcs.into_iter()),
         ads_histogram: histogram(ads.into_iter()),
+        robustness,
+        flip_threshold: check.threshold,
         anomalies,
     })
 }
@@ -477,6 +582,31 @@ pub fn render_text(a: &AuditReport) -> String {
                 i as f64 / 10.0,
                 (i + 1) as f64 / 10.0,
                 bar(*n, max)
+            );
+        }
+    }
+    if !a.robustness.is_empty() {
+        let (n, f) = a
+            .robustness
+            .iter()
+            .fold((0, 0), |(n, f), r| (n + r.sampled, f + r.flipped));
+        let _ = writeln!(
+            s,
+            "\nlabel robustness: {f} of {n} sampled trials change label when the grasp moves 1 mm and turns 1° ({:.1}%); objects flagged above {:.0}%:",
+            100.0 * f as f64 / n.max(1) as f64,
+            100.0 * a.flip_threshold
+        );
+        let mut worst: Vec<_> = a.robustness.iter().filter(|r| r.flipped > 0).collect();
+        worst.sort_by(|x, y| {
+            (y.flipped as f64 / y.sampled as f64)
+                .total_cmp(&(x.flipped as f64 / x.sampled as f64))
+                .then(x.object.cmp(&y.object))
+        });
+        for r in worst.iter().take(10) {
+            let _ = writeln!(
+                s,
+                "  {:<24} {:>3} of {:>3} flip",
+                r.object, r.flipped, r.sampled
             );
         }
     }

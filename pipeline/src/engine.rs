@@ -883,6 +883,26 @@ impl Engine {
         Ok(f(&reader))
     }
 
+    /// Run `f` with a reader of the shards of `snap` (a tag's, say), whatever keys the current
+    /// code would give them: how a study re-reads a dataset version after the code moved on.
+    pub fn with_snapshot_inputs<R>(
+        &self,
+        snap: &Snapshot,
+        f: impl FnOnce(&dyn InputReader) -> R,
+    ) -> Result<R> {
+        let keys: HashMap<(String, String), ShardKey> = snap
+            .shards
+            .iter()
+            .flat_map(|(st, m)| m.iter().map(move |(id, k)| ((st.clone(), id.clone()), *k)))
+            .collect();
+        let reader = StoreReader {
+            store: &self.store,
+            log: Arc::new(Mutex::new(Log::load(&self.store)?)),
+            keys: &keys,
+        };
+        Ok(f(&reader))
+    }
+
     /// A dataset version to compare: a tag's shards, or (`tag` None) the shards of `recipe`
     /// committed under their current keys.
     pub fn snapshot(&self, tag: Option<&str>, recipe: Option<&Recipe>) -> Result<Snapshot> {

@@ -19,11 +19,11 @@ use graspforge_schemas::{
     TableSchema, candidates as cschema, collisions as colschema, scenes as sschema,
     simulations as schema,
 };
-use parry3d::math::{Pose, Vector as Vec3};
+use parry3d::math::Pose;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
-use rapier3d::glamx::{Mat3, Quat};
+use rapier3d::glamx::Mat3;
 use rapier3d::prelude::SharedShape;
 
 use crate::columns::Rows;
@@ -64,33 +64,23 @@ pub fn trial_body(b: &Body) -> TrialBody {
 
 /// The scene's objects for physics, read from `scenes` and `objects`.
 pub fn trial_scene(ctx: &ShardContext, scene: &str) -> Result<TrialScene, StageError> {
-    let mut shapes: BTreeMap<String, Option<Arc<TrialBody>>> = BTreeMap::new();
+    let mut shapes: BTreeMap<(String, u32), Option<Arc<TrialBody>>> = BTreeMap::new();
     let mut bodies = Vec::new();
-    for b in ctx.inputs.read("scenes", scene, sschema::SCENE_OBJECTS)? {
-        let r = Rows::new(sschema::SCENE_OBJECTS, &b);
-        for i in 0..r.len() {
-            if r.bool("removed", i)? {
-                continue;
-            }
-            let (Some(t), Some(q)) = (r.f64s("position", i)?, r.f64s("orientation", i)?) else {
-                continue;
-            };
-            let object = r.str("object_id", i)?;
-            if !shapes.contains_key(&object) {
-                let body = load_body(ctx, &object)?.map(|b| Arc::new(trial_body(&b)));
-                shapes.insert(object.clone(), body);
-            }
-            let Some(Some(proto)) = shapes.get(&object) else {
-                continue;
-            };
-            let mut body = (**proto).clone();
-            body.instance = r.u32("instance_id", i)?;
-            body.pose = Pose::from_parts(
-                Vec3::new(t[0] as f32, t[1] as f32, t[2] as f32),
-                Quat::from_xyzw(q[0] as f32, q[1] as f32, q[2] as f32, q[3] as f32),
-            );
-            bodies.push(Arc::new(body));
+    let placed = ctx.inputs.read("scenes", scene, sschema::SCENE_OBJECTS)?;
+    for o in crate::inputs::placed(&placed)? {
+        let k = (o.object.clone(), o.scale.to_bits());
+        if !shapes.contains_key(&k) {
+            let body =
+                load_body(ctx, &o.object)?.map(|b| Arc::new(trial_body(&b.scaled(o.scale as f64))));
+            shapes.insert(k.clone(), body);
         }
+        let Some(Some(proto)) = shapes.get(&k) else {
+            continue;
+        };
+        let mut body = (**proto).clone();
+        body.instance = o.instance;
+        body.pose = o.pose;
+        bodies.push(Arc::new(body));
     }
     Ok(TrialScene { bodies })
 }
@@ -104,7 +94,7 @@ pub fn passed_candidates(
     for b in ctx.inputs.read("collision", scene, colschema::COLLISIONS)? {
         let r = Rows::new(colschema::COLLISIONS, &b);
         for i in 0..r.len() {
-            if r.bool("pass", i)? {
+            if r.opt_bool("pass", i)? == Some(true) {
                 passed.insert(candidate_key(&r, i)?);
             }
         }
@@ -154,7 +144,7 @@ impl Stage for Simulate {
         NAME
     }
     fn version(&self) -> u32 {
-        1
+        2
     }
     fn description(&self) -> &'static str {
         "dynamic grasp trials (rapier3d) of the candidates that passed collision: tug and released procedures"
@@ -194,6 +184,56 @@ impl Stage for Simulate {
                 "natural frequency of contact constraints (rapier's default 30 lets 60 N fingers sink centimetres into light objects)",
             ),
             d(
+                "contact_damping",
+                "",
+                "damping ratio of contact constraints (rapier's default 10)",
+            ),
+            d(
+                "pgs_iterations",
+                "",
+                "inner Gauss-Seidel iterations per solver iteration (rapier's default 1)",
+            ),
+            d(
+                "contact_slop",
+                "m",
+                "penetration the contact solver leaves uncorrected (rapier's default 0.005)",
+            ),
+            d(
+                "contact_recycling",
+                "",
+                "let rapier reuse the contact points of pairs that barely moved (rapier's default true)",
+            ),
+            d(
+                "settle_time",
+                "s",
+                "before the approach the scene settles this long with the gripper at its start; displacements count from there (at least one step)",
+            ),
+            d(
+                "contact_memory",
+                "s",
+                "a finger counts as touching the target if it touched it within this long (0 = this step only)",
+            ),
+            d(
+                "coulomb_friction",
+                "",
+                "one Coulomb friction constraint per contact point instead of rapier's simplified model",
+            ),
+            d(
+                "finger_coupling",
+                "1/s",
+                "a finger ahead of the other by x closes x × this slower, as linked parallel fingers do (0 = independent fingers)",
+            ),
+            d(
+                "grip_force_per_weight",
+                "",
+                "the fingers close with at most this many times the target's weight (0 = the gripper's full force)",
+            ),
+            d(
+                "force_ramp",
+                "s",
+                "the finger force rises linearly from 0 to the gripper's over this time once closing starts (0 = at once)",
+            ),
+            d(
                 "contact_prediction",
                 "m",
                 "distance within which contacts are predicted (rapier's default 0.02 lets speculative contacts kick bodies a centimetre apart)",
@@ -201,7 +241,7 @@ impl Stage for Simulate {
             d(
                 "penetration_tolerance",
                 "m",
-                "a gripper part starting deeper than this inside an object or the table makes the trial `collided`",
+                "a gripper part deeper than this inside an object or the table, at the start or during the approach, makes the trial `collided`",
             ),
             d(
                 "pregrasp_offset",
@@ -214,9 +254,9 @@ impl Stage for Simulate {
                 "`tug`: palm speed on the way to the grasp pose",
             ),
             d(
-                "approach_impulse",
-                "N·s",
-                "`tug`: a contact impulse on a gripper part above this during the approach is a collision",
+                "approach_displacement",
+                "m",
+                "`tug`: an object pushed farther than this during the approach makes the trial `collided` (independent of mass)",
             ),
             d("close_timeout", "s", "longest closing phase"),
             d(
@@ -316,6 +356,23 @@ impl Stage for Simulate {
                 "dt",
                 format!("{} s is too coarse for grasping (≤ 0.05)", p.dt),
             ));
+        }
+        for (name, v) in [
+            ("contact_damping", p.contact_damping),
+            ("contact_slop", p.contact_slop),
+            ("force_ramp", p.force_ramp),
+            ("grip_force_per_weight", p.grip_force_per_weight),
+            ("finger_coupling", p.finger_coupling),
+            ("contact_memory", p.contact_memory),
+            ("settle_time", p.settle_time),
+            ("approach_displacement", p.approach_displacement),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(bad(name, format!("must be a finite number ≥ 0, got {v}")));
+            }
+        }
+        if p.pgs_iterations == 0 {
+            return Err(bad("pgs_iterations", "must be at least 1".into()));
         }
         if p.solver_iterations == 0 {
             return Err(bad("solver_iterations", "must be at least 1".into()));

@@ -5,16 +5,30 @@
 //! trial's label depends only on its inputs, never on the trials before it. Building the world
 //! costs microseconds against the hundreds of steps a trial takes.
 //!
+//! Every trial starts the same way: the gripper at its start pose must be free (a gripper part
+//! deeper than `penetration_tolerance` in an object or the table, or a finger pushed off its
+//! slot, is `collided`), then the scene settles for `settle_time` in this integrator, so the
+//! small penetrations scene assembly left are resolved before displacements are measured.
+//!
 //! Procedures:
 //! - `tug` (default, at least as strict as GraspDataGen's test): the palm starts backed off
-//!   `pregrasp_offset` along the gripper's +z (away from the fingertips), approaches the grasp
-//!   pose, the fingers close until they stall or close fully, the palm lifts `lift_height`,
-//!   then holds while the target is pulled 5 times for `tug_duration` along (0,0,1),
-//!   (0,±2,1), (±2,0,1) (normalised) with `tug_g` × g × its mass. Success: both fingers touch the
-//!   target at the end and it has risen with the palm to within `rise_tolerance`.
+//!   `pregrasp_offset` along the gripper's +z (away from the fingertips) and approaches the
+//!   grasp pose; it is `collided` if a part penetrates, a finger is deflected, or an object the
+//!   gripper touches is pushed farther than `approach_displacement` (geometric tests, so the
+//!   same for a 1 g and a 1 kg object). The fingers close until they stall or close fully, the
+//!   palm lifts `lift_height`, then holds while the target is pulled 5 times for
+//!   `tug_duration` along (0,0,1), (0,±2,1), (±2,0,1) (normalised) with `tug_g` × g × its mass.
+//!   Success: both fingers touch the target at the end and it has risen with the palm to within
+//!   `rise_tolerance`.
 //! - `released` (the authors' test): the gripper closes at the grasp pose and stays there while
 //!   the table is lowered 0.002 m per 0.01 s for 1 s; success if the target's height changes by
 //!   at least −0.10 m.
+//!
+//! The squeeze is the gripper's finger force, at most `grip_force_per_weight` × the target's
+//! weight: a rigid Coulomb grip holds whatever the squeeze above μ · 2F ≥ the load, and 60 N on
+//! a gram-scale object (10⁴ g) is beyond what the contact solver resolves — labels then change
+//! with the solver's iteration count. docs/reference.md ("Physics") has the study behind every
+//! default.
 //!
 //! A trial ends as soon as its outcome is decided.
 
@@ -26,7 +40,7 @@ use rapier3d::glamx::Mat3;
 use rapier3d::prelude::{
     CoefficientCombineRule, ColliderBuilder, ColliderHandle, Group, ImpulseJointHandle,
     InteractionGroups, InteractionTestMode, JointAxis, MassProperties, MotorModel, PhysicsWorld,
-    PrismaticJointBuilder, RigidBodyBuilder, RigidBodyHandle, SharedShape,
+    PrismaticJointBuilder, RigidBodyBuilder, RigidBodyHandle, SharedShape, SpringCoefficients,
 };
 use serde::{Deserialize, Serialize};
 
@@ -49,6 +63,10 @@ pub enum Outcome {
 }
 
 impl Outcome {
+    /// The outcome named `s` (as `name` writes it).
+    pub fn parse(s: &str) -> Option<Self> {
+        Outcome::ALL.into_iter().find(|o| o.name() == s)
+    }
     pub const ALL: [Outcome; 7] = [
         Outcome::Success,
         Outcome::Empty,
@@ -113,16 +131,50 @@ pub struct TrialParams {
     /// Natural frequency of contact constraints (Hz; rapier's default is 30, soft enough that
     /// a finger pressing 60 N sinks centimetres into a light object).
     pub contact_frequency: f64,
+    /// Damping ratio of contact constraints (rapier's default 10).
+    pub contact_damping: f64,
+    /// Inner Gauss-Seidel iterations per solver iteration (rapier's default 1).
+    pub pgs_iterations: u32,
+    /// Penetration (m) the contact solver leaves uncorrected (rapier's default 0.005, a fifth
+    /// of a small object).
+    pub contact_slop: f64,
+    /// Whether rapier may reuse the contact points of a pair that moved less than 10 slops
+    /// since they were computed (rapier's default: yes).
+    pub contact_recycling: bool,
+    /// Before the approach, the scene settles this long (s) with the gripper at its start, so
+    /// that displacements are measured from rest in this integrator (at least one step).
+    pub settle_time: f64,
+    /// A finger counts as touching the target if it touched it within this long (s): one
+    /// step without a contact point (a contact flickering at the prediction distance) is not a
+    /// lost grip (0 = this step only).
+    pub contact_memory: f64,
+    /// One Coulomb friction constraint per contact point (true) instead of rapier's default
+    /// simplified model (one per group of four contacts plus a twist constraint).
+    pub coulomb_friction: bool,
+    /// Coupling of the two fingers (1/s): a finger ahead of the other by x closes `x` × this
+    /// slower, as a parallel gripper's linked fingers do (0 = independent fingers, whose pair
+    /// with a held object floats freely along the closing axis).
+    pub finger_coupling: f64,
+    /// The fingers close with at most this many times the target's weight (0 = the gripper's
+    /// full force). A rigid Coulomb grip holds whatever the squeeze above its threshold
+    /// (μ · 2F ≥ the load), while 60 N on a gram-scale object is beyond what the contact
+    /// solver resolves; see docs/reference.md.
+    pub grip_force_per_weight: f64,
+    /// The finger force rises linearly from 0 to the gripper's over this time (s) once the
+    /// fingers start closing (0 = the full force at once).
+    pub force_ramp: f64,
     /// Distance (m) within which contacts are predicted (rapier's default 0.02 lets
     /// speculative contacts kick bodies that are a centimetre apart).
     pub contact_prediction: f64,
-    /// A gripper part starting deeper than this (m) inside an object or the table makes the
-    /// trial `collided` before anything moves.
+    /// A gripper part deeper than this (m) inside an object or the table, at the start or
+    /// during the approach, makes the trial `collided`.
     pub penetration_tolerance: f64,
     pub pregrasp_offset: f64,
     pub approach_speed: f64,
-    /// Contact impulse (N·s) on a gripper part during the approach that counts as a collision.
-    pub approach_impulse: f64,
+    /// An object that a gripper part touches during the approach and that has moved farther
+    /// than this (m) makes the trial `collided` (a displacement, so the test does not depend on
+    /// the object's mass).
+    pub approach_displacement: f64,
     pub close_timeout: f64,
     /// A finger closing slower than this (m/s) for `stall_time` has stalled.
     pub stall_speed: f64,
@@ -155,11 +207,21 @@ impl Default for TrialParams {
             dt: 1.0 / 120.0,
             solver_iterations: 8,
             contact_frequency: 300.0,
+            contact_damping: 10.0,
+            pgs_iterations: 1,
+            contact_slop: 0.005,
+            contact_recycling: true,
+            force_ramp: 0.0,
+            grip_force_per_weight: 100.0,
+            finger_coupling: 0.0,
+            coulomb_friction: true,
+            contact_memory: 0.0,
+            settle_time: 0.1,
             contact_prediction: 0.002,
-            penetration_tolerance: 0.002,
+            penetration_tolerance: 0.005,
             pregrasp_offset: 0.05,
             approach_speed: 0.2,
-            approach_impulse: 1e-3,
+            approach_displacement: 0.005,
             close_timeout: 1.5,
             stall_speed: 0.002,
             stall_time: 0.05,
@@ -308,10 +370,18 @@ struct World {
     palm_colliders: Vec<ColliderHandle>,
     fingers: [RigidBodyHandle; 2],
     finger_colliders: [ColliderHandle; 2],
+    /// The palm's boxes (half extents, centre) and the table's half size, for the geometric
+    /// palm-below-table test.
+    palm_boxes: Vec<(Vec3, Vec3)>,
+    table_half: f32,
     joints: [ImpulseJointHandle; 2],
     /// (instance, body, start pose), target first.
     objects: Vec<(u32, RigidBodyHandle, Vec3)>,
     steps: u32,
+    /// The last step at which each finger touched the target, and how many steps a touch
+    /// is remembered.
+    last_touch: [Option<u32>; 2],
+    memory_steps: u32,
 }
 
 fn build(
@@ -325,14 +395,20 @@ fn build(
 ) -> Option<World> {
     let mut w = PhysicsWorld::new();
     w.gravity = Vec3::new(0.0, 0.0, -9.81);
-    w.integration_parameters.dt = p.dt as f32;
-    w.integration_parameters.num_solver_iterations = p.solver_iterations as usize;
-    w.integration_parameters.contact_softness.natural_frequency = p.contact_frequency as f32;
+    let ip = &mut w.integration_parameters;
+    ip.dt = p.dt as f32;
+    ip.num_solver_iterations = p.solver_iterations as usize;
+    ip.num_internal_pgs_iterations = p.pgs_iterations as usize;
+    let (hz, zeta) = (p.contact_frequency as f32, p.contact_damping as f32);
+    ip.contact_softness = SpringCoefficients::new(hz, zeta);
+    ip.static_contact_softness = SpringCoefficients::new(2.0 * hz, zeta);
+    ip.normalized_allowed_linear_error = p.contact_slop as f32;
+    ip.contact_recycling = p.contact_recycling;
+    if p.coulomb_friction {
+        ip.friction_model = rapier3d::dynamics::FrictionModel::Coulomb;
+    }
     // rapier's default (0.02 m) makes speculative contacts push bodies centimetres apart.
-    w.integration_parameters.normalized_prediction_distance = p.contact_prediction as f32;
-    w.integration_parameters
-        .static_contact_softness
-        .natural_frequency = 2.0 * p.contact_frequency as f32;
+    ip.normalized_prediction_distance = p.contact_prediction as f32;
     let groups = |m: Group, f: Group| InteractionGroups::new(m, f, InteractionTestMode::And);
     let th = p.table_half as f32;
     let table = w.insert_body(if table_kinematic {
@@ -343,7 +419,7 @@ fn build(
     w.insert_collider(
         ColliderBuilder::cuboid(th, th, 0.05)
             .friction(p.table_friction as f32)
-            .collision_groups(groups(TABLE, OBJECTS)),
+            .collision_groups(groups(TABLE, OBJECTS | GRIPPER)),
         Some(table),
     );
     let grasp_point = *pose * Vec3::new(0.0, 0.0, 0.03);
@@ -435,9 +511,13 @@ fn build(
         palm_colliders,
         fingers: [fingers[0], fingers[1]],
         finger_colliders: [finger_colliders[0], finger_colliders[1]],
+        palm_boxes: g.palm.clone(),
+        table_half: th,
         joints: [joints[0], joints[1]],
         objects,
         steps: 0,
+        last_touch: [None; 2],
+        memory_steps: (p.contact_memory / p.dt).round() as u32,
     })
 }
 
@@ -448,6 +528,12 @@ impl World {
     fn step(&mut self, p: &TrialParams, obs: &mut dyn Observer, phase: Phase) -> bool {
         self.w.step();
         self.steps += 1;
+        let t = self.target();
+        for k in 0..2 {
+            if self.touches(self.finger_colliders[k], t) {
+                self.last_touch[k] = Some(self.steps);
+            }
+        }
         obs.step(&self.w, phase, self.target());
         // Stable: every dynamic body finite and slower than the explosion limit.
         self.w.bodies.iter().all(|(_, b)| {
@@ -455,11 +541,31 @@ impl World {
                 || (b.translation().is_finite() && b.linvel().length() < p.explode_speed as f32)
         })
     }
+    /// Whether finger `k` touched the target within the contact memory.
+    fn on_target(&self, k: usize) -> bool {
+        self.last_touch[k].is_some_and(|s| self.steps - s <= self.memory_steps)
+    }
+    /// Drive both fingers at `speed` (inwards) with at most `force`.
     fn set_fingers(&mut self, speed: f32, force: f32) {
         for j in self.joints {
             if let Some(j) = self.w.impulse_joints.get_mut(j, true) {
                 j.data
                     .set_motor_velocity(JointAxis::LinX, speed, MOTOR_DAMPING)
+                    .set_motor_max_force(JointAxis::LinX, force);
+            }
+        }
+    }
+    /// Close the fingers at `speed` with at most `force` each, coupled as a parallel gripper's
+    /// are: a finger ahead of the other is slowed by `coupling` × the difference in travel
+    /// (1/s), so the fingers and what they hold cannot drift together along the closing axis.
+    fn close_fingers(&mut self, g: &GripperModel, speed: f32, force: f32, coupling: f32) {
+        let st = self.finger_state(g);
+        for k in 0..2 {
+            let ahead = st[k].0 - st[1 - k].0;
+            let v = speed - coupling * ahead;
+            if let Some(j) = self.w.impulse_joints.get_mut(self.joints[k], true) {
+                j.data
+                    .set_motor_velocity(JointAxis::LinX, v, MOTOR_DAMPING)
                     .set_motor_max_force(JointAxis::LinX, force);
             }
         }
@@ -487,10 +593,10 @@ impl World {
             pair.has_any_active_contact() && self.w.colliders[other].parent() == Some(body)
         })
     }
-    /// Which of the fingers touch the target; whether they touch another object.
+    /// Which of the fingers touch the target (within `contact_memory`); whether they touch
+    /// another object.
     fn grip(&self) -> ([bool; 2], bool) {
-        let t = self.target();
-        let on_target = self.finger_colliders.map(|c| self.touches(c, t));
+        let on_target = [self.on_target(0), self.on_target(1)];
         let on_other = self.finger_colliders.iter().any(|&c| {
             self.objects[1..]
                 .iter()
@@ -510,22 +616,73 @@ impl World {
             .flat_map(|pair| pair.manifolds().iter())
             .flat_map(|m| m.points.iter())
     }
-    /// Largest normal impulse on a gripper part from an object or the table, over contact
-    /// points within 1 mm (speculative contacts farther away do not count).
-    fn gripper_impulse(&self) -> f32 {
-        self.gripper_contacts()
-            .filter(|pt| pt.dist <= 1e-3)
-            .map(|pt| pt.data.impulse)
-            .fold(0.0, f32::max)
-    }
-    /// Deepest penetration of a gripper part into an object or the table, m.
+    /// Deepest penetration of a gripper part into an object or the table, m. The palm is
+    /// kinematic and the table fixed, and rapier computes no contacts between two such bodies,
+    /// so the palm boxes' depth below the table top is measured geometrically.
     fn gripper_penetration(&self) -> f32 {
-        self.gripper_contacts()
+        let contacts = self
+            .gripper_contacts()
             .map(|pt| -pt.dist)
+            .fold(0.0, f32::max);
+        let table = &self.w.bodies[self.table];
+        let top = table.translation().z + 0.05;
+        let palm = *self.w.bodies[self.palm].position();
+        let below = self
+            .palm_boxes
+            .iter()
+            .flat_map(|&(half, c)| {
+                [-1.0f32, 1.0].into_iter().flat_map(move |sx| {
+                    [-1.0f32, 1.0].into_iter().flat_map(move |sy| {
+                        [-1.0f32, 1.0]
+                            .into_iter()
+                            .map(move |sz| c + Vec3::new(sx * half.x, sy * half.y, sz * half.z))
+                    })
+                })
+            })
+            .map(|corner| palm * corner)
+            .filter(|w| w.x.abs() <= self.table_half && w.y.abs() <= self.table_half)
+            .map(|w| top - w.z)
+            .fold(0.0, f32::max);
+        contacts.max(below)
+    }
+    /// How far a finger has been pushed off its slot on the palm (the prismatic joint gives
+    /// way under a blocked finger instead of the finger penetrating), m.
+    fn finger_deflection(&self, g: &GripperModel) -> f32 {
+        let pp = *self.w.bodies[self.palm].position();
+        (0..2)
+            .map(|k| {
+                let (_, c, dir) = g.fingers[k];
+                let axis = pp.rotation * dir;
+                let at = self.w.bodies[self.fingers[k]].translation();
+                let slot = pp * c;
+                let travel = (at - slot).dot(axis);
+                (at - (slot + axis * travel)).length()
+            })
             .fold(0.0, f32::max)
     }
     fn target_z(&self) -> f32 {
         self.w.bodies[self.target()].translation().z
+    }
+    /// Measure displacements from where the objects are now.
+    fn rebase(&mut self) {
+        for o in &mut self.objects {
+            o.2 = self.w.bodies[o.1].translation();
+        }
+    }
+    /// Largest displacement of an object a gripper part touches now (an object that creeps
+    /// on its own, untouched, is not the gripper's doing).
+    fn pushed_displacement(&self) -> f32 {
+        let gripper: Vec<ColliderHandle> = self
+            .palm_colliders
+            .iter()
+            .chain(self.finger_colliders.iter())
+            .copied()
+            .collect();
+        self.objects
+            .iter()
+            .filter(|&&(_, b, _)| gripper.iter().any(|&c| self.touches(c, b)))
+            .map(|&(_, b, p0)| (self.w.bodies[b].translation() - p0).length())
+            .fold(0.0, f32::max)
     }
     fn max_other_displacement(&self) -> f32 {
         self.objects[1..]
@@ -558,6 +715,34 @@ pub fn run(
         pose.rotation,
     );
     let mut s = build(scene, target, g, pose, &start, p, released)?;
+    // Where the gripper starts must be free: contacts are only known after a step, so the
+    // first step decides (nothing has moved much in one step). Then the scene settles in this
+    // integrator for `settle_time` with the gripper at its start, so the small penetrations
+    // left by scene assembly (another integrator) are resolved before anything is measured:
+    // displacements count from here.
+    s.set_fingers(0.0, g.finger_force);
+    s.w.bodies[s.palm].set_next_kinematic_position(start);
+    let first_phase = if released {
+        Phase::Close
+    } else {
+        Phase::Approach
+    };
+    let settle_steps = (p.settle_time as f32 / dt).ceil().max(1.0) as u32;
+    let mut decided = None;
+    for i in 0..settle_steps {
+        if !s.step(p, obs, first_phase) {
+            decided = Some(Outcome::Unstable);
+            break;
+        }
+        if i == 0
+            && (s.gripper_penetration() > p.penetration_tolerance as f32
+                || s.finger_deflection(g) > p.penetration_tolerance as f32)
+        {
+            decided = Some(Outcome::Collided);
+            break;
+        }
+    }
+    s.rebase();
     let z0 = s.target_z();
     let p0 = s.w.bodies[s.target()].translation();
     let mut res = TrialResult {
@@ -584,17 +769,8 @@ pub fn run(
             }
         };
     }
-    // Where the gripper starts must be free: contacts are only known after a step, so the
-    // first step decides (nothing has moved much in one step).
-    s.set_fingers(0.0, g.finger_force);
-    s.w.bodies[s.palm].set_next_kinematic_position(start);
-    step!(if released {
-        Phase::Close
-    } else {
-        Phase::Approach
-    });
-    if s.gripper_penetration() > p.penetration_tolerance as f32 {
-        return finish(&s, res, Outcome::Collided);
+    if let Some(o) = decided {
+        return finish(&s, res, o);
     }
     // Approach.
     if back > 0.0 {
@@ -604,18 +780,34 @@ pub fn run(
             let at = Pose::from_parts(start.translation.lerp(pose.translation, f), pose.rotation);
             s.w.bodies[s.palm].set_next_kinematic_position(at);
             step!(Phase::Approach);
-            if s.gripper_impulse() > p.approach_impulse as f32 {
+            if s.gripper_penetration() > p.penetration_tolerance as f32
+                || s.finger_deflection(g) > p.penetration_tolerance as f32
+                || s.pushed_displacement() > p.approach_displacement as f32
+            {
                 return finish(&s, res, Outcome::Collided);
             }
         }
     }
     // Close until both fingers stall or reach the end of their stroke.
     s.w.bodies[s.palm].set_next_kinematic_position(*pose);
-    s.set_fingers(g.closing_speed, g.finger_force);
     let stall_steps = (p.stall_time as f32 / dt).ceil() as u32;
     let mut stalled = 0;
     let close_steps = (p.close_timeout as f32 / dt).ceil() as u32;
-    for _ in 0..close_steps {
+    let ramp_steps = (p.force_ramp as f32 / dt).ceil() as u32;
+    // The squeeze: the gripper's force, or at most grip_force_per_weight × the target's weight.
+    let squeeze = if p.grip_force_per_weight > 0.0 {
+        g.finger_force
+            .min(p.grip_force_per_weight as f32 * 9.81 * s.w.bodies[s.target()].mass())
+    } else {
+        g.finger_force
+    };
+    for i in 0..close_steps {
+        let ramp = if i < ramp_steps {
+            (i + 1) as f32 / ramp_steps as f32
+        } else {
+            1.0
+        };
+        s.close_fingers(g, g.closing_speed, squeeze * ramp, p.finger_coupling as f32);
         step!(Phase::Close);
         let st = s.finger_state(g);
 
@@ -674,6 +866,7 @@ pub fn run(
             pose.rotation,
         );
         s.w.bodies[s.palm].set_next_kinematic_position(at);
+        s.close_fingers(g, g.closing_speed, squeeze, p.finger_coupling as f32);
         step!(Phase::Lift);
         let (on, _) = s.grip();
         loose = if on[0] || on[1] { 0 } else { loose + 1 };
@@ -705,6 +898,7 @@ pub fn run(
             let b = &mut s.w.bodies[t];
             b.reset_forces(true);
             b.add_force(f, true);
+            s.close_fingers(g, g.closing_speed, squeeze, p.finger_coupling as f32);
             step!(Phase::Tug);
             let (on, _) = s.grip();
             if !on[0] && !on[1] {
@@ -786,9 +980,61 @@ pub mod cases {
     }
 
     fn cube(mass: f32) -> TrialScene {
+        sized_cube(0.025, mass)
+    }
+
+    fn sized_cube(half: f32, mass: f32) -> TrialScene {
         TrialScene {
-            bodies: vec![block(1, [0.025; 3], mass, 1.0, Vec3::new(0.0, 0.0, 0.025))],
+            bodies: vec![block(1, [half; 3], mass, 1.0, Vec3::new(0.0, 0.0, half))],
         }
+    }
+
+    /// A convex part through `pts` (object frame, centre of mass at the origin) resting at `at`.
+    fn hull(pts: &[Vec3], mass: f32, inertia: Vec3, friction: f32, at: Vec3) -> TrialScene {
+        TrialScene {
+            bodies: vec![Arc::new(TrialBody {
+                instance: 1,
+                shapes: vec![SharedShape::convex_hull(pts).expect("a convex hull")],
+                mass,
+                inertia: Mat3::from_diagonal(inertia),
+                friction,
+                pose: Pose::from_translation(at),
+            })],
+        }
+    }
+
+    /// A faceted sphere of radius `r` (16 × 8 latitude-longitude points) on the table.
+    fn sphere(r: f32, mass: f32, friction: f32) -> TrialScene {
+        let mut pts = vec![Vec3::new(0.0, 0.0, r), Vec3::new(0.0, 0.0, -r)];
+        for i in 1..8 {
+            let th = i as f32 * std::f32::consts::PI / 8.0;
+            for j in 0..16 {
+                let ph = j as f32 * std::f32::consts::TAU / 16.0;
+                pts.push(Vec3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos()) * r);
+            }
+        }
+        let i = 0.4 * mass * r * r;
+        hull(&pts, mass, Vec3::splat(i), friction, Vec3::new(0.0, 0.0, r))
+    }
+
+    /// An upright cone (base radius `r`, height `h`, 24 sides) on the table; its half-angle is
+    /// atan(r / h).
+    fn cone(r: f32, h: f32, mass: f32, friction: f32) -> TrialScene {
+        // The centre of mass is h/4 above the base.
+        let mut pts = vec![Vec3::new(0.0, 0.0, 0.75 * h)];
+        for j in 0..24 {
+            let ph = j as f32 * std::f32::consts::TAU / 24.0;
+            pts.push(Vec3::new(r * ph.cos(), r * ph.sin(), -0.25 * h));
+        }
+        let side = mass * (3.0 * r * r / 20.0 + 3.0 * h * h / 80.0);
+        let axial = 0.3 * mass * r * r;
+        hull(
+            &pts,
+            mass,
+            Vec3::new(side, side, axial),
+            friction,
+            Vec3::new(0.0, 0.0, 0.25 * h),
+        )
     }
 
     /// A 6 cm × 10 cm tall 32-sided prism (a convex part, as `objects` gives) of 2 kg.
@@ -902,6 +1148,49 @@ pub mod cases {
             expect: "success",
             holds: success,
         });
+        // The masses the data has: at the released density (50 kg/m³) most objects weigh a
+        // few grams, where a solver that has not converged ejects them from a grip that holds.
+        for procedure in [Procedure::Tug, Procedure::Released] {
+            v.push(Case {
+                name: "a 1 g cube (2.7 cm), centrally from above",
+                scene: sized_cube(0.0135, 0.001),
+                pose: from_above(0.027, 0.015),
+                procedure,
+                object_friction: -1.0,
+                expect: "success",
+                holds: success,
+            });
+            v.push(Case {
+                name: "a 6 g cube (4.9 cm), centrally from above",
+                scene: sized_cube(0.0245, 0.006),
+                pose: from_above(0.049, 0.03),
+                procedure,
+                object_friction: -1.0,
+                expect: "success",
+                holds: success,
+            });
+            v.push(Case {
+                name: "a 1.3 g sphere (r 1.8 cm) across its equator",
+                scene: sphere(0.018, 0.0013, 0.5),
+                pose: from_above(0.036, 0.028),
+                procedure,
+                object_friction: -1.0,
+                expect: "success",
+                holds: success,
+            });
+            v.push(Case {
+                // The finger faces meet the cone along their bottom edges, at a point each:
+                // the pinch axis must pass above the centre of mass (h/4) for the cone to
+                // hang from it, so the fingertips sit at half height.
+                name: "a 2 g cone (half-angle 18°, below the friction angle 39°) pinched above its centre of mass",
+                scene: cone(0.02, 0.06, 0.002, 0.8),
+                pose: from_above(0.06, 0.03),
+                procedure,
+                object_friction: -1.0,
+                expect: "success",
+                holds: success,
+            });
+        }
         let (scene, pose) = stack();
         v.push(Case {
             name: "bottom of a stack, from the side",
@@ -980,6 +1269,52 @@ mod tests {
         let b = run(&s, 1, &fetch(), &pose, Procedure::Tug, &p, &mut NoObserver).unwrap();
         assert_eq!(format!("{a:?}"), format!("{b:?}"));
         assert!(a.max_other_displacement > 0.01, "{a:?}");
+    }
+
+    /// The gripper collides with the table: a finger starting inside it is `collided`, as the
+    /// parameter docs say, before anything moves.
+    #[test]
+    fn a_gripper_starting_inside_the_table_collides() {
+        let p = TrialParams::default();
+        let s = TrialScene {
+            bodies: vec![block(1, [0.025; 3], 0.1, 1.0, Vec3::new(0.0, 0.0, 0.025))],
+        };
+        // 20 cm from the box, only the table is in the way. `released` starts at the grasp
+        // pose, fingertips 1 cm below the table top; `tug` starts 5 cm back, so its pose is
+        // 6 cm below. Then the palm itself (kinematic, with no contacts against the fixed
+        // table) reaching into the table: fingertips 9 cm down puts the base 3 cm in.
+        for (procedure, z) in [
+            (Procedure::Released, -0.01),
+            (Procedure::Tug, -0.06),
+            (Procedure::Released, -0.09),
+        ] {
+            let pose = Pose::from_parts(Vec3::new(0.2, 0.0, z), gripper_rotation_z());
+            let r = run(&s, 1, &fetch(), &pose, procedure, &p, &mut NoObserver).unwrap();
+            assert_eq!(r.outcome, Outcome::Collided, "{procedure:?} at {z}: {r:?}");
+            assert!(r.steps <= 1, "decided at the first step: {r:?}");
+        }
+    }
+
+    /// An approach that runs a finger into the top of a box is a collision whatever the box
+    /// weighs: the test is a displacement or a penetration, not an impulse.
+    #[test]
+    fn an_approach_collision_does_not_depend_on_mass() {
+        let p = TrialParams::default();
+        for mass in [0.001, 0.1, 2.0] {
+            let s = TrialScene {
+                bodies: vec![block(1, [0.025; 3], mass, 1.0, Vec3::new(0.0, 0.0, 0.025))],
+            };
+            // Shifted 4.6 cm in x: the left finger comes down on the box's top face, the
+            // target is the box (the collision check would have refused this pose).
+            let mut pose = from_above(0.05, 0.03);
+            pose.translation.x -= 0.046;
+            let r = run(&s, 1, &fetch(), &pose, Procedure::Tug, &p, &mut NoObserver).unwrap();
+            assert_eq!(r.outcome, Outcome::Collided, "{mass} kg: {r:?}");
+        }
+    }
+
+    fn gripper_rotation_z() -> rapier3d::glamx::Quat {
+        crate::candidates::gripper_rotation(Vec3::Z, 0.0)
     }
 
     #[test]

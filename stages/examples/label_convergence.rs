@@ -1,0 +1,333 @@
+//! Label convergence: does a stored label say something about the grasp, or about the
+//! integrator? A seeded sample of a store's trials, stratified by mass band and stored `tug`
+//! outcome, is re-run under each setting and under that setting's reference (4× finer dt and 8×
+//! the solver iterations); the table gives, per mass band, how often the two agree, and the
+//! setting's cost in trials per second on one core.
+//!
+//!   graspforge run datasets/recipes/demo.toml && graspforge tag demo
+//!   cargo run --release -p graspforge-stages --example label_convergence -- \
+//!       STORE TAG [--samples N] [--seed S] [--procedures tug,released] [--density]
+//!       [--mass-scale S] [--flips] [SETTING...]
+//!
+//! The trials are those of the tagged dataset version, read whatever keys the current code
+//! gives its shards. A SETTING is a comma-separated list of `simulate` parameter overrides on
+//! top of the tagged recipe's (e.g. `solver_iterations=32` or `dt=0.004,contact_frequency=2000`);
+//! none given, the recipe's own. With `--density`, the first setting is also run with every mass × 6 and × 20
+//! (300 and 1000 kg/m³ for a store made at 50) to show how labels move with density.
+
+use std::error::Error;
+use std::time::Instant;
+
+use graspforge_datasets::gripper::Gripper;
+use graspforge_pipeline::{Engine, NoProgress, ShardContext, Store, derive_seed};
+use graspforge_stages::study::{
+    MASS_BANDS, StoredTrial, mass_band, stored_trials, stratified_sample, with_overrides,
+};
+use graspforge_stages::trial::{GripperModel, Outcome, Procedure, TrialParams};
+use rayon::prelude::*;
+
+struct Args {
+    store: String,
+    tag: String,
+    samples: usize,
+    seed: u64,
+    procedures: Vec<Procedure>,
+    density: bool,
+    mass_scale: f32,
+    flips: bool,
+    settings: Vec<String>,
+}
+
+fn args() -> Result<Args, String> {
+    let mut it = std::env::args().skip(1);
+    let mut a = Args {
+        store: String::new(),
+        tag: String::new(),
+        samples: 320,
+        seed: 1,
+        procedures: vec![Procedure::Tug, Procedure::Released],
+        density: false,
+        mass_scale: 1.0,
+        flips: false,
+        settings: Vec::new(),
+    };
+    let mut positional = Vec::new();
+    while let Some(x) = it.next() {
+        let mut value = |name: &str| it.next().ok_or(format!("{name} needs a value"));
+        match x.as_str() {
+            "--samples" => {
+                a.samples = value("--samples")?
+                    .parse()
+                    .map_err(|e| format!("--samples: {e}"))?
+            }
+            "--seed" => {
+                a.seed = value("--seed")?
+                    .parse()
+                    .map_err(|e| format!("--seed: {e}"))?
+            }
+            "--procedures" => {
+                a.procedures = value("--procedures")?
+                    .split(',')
+                    .map(|s| Procedure::parse(s).ok_or(format!("--procedures: {s:?}")))
+                    .collect::<Result<_, _>>()?
+            }
+            "--density" => a.density = true,
+            "--flips" => a.flips = true,
+            "--mass-scale" => {
+                a.mass_scale = value("--mass-scale")?
+                    .parse()
+                    .map_err(|e| format!("--mass-scale: {e}"))?
+            }
+            _ => positional.push(x),
+        }
+    }
+    if positional.len() < 2 {
+        return Err("usage: label_convergence STORE TAG [--samples N] [--seed S] [--procedures tug,released] [--density] [--mass-scale S] [--flips] [SETTING...]".into());
+    }
+    a.store = positional.remove(0);
+    a.tag = positional.remove(0);
+    a.settings = positional;
+    if a.settings.is_empty() {
+        a.settings.push(String::new());
+    }
+    Ok(a)
+}
+
+/// The labels of `trials` under `p` (scores per procedure) and the CPU seconds they took.
+fn labels(
+    trials: &[&StoredTrial],
+    model: &GripperModel,
+    procedures: &[Procedure],
+    p: &TrialParams,
+    mass_scale: f32,
+) -> (Vec<Vec<u8>>, f64, Vec<Vec<Outcome>>) {
+    let runs: Vec<(Vec<Outcome>, f64)> = trials
+        .par_iter()
+        .map(|t| {
+            let t0 = Instant::now();
+            let l = procedures
+                .iter()
+                .map(|&pr| t.rerun(model, pr, p, &t.pose, mass_scale).outcome)
+                .collect();
+            (l, t0.elapsed().as_secs_f64())
+        })
+        .collect();
+    let secs = runs.iter().map(|r| r.1).sum();
+    let outcomes: Vec<Vec<Outcome>> = runs.into_iter().map(|r| r.0).collect();
+    let scores = outcomes
+        .iter()
+        .map(|o| o.iter().map(|&x| (x == Outcome::Success) as u8).collect())
+        .collect();
+    (scores, secs, outcomes)
+}
+
+/// "agree/total (pct)" per mass band and overall, for procedure `k`.
+fn agreement(
+    trials: &[&StoredTrial],
+    a: &[Vec<u8>],
+    b: &[Vec<u8>],
+    k: usize,
+) -> (Vec<String>, f64) {
+    let mut per = vec![(0usize, 0usize); MASS_BANDS.len()];
+    for (i, t) in trials.iter().enumerate() {
+        let e = &mut per[mass_band(t.mass)];
+        e.1 += 1;
+        e.0 += (a[i][k] == b[i][k]) as usize;
+    }
+    let worst = per
+        .iter()
+        .filter(|e| e.1 > 0)
+        .map(|e| e.0 as f64 / e.1 as f64)
+        .fold(1.0, f64::min);
+    (
+        per.iter()
+            .map(|&(ok, n)| {
+                if n == 0 {
+                    "–".into()
+                } else {
+                    format!("{:.1}% ({ok}/{n})", 100.0 * ok as f64 / n as f64)
+                }
+            })
+            .collect(),
+        worst,
+    )
+}
+
+fn rate(l: &[Vec<u8>], k: usize) -> f64 {
+    100.0 * l.iter().filter(|x| x[k] == 1).count() as f64 / l.len().max(1) as f64
+}
+
+fn main() -> Result<(), Box<dyn Error>> {
+    let a = args()?;
+    let engine = Engine::new(Store::open(&a.store)?, graspforge_stages::registry());
+    let snap = engine.snapshot(Some(&a.tag), None)?;
+    let sim = graspforge_stages::simulate::NAME;
+    let scenes: Vec<String> = snap
+        .shards
+        .get(sim)
+        .ok_or("the tag has no simulate shards")?
+        .keys()
+        .cloned()
+        .collect();
+    let base: TrialParams = serde_json::from_value(
+        snap.recipe
+            .stages
+            .get(sim)
+            .ok_or("the tagged recipe has no simulate stage")?
+            .clone(),
+    )?;
+    let seed = snap.recipe.seed;
+    let trials =
+        engine.with_snapshot_inputs(&snap, |inputs| -> Result<Vec<StoredTrial>, String> {
+            let mut all = Vec::new();
+            for s in &scenes {
+                let ctx = ShardContext {
+                    recipe_seed: seed,
+                    seed: derive_seed(seed, sim, s),
+                    inputs,
+                    progress: &NoProgress,
+                };
+                all.extend(
+                    stored_trials(&ctx, s).map_err(|e| format!("scene {s}: {}", e.message))?,
+                );
+            }
+            Ok(all)
+        })??;
+    let pick = stratified_sample(&trials, a.samples, a.seed);
+    // With --mass-scale every run scales the scene's masses, and the bands are of the scaled
+    // target masses.
+    let scaled: Vec<StoredTrial> = pick
+        .iter()
+        .map(|&i| StoredTrial {
+            mass: trials[i].mass * a.mass_scale,
+            ..trials[i].clone()
+        })
+        .collect();
+    let sample: Vec<&StoredTrial> = scaled.iter().collect();
+    let model = GripperModel::from_gripper(&Gripper::load(&base.gripper)?)?;
+    let names: Vec<&str> = a
+        .procedures
+        .iter()
+        .map(|p| match p {
+            Procedure::Tug => "tug",
+            Procedure::Released => "released",
+        })
+        .collect();
+    let mut bands = vec![0usize; MASS_BANDS.len()];
+    for t in &sample {
+        bands[mass_band(t.mass)] += 1;
+    }
+    println!(
+        "{} of {} stored trials, stratified by mass band and tug outcome (seed {}); per band: {}",
+        sample.len(),
+        trials.len(),
+        a.seed,
+        MASS_BANDS
+            .iter()
+            .zip(&bands)
+            .map(|(b, n)| format!("{} {n}", b.2))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    println!();
+    let head: Vec<&str> = MASS_BANDS.iter().map(|b| b.2).collect();
+    println!(
+        "| setting | label | {} | worst band | success rate (setting / reference) | trials/s per core (setting / reference) |",
+        head.join(" | ")
+    );
+    println!("|---|---|{}---|---|---|", "---|".repeat(head.len()));
+    let mut first = None;
+    for s in &a.settings {
+        let sets: Vec<String> = s
+            .split(',')
+            .filter(|x| !x.is_empty())
+            .map(String::from)
+            .collect();
+        let p = with_overrides(&base, &sets)?;
+        let reference = TrialParams {
+            dt: p.dt / 4.0,
+            solver_iterations: p.solver_iterations * 8,
+            ..p.clone()
+        };
+        let (l, secs, o) = labels(&sample, &model, &a.procedures, &p, a.mass_scale);
+        let (lr, secs_r, or) = labels(&sample, &model, &a.procedures, &reference, a.mass_scale);
+        if a.flips {
+            for (i, t) in sample.iter().enumerate() {
+                if l[i] != lr[i] {
+                    eprintln!(
+                        "flip {} {} {:.1} g: {:?} -> reference {:?}",
+                        t.scene_id,
+                        graspforge_stages::replay::format_key(t.key),
+                        t.mass * 1e3,
+                        o[i],
+                        or[i]
+                    );
+                }
+            }
+        }
+        for (k, name) in names.iter().enumerate() {
+            let (cells, worst) = agreement(&sample, &l, &lr, k);
+            println!(
+                "| {} | {name} | {} | {:.1}% | {:.1}% / {:.1}% | {:.1} / {:.1} |",
+                if s.is_empty() { "recipe" } else { s },
+                cells.join(" | "),
+                100.0 * worst,
+                rate(&l, k),
+                rate(&lr, k),
+                sample.len() as f64 / secs,
+                sample.len() as f64 / secs_r,
+            );
+        }
+        if first.is_none() {
+            first = Some((p, l));
+        }
+    }
+    // The stored labels against the recipe's own parameters: a re-run reproduces them.
+    if a.settings[0].is_empty() {
+        let (_, l) = first.as_ref().expect("one setting ran");
+        let same = sample
+            .iter()
+            .zip(l)
+            .filter(|(t, l)| {
+                a.procedures
+                    .iter()
+                    .zip(l.iter())
+                    .all(|(&pr, &x)| t.stored(pr).map(|o| (o.name() == "success") as u8) == Some(x))
+            })
+            .count();
+        println!();
+        println!(
+            "re-run under the recipe's parameters: {same} of {} trials give their stored labels",
+            sample.len()
+        );
+    }
+    if a.density {
+        let (p, l50) = first.expect("one setting ran");
+        println!();
+        println!(
+            "| density (mass × scale) | label | labels that change vs × 1: {} | success rate |",
+            head.join(" | ")
+        );
+        println!("|---|---|{}---|", "---|".repeat(head.len()));
+        for (k, name) in names.iter().enumerate() {
+            println!(
+                "| × 1 | {name} | {} | {:.1}% |",
+                vec!["–"; head.len()].join(" | "),
+                rate(&l50, k)
+            );
+        }
+        for scale in [6.0f32, 20.0] {
+            let (l, _, _) = labels(&sample, &model, &a.procedures, &p, scale);
+            for (k, name) in names.iter().enumerate() {
+                let (cells, _) = agreement(&sample, &l, &l50, k);
+                println!(
+                    "| × {scale} | {name} | {} | {:.1}% |",
+                    cells.join(" | "),
+                    rate(&l, k)
+                );
+            }
+        }
+        println!("(cells of the density table are agreement with × 1; a change is 100% minus it)");
+    }
+    Ok(())
+}
