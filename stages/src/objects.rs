@@ -57,7 +57,7 @@ impl Default for ObjectsParams {
             metadata_file: "objects.toml".into(),
             units: "m".into(),
             level: 2,
-            // The released Sim-Grasp code's density (../shared/reference/sim-grasp-parameters.md).
+            // The released Sim-Grasp code's density (docs/reference.md, "Objects").
             density: 50.0,
             friction: 0.5,
             weld_tolerance: p.weld_tolerance,
