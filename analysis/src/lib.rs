@@ -1,5 +1,6 @@
-//! graspforge's label analysis, with polars: the `scores` stage (and, as they come, audit and
-//! diff). A crate of its own so that the engine's and the physics' tests never compile polars.
+//! graspforge's label analysis: the `scores` stage (plain Rust), and `audit` (polars), `diff`,
+//! `export` and the HTML report. A crate of its own so that the engine's and the physics' tests
+//! never compile polars.
 
 use graspforge_pipeline::{Registry, boxed};
 
