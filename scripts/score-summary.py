@@ -13,9 +13,13 @@ import duckdb
 
 
 def summary(store):
-    files = collections.defaultdict(list)
+    # Each shard's latest commit: a store may hold several versions of a dataset.
+    latest = {}
     for entry in sorted(glob.glob(os.path.join(store, "_log", "*.json"))):
         e = json.load(open(entry))
+        latest[(e["stage"], e["shard_id"])] = e
+    files = collections.defaultdict(list)
+    for e in latest.values():
         for f in e["files"]:
             files[(e["stage"], f["table"])].append(os.path.join(store, f["path"]))
     con = duckdb.connect()

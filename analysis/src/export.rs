@@ -49,8 +49,8 @@ fn stage_err(scene: &str) -> impl Fn(StageError) -> PipelineError + '_ {
     }
 }
 
-/// Sparse grasp targets: centre index, class, angle, depth, IGS.
-type GraspLists = (Vec<u32>, Vec<u16>, Vec<u8>, Vec<u8>, Vec<u8>);
+/// Sparse grasp targets: centre index, class, angle, depth, IGS (0 where unknown), known.
+type GraspLists = (Vec<u32>, Vec<u16>, Vec<u8>, Vec<u8>, Vec<u8>, Vec<u8>);
 /// One exported cloud: id, kind, points, normals, instance ids, dense GCS.
 type CloudRow = (
     u32,
@@ -116,7 +116,7 @@ fn targets(inputs: &dyn InputReader, scene: &str) -> Result<Targets, StageError>
     }
     // The released loader's ADS per (centre, direction), to (centre, class): where two
     // directions of a centre share a class, the larger score (and binary: either) is the
-    // class's target; a pair whose score is unknown is listed with known = 0.
+    // class's target; a pair with an unknown score is listed with known = 0.
     let mut per_class: std::collections::BTreeMap<(u32, u16), (Option<f32>, bool)> =
         Default::default();
     for b in inputs.read("scores", scene, sc::DIRECTION_SCORES)? {
@@ -126,12 +126,13 @@ fn targets(inputs: &dyn InputReader, scene: &str) -> Result<Targets, StageError>
             let Some(&c) = t.index.get(&k) else { continue };
             let n = r.opt_f64("ads_released_normalised", i)?.map(|x| x as f32);
             let bin = r.opt_bool("ads_binary", i)? == Some(true);
+            // Known only if every direction of the class is: an unknown one might be larger.
             let e = per_class
                 .entry((c, r.u16("approach_class", i)?))
                 .or_insert((n, bin));
             e.0 = match (e.0, n) {
                 (Some(a), Some(b)) => Some(a.max(b)),
-                (a, b) => a.or(b),
+                _ => None,
             };
             e.1 |= bin;
         }
@@ -163,8 +164,10 @@ fn targets(inputs: &dyn InputReader, scene: &str) -> Result<Targets, StageError>
             .as_primitive::<UInt16Type>()
             .clone();
         for i in 0..r.len() {
-            // Simulated grasps only: they passed collision (quality 1) and have a label.
-            if igs.is_null(i) || q.is_null(i) || q.value(i) < 1.0 {
+            // Every grasp but the collision failures (a known 0, so unlisted): the simulated
+            // with their label, the unknown (passed but not simulated, or never checked)
+            // with known = 0.
+            if !q.is_null(i) && q.value(i) < 1.0 {
                 continue;
             }
             let k = (r.u32("instance_id", i)?, r.u32("centre_id", i)?);
@@ -173,7 +176,10 @@ fn targets(inputs: &dyn InputReader, scene: &str) -> Result<Targets, StageError>
             t.grasp.1.push(cls.value(i));
             t.grasp.2.push(r.u8("angle_index", i)?);
             t.grasp.3.push(r.u8("depth_index", i)?);
-            t.grasp.4.push(igs.value(i));
+            t.grasp
+                .4
+                .push(if igs.is_null(i) { 0 } else { igs.value(i) });
+            t.grasp.5.push((!igs.is_null(i)) as u8);
         }
     }
     Ok(t)
@@ -311,6 +317,7 @@ pub fn export_training(
                     rep(&|| lists::<UInt8Type>((0..n).map(|_| t.grasp.2.as_slice()))),
                     rep(&|| lists::<UInt8Type>((0..n).map(|_| t.grasp.3.as_slice()))),
                     rep(&|| lists::<UInt8Type>((0..n).map(|_| t.grasp.4.as_slice()))),
+                    rep(&|| lists::<UInt8Type>((0..n).map(|_| t.grasp.5.as_slice()))),
                 ],
             )
             .map_err(|e| err(StageError::new(e.to_string())))?;

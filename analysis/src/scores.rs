@@ -16,9 +16,10 @@
 //!
 //! with S its successes, U its passed-but-unsimulated and X its unchecked candidates: exact when
 //! U = X = 0 (every candidate decided), null when it needs a rate the centre cannot give (a
-//! centre with passing candidates and no trial). Every row records the counts it rests on
-//! (`candidates`, `checked`, `passed`, `simulated`, `successes`), so a trainer can weight or
-//! mask it.
+//! centre with passing candidates and no trial, or with unchecked candidates and none checked).
+//! A centre without candidates (the line of sight dropped it) sums to a known 0. Every row
+//! records the counts it rests on (`candidates`, `checked`, `passed`, `simulated`,
+//! `successes`), so a trainer can weight or mask it.
 //!
 //! - GCS_k (`centre_scores`): the estimate over the centre's grid, min-max normalised across
 //!   the scene's centres with a known GCS. A zero range is recorded (`gcs_range_zero`) and the
@@ -53,8 +54,8 @@ use graspforge_pipeline::{
     ParamDoc, ParamProblem, PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError,
 };
 use graspforge_schemas::{
-    TableSchema, candidates as cschema, collisions as colschema, scores as schema,
-    simulations as sschema,
+    TableSchema, candidates as cschema, centres as kschema, collisions as colschema,
+    scores as schema, simulations as sschema,
 };
 use graspforge_stages::columns::Rows;
 use graspforge_stages::inputs::{CandidateKey, candidate_key};
@@ -264,10 +265,17 @@ pub struct SceneScores {
     pub directions: Vec<DirectionScore>,
 }
 
-/// Aggregate one scene's graded candidates (pure; the stage and the tests call it).
-pub fn score_scene(g: &[Graded], p: &ScoresParams) -> Result<SceneScores, StageError> {
+/// Aggregate one scene's graded candidates (pure; the stage and the tests call it). `scene` is
+/// every grasp centre of the scene as (instance, centre), those without candidates (dropped by
+/// the line of sight) included: their GCS is a known 0, and they count in the dense ADS.
+pub fn score_scene(
+    g: &[Graded],
+    scene: &[(u32, u32)],
+    p: &ScoresParams,
+) -> Result<SceneScores, StageError> {
     type Centre = (u32, u32);
-    let mut centres: BTreeMap<Centre, Tally> = BTreeMap::new();
+    let mut centres: BTreeMap<Centre, Tally> =
+        scene.iter().map(|k| (*k, Tally::default())).collect();
     let mut classes: BTreeMap<(Centre, u16), Tally> = BTreeMap::new();
     let mut directions: BTreeMap<(Centre, u8), (u16, Tally)> = BTreeMap::new();
     for c in g {
@@ -428,7 +436,7 @@ impl Stage for Scores {
         "Sim-Grasp training targets: GCS per centre, ADS per centre and approach class (paper) and per centre and direction (released loader), IGS per candidate; unknown candidates are estimated or null, never failures"
     }
     fn inputs(&self) -> Vec<&'static str> {
-        vec!["candidates", "collision", "simulate"]
+        vec!["centres", "candidates", "collision", "simulate"]
     }
     fn tables(&self) -> Vec<TableSchema> {
         vec![
@@ -479,7 +487,7 @@ impl Stage for Scores {
             .map(|s| ShardPlan {
                 id: s.id.clone(),
                 fingerprint: None,
-                reads: ["candidates", "collision", "simulate"]
+                reads: ["centres", "candidates", "collision", "simulate"]
                     .iter()
                     .map(|st| (st.to_string(), s.id.clone()))
                     .collect(),
@@ -494,7 +502,14 @@ impl Stage for Scores {
         ctx: &ShardContext,
     ) -> Result<ShardOutput, StageError> {
         let g = graded(ctx, &shard.id, &p.label)?;
-        let s = score_scene(&g, p)?;
+        let mut scene = Vec::new();
+        for b in ctx.inputs.read("centres", &shard.id, kschema::CENTRES)? {
+            let r = Rows::new(kschema::CENTRES, &b);
+            for i in 0..r.len() {
+                scene.push((r.u32("instance_id", i)?, r.u32("centre_id", i)?));
+            }
+        }
+        let s = score_scene(&g, &scene, p)?;
         let mut out = ShardOutput::default();
         let m = &mut out.metrics;
         m.insert("centres".into(), s.centres.len() as f64);
@@ -643,7 +658,7 @@ mod tests {
         assert_eq!(c[2].igs(), Some(0), "a collision failure is a known 0");
         assert_eq!(c[5].igs(), None, "passed, not simulated: unknown");
         assert_eq!(c[7].igs(), None, "never checked: unknown, not a failure");
-        let s = score_scene(&c, &ScoresParams::default()).unwrap();
+        let s = score_scene(&c, &[], &ScoresParams::default()).unwrap();
         let t0 = Tally {
             candidates: 6,
             checked: 6,
@@ -666,7 +681,7 @@ mod tests {
             g((2, 0, 0, 0, 0), 5, PASS, None, 1.0),
             g((2, 0, 0, 0, 1), 5, FAIL, None, 0.5),
         ];
-        let s = score_scene(&only, &ScoresParams::default()).unwrap();
+        let s = score_scene(&only, &[], &ScoresParams::default()).unwrap();
         assert_eq!(s.centres[0].gcs, None);
         assert_eq!(s.approaches[0].ads, None);
         assert_eq!(s.directions[0].ads_released, None);
@@ -676,7 +691,7 @@ mod tests {
     /// The paper's ADS is dense over K × V: a class absent at a centre counts 0 in its min.
     #[test]
     fn dense_paper_ads_with_an_absent_class() {
-        let s = score_scene(&scene(), &ScoresParams::default()).unwrap();
+        let s = score_scene(&scene(), &[], &ScoresParams::default()).unwrap();
         let got: Vec<(u32, u16, Option<f64>, Option<f64>)> = s
             .approaches
             .iter()
@@ -701,7 +716,7 @@ mod tests {
     /// a row each.
     #[test]
     fn released_ads_per_direction_with_two_directions_in_one_class() {
-        let s = score_scene(&scene(), &ScoresParams::default()).unwrap();
+        let s = score_scene(&scene(), &[], &ScoresParams::default()).unwrap();
         type Row = (u32, u8, u16, Option<f64>, Option<f64>, Option<bool>);
         let got: Vec<Row> = s
             .directions
@@ -743,13 +758,36 @@ mod tests {
         );
     }
 
+    /// A centre the line of sight dropped has no candidates: its GCS is a known 0, not null,
+    /// and it counts as an absent class in the dense ADS.
+    #[test]
+    fn a_centre_without_candidates_scores_a_known_zero() {
+        let with = score_scene(
+            &scene(),
+            &[(1, 0), (1, 1), (1, 2)],
+            &ScoresParams::default(),
+        )
+        .unwrap();
+        let c = &with.centres[2];
+        assert_eq!((c.centre, c.tally.candidates, c.gcs), (2, 0, Some(0.0)));
+        assert_eq!(c.gcs_normalised, Some(0.0));
+        // Class 5, at centres 0 and 1 only, now has centre 2 at 0 in its min: unchanged here
+        // (its min was 0 already); class 9 is still 0 everywhere.
+        assert_eq!(
+            with.approaches,
+            score_scene(&scene(), &[], &ScoresParams::default())
+                .unwrap()
+                .approaches
+        );
+    }
+
     #[test]
     fn a_zero_gcs_range_is_recorded_not_divided() {
         let cands = vec![
             g((1, 0, 0, 0, 0), 5, PASS, Some(0), 1.0),
             g((2, 0, 0, 0, 0), 5, FAIL, None, 0.5),
         ];
-        let s = score_scene(&cands, &ScoresParams::default()).unwrap();
+        let s = score_scene(&cands, &[], &ScoresParams::default()).unwrap();
         assert!(
             s.centres
                 .iter()

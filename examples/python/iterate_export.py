@@ -48,6 +48,7 @@ def clouds(out, split=None):
                         axis=1,
                     ) if row["grasp_centre"] else np.zeros((0, 4), dtype=np.int64),
                     "grasp_igs": np.asarray(row["grasp_igs"], dtype=np.uint8),
+                    "grasp_known": np.asarray(row["grasp_known"], dtype=bool),
                 }
 
 
@@ -82,7 +83,7 @@ def collate(items):
         out["mask"][i, :k] = True
         out["gcs_known"][i, :k] = c["gcs_known"]
     for key in ("scene_id", "cloud_id", "kind", "split", "centres", "centre_gcs", "centre_gcs_known",
-                "approach", "approach_binary", "approach_known", "grasp", "grasp_igs"):
+                "approach", "approach_binary", "approach_known", "grasp", "grasp_igs", "grasp_known"):
         out[key] = [c[key] for c in items]
     return out
 

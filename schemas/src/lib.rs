@@ -1066,7 +1066,7 @@ pub mod export {
         TableSchema {
             name: TRAINING,
             version: 2,
-            doc: "One row per point cloud (MV or SV), everything a grasp network trains on, in the world frame. Files: OUT/split=<split>/scene-<id>.parquet. Centre, approach and grasp targets are the scene's (the same for all its clouds); approach and grasp targets are sparse: a (centre, class[, angle, depth]) pair not listed scores 0.",
+            doc: "One row per point cloud (MV or SV), everything a grasp network trains on, in the world frame. Files: OUT/split=<split>/scene-<id>.parquet. Centre, approach and grasp targets are the scene's (the same for all its clouds); approach and grasp targets are sparse: a (centre, class[, angle, depth]) pair not listed scores 0 (a grasp not listed failed collision); listed pairs whose score is unknown have known = 0.",
             schema: Arc::new(Schema::new(vec![
                 field("scene_id", DataType::Utf8, false, "", "joins scenes"),
                 field("cloud_id", DataType::UInt32, false, "", "joins clouds"),
@@ -1138,7 +1138,7 @@ pub mod export {
                     "centre_gcs_known",
                     DataType::UInt8,
                     "",
-                    "1 where the centre's normalised GCS is known; 0 where it is null (a centre with passing candidates and no trial, or a zero range)",
+                    "1 where the centre's normalised GCS is known (a centre without candidates scores a known 0); 0 where it is null (a centre with passing candidates and no trial, or a zero range)",
                 ),
                 l(
                     "approach_centre",
@@ -1174,31 +1174,32 @@ pub mod export {
                     "grasp_centre",
                     DataType::UInt32,
                     "",
-                    "simulated grasps: index into the centre lists",
+                    "grasps but the collision failures: index into the centre lists",
                 ),
-                l(
-                    "grasp_class",
-                    DataType::UInt16,
-                    "",
-                    "simulated grasps: approach class",
-                ),
+                l("grasp_class", DataType::UInt16, "", "approach class"),
                 l(
                     "grasp_angle",
                     DataType::UInt8,
                     "",
-                    "simulated grasps: angle index (A = π·a/12)",
+                    "angle index (A = π·a/12)",
                 ),
                 l(
                     "grasp_depth",
                     DataType::UInt8,
                     "",
-                    "simulated grasps: depth index (D = 0.01·(d+1))",
+                    "depth index (D = 0.01·(d+1))",
                 ),
                 l(
                     "grasp_igs",
                     DataType::UInt8,
                     "",
-                    "simulated grasps: IGS (1 success, 0 failure)",
+                    "IGS (1 success, 0 failure; 0 where grasp_known is 0)",
+                ),
+                l(
+                    "grasp_known",
+                    DataType::UInt8,
+                    "",
+                    "1 for a simulated grasp; 0 for one that passed collision but was not simulated or that collision never checked: mask it",
                 ),
             ])),
         }

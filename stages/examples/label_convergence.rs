@@ -169,13 +169,23 @@ fn main() -> Result<(), Box<dyn Error>> {
         .keys()
         .cloned()
         .collect();
-    let base: TrialParams = serde_json::from_value(
-        snap.recipe
-            .stages
-            .get(sim)
-            .ok_or("the tagged recipe has no simulate stage")?
-            .clone(),
-    )?;
+    // A tag made by older code may hold parameters this code no longer has: drop them (and
+    // say so); parameters it lacks take today's defaults.
+    let mut recorded = snap
+        .recipe
+        .stages
+        .get(sim)
+        .ok_or("the tagged recipe has no simulate stage")?
+        .clone();
+    let known = serde_json::to_value(TrialParams::default())?;
+    if let (Some(r), Some(k)) = (recorded.as_object_mut(), known.as_object()) {
+        let gone: Vec<String> = r.keys().filter(|x| !k.contains_key(*x)).cloned().collect();
+        for g in &gone {
+            eprintln!("note: the tag's simulate.{g} is no longer a parameter; ignored");
+            r.remove(g);
+        }
+    }
+    let base: TrialParams = serde_json::from_value(recorded)?;
     let seed = snap.recipe.seed;
     let trials =
         engine.with_snapshot_inputs(&snap, |inputs| -> Result<Vec<StoredTrial>, String> {
@@ -305,7 +315,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         let (p, l50) = first.expect("one setting ran");
         println!();
         println!(
-            "| density (mass × scale) | label | labels that change vs × 1: {} | success rate |",
+            "| density (mass × scale) | label | labels equal to × 1: {} | success rate |",
             head.join(" | ")
         );
         println!("|---|---|{}---|", "---|".repeat(head.len()));
@@ -317,7 +327,7 @@ fn main() -> Result<(), Box<dyn Error>> {
             );
         }
         for scale in [6.0f32, 20.0] {
-            let (l, _, _) = labels(&sample, &model, &a.procedures, &p, scale);
+            let (l, _, _) = labels(&sample, &model, &a.procedures, &p, scale * a.mass_scale);
             for (k, name) in names.iter().enumerate() {
                 let (cells, _) = agreement(&sample, &l, &l50, k);
                 println!(
@@ -327,7 +337,7 @@ fn main() -> Result<(), Box<dyn Error>> {
                 );
             }
         }
-        println!("(cells of the density table are agreement with × 1; a change is 100% minus it)");
+        println!("(a change is 100% minus a cell)");
     }
     Ok(())
 }

@@ -10,7 +10,8 @@
 //!   `released` casts one ray from p + 0.015·n along n, and any hit — another object, the
 //!   object itself, the table — drops the centre (a reject `line_of_sight`); preset `paper`
 //!   casts a ray along each V ("casting rays along V") and drops only the blocked directions
-//!   (one reject each, item `instance/centre/direction`), the centre when none is left;
+//!   (one reject `line_of_sight_direction` each, item `instance/centre/direction`), and the
+//!   centre (a reject `line_of_sight`) when none is left;
 //! - gripper frame: z = V; y = normalize(V × (0,0,1)) (fallback (0,1,0)); x = y × z;
 //!   R = [x y z]·Rz(A) with A = π·j/12, j < 12; origin = p − D·V with D = 0.01…0.07 (7 values).
 //!
@@ -186,7 +187,7 @@ impl Stage for Candidates {
         2
     }
     fn description(&self) -> &'static str {
-        "Approach-based grasp sampling: line of sight along the normal, approach vectors around the normal, in-plane angles × standoffs."
+        "Approach-based grasp sampling: line of sight (along the normal, or along each approach for `paper`), approach vectors around the normal, in-plane angles × standoffs."
     }
     fn inputs(&self) -> Vec<&'static str> {
         vec!["centres", "scenes", "objects"]
@@ -310,32 +311,46 @@ impl Stage for Candidates {
                 let seed =
                     graspforge_pipeline::derive_seed(ctx.seed, NAME, &format!("{inst}/{cid}"));
                 let mut rng = ChaCha8Rng::seed_from_u64(seed);
-                let blocked = |item: String, along: String| Reject {
+                // `line_of_sight`: the centre is dropped (one reject per dropped centre, under
+                // either preset); `line_of_sight_direction`: one direction of a kept centre is.
+                let blocked = |item: String, reason: &str, along: &str| Reject {
                     item,
                     file: None,
                     field: Some("line_of_sight".into()),
-                    reason: "line_of_sight".into(),
+                    reason: reason.into(),
                     detail: format!(
                         "the ray from centre {cid} of instance {inst} along {along} hits the scene"
                     ),
                 };
                 let Some(dirs) = sighted_directions(p, &geometry, pt, n, &mut rng) else {
                     dropped += 1;
-                    out.rejects
-                        .push(blocked(format!("{inst}/{cid}"), "its normal".into()));
+                    out.rejects.push(blocked(
+                        format!("{inst}/{cid}"),
+                        "line_of_sight",
+                        "its normal",
+                    ));
                     continue;
                 };
-                let mut clear = 0u32;
+                if dirs.iter().all(|v| v.is_none()) {
+                    dropped += 1;
+                    out.rejects.push(blocked(
+                        format!("{inst}/{cid}"),
+                        "line_of_sight",
+                        "every approach direction",
+                    ));
+                    continue;
+                }
+                kept += 1;
                 for (a, v) in dirs.into_iter().enumerate() {
                     let Some(v) = v else {
                         dropped_directions += 1;
                         out.rejects.push(blocked(
                             format!("{inst}/{cid}/{a}"),
-                            format!("approach direction {a}"),
+                            "line_of_sight_direction",
+                            &format!("approach direction {a}"),
                         ));
                         continue;
                     };
-                    clear += 1;
                     let class =
                         lattice::nearest([v.x as f64, v.y as f64, v.z as f64], lattice::CLASSES)
                             as u16;
@@ -357,11 +372,6 @@ impl Stage for Candidates {
                             );
                         }
                     }
-                }
-                if clear > 0 {
-                    kept += 1;
-                } else {
-                    dropped += 1;
                 }
             }
         }

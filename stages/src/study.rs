@@ -233,7 +233,7 @@ pub struct Robustness {
 }
 
 /// Re-run a seeded sample of at most `samples` of `trials` (those with a stored `procedure`
-/// label) from perturbed poses, under `p`. Each trial's perturbation is drawn from
+/// label) under `p` from their own pose and from a perturbed one; a flip is a difference. Each trial's perturbation is drawn from
 /// derive_seed(`seed`, "robustness", scene/key), so the result does not depend on threads.
 pub fn robustness(
     trials: &[StoredTrial],
@@ -269,9 +269,11 @@ pub fn robustness(
                 &key,
             ));
             let pose = perturb(&t.pose, mm, deg, &mut r);
-            let stored = t.stored(procedure).expect("filtered") == Outcome::Success;
-            let now = t.rerun(model, procedure, p, &pose, 1.0).outcome == Outcome::Success;
-            (t.object.clone(), stored != now)
+            // Against a re-run from the stored pose under the same parameters, so a store
+            // labelled by other code or settings does not count as flips.
+            let here = t.rerun(model, procedure, p, &t.pose, 1.0).outcome == Outcome::Success;
+            let moved = t.rerun(model, procedure, p, &pose, 1.0).outcome == Outcome::Success;
+            (t.object.clone(), here != moved)
         })
         .collect();
     let mut by: BTreeMap<String, Robustness> = BTreeMap::new();

@@ -77,7 +77,8 @@ def main(store, gripper_path, scene, n, seed):
         if r["removed"]:
             continue
         m = meshes[r["object_id"]]
-        v = np.array(m["vertices"], dtype=np.float64).reshape(-1, 3)
+        # Similar-test instances are scaled (scene_objects.scale; 1 elsewhere).
+        v = np.array(m["vertices"], dtype=np.float64).reshape(-1, 3) * r.get("scale", 1.0)
         t = np.array(m["triangles"], dtype=np.int64).reshape(-1, 3)
         rot, pos = quat_matrix(r["orientation"]), np.array(r["position"])
         world = v @ rot.T + pos

@@ -8,7 +8,8 @@ the simulation score after a trial, and null otherwise; a group's sum is
 S + U·p_sim + X·p_pass·p_sim over its centre's rates; the paper ADS is dense over the scene's
 centres (an absent class counts 0); the released ADS is per (centre, direction). Every
 comparison is exact (IS NOT DISTINCT FROM on doubles): the same IEEE operations in the same
-order give the same bits.
+order give the same bits. (The one sum whose order DuckDB does not fix, of failed candidates'
+collision quality, is exact in any order because a quality is checks passed / 4.)
 """
 import collections
 import glob
@@ -22,9 +23,14 @@ KEY = ["scene_id", "instance_id", "centre_id", "direction_index", "angle_index",
 
 
 def tables(store):
-    files = collections.defaultdict(list)
+    """(stage, table) → the files of each shard's latest commit: a store that holds several
+    versions of a dataset (a rerun with other parameters) is read at its newest."""
+    latest = {}
     for entry in sorted(glob.glob(os.path.join(store, "_log", "*.json"))):
         e = json.load(open(entry))
+        latest[(e["stage"], e["shard_id"])] = e
+    files = collections.defaultdict(list)
+    for e in latest.values():
         for f in e["files"]:
             files[(e["stage"], f["table"])].append(os.path.join(store, f["path"]))
     return files
@@ -42,6 +48,7 @@ def main(store):
         assert paths, f"no committed {stage}/{table}"
         con.execute(f"CREATE VIEW {name} AS SELECT * FROM read_parquet({paths!r})")
 
+    view("centres", "centres", "centres")
     view("cand", "candidates", "candidates")
     view("coll", "collision", "collisions")
     view("sims", "simulate", "simulations")
@@ -79,12 +86,17 @@ def main(store):
     tally = """
         count(*) AS candidates,
         count(pass) AS checked,
-        count_if(pass) AS passed,
-        count_if(pass AND sim IS NOT NULL) AS simulated,
-        count_if(pass AND sim = 1) AS successes,
+        count(*) FILTER (WHERE pass) AS passed,
+        count(*) FILTER (WHERE pass AND sim IS NOT NULL) AS simulated,
+        count(*) FILTER (WHERE pass AND sim = 1) AS successes,
         sum(CASE WHEN pass = false THEN quality::DOUBLE ELSE 0 END) AS failed_quality
     """
-    con.execute(f"CREATE TABLE centre_t AS SELECT scene_id, instance_id, centre_id, {tally} FROM g GROUP BY ALL")
+    # Every centre of the scene, those the line of sight left without candidates included.
+    centre_tally = tally.replace("count(*) AS candidates", "count(g.class) AS candidates")
+    con.execute(f"""
+        CREATE TABLE centre_t AS SELECT c.scene_id, c.instance_id, c.centre_id, {centre_tally}
+        FROM centres c LEFT JOIN g USING (scene_id, instance_id, centre_id) GROUP BY ALL
+    """)
     con.execute("""
         CREATE TABLE rates AS SELECT scene_id, instance_id, centre_id,
             CASE WHEN simulated > 0 THEN successes::DOUBLE / simulated::DOUBLE END AS p_sim,
