@@ -353,3 +353,55 @@ fn a_box_wider_than_the_opening_never_reaches_simulation_from_above() {
     assert!(small.central_passed > 0, "{} central", small.central);
     assert_eq!(small.simulated, small.passed);
 }
+
+/// `audit --html` writes a report whose every plot decodes in a headless browser (the page
+/// marks how many of its plots loaded), the label-robustness plot among them.
+#[test]
+fn the_html_audit_report_renders_every_plot_in_a_browser() {
+    let Some(browser) = chromium() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    run_chain(dir.path(), CHAIN);
+    let o = gf(
+        dir.path(),
+        &[
+            "audit",
+            "--store",
+            "s",
+            "--html",
+            "report",
+            "--robustness",
+            "20",
+        ],
+    );
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let page = dir.path().join("report/index.html");
+    assert!(
+        std::fs::read_to_string(&page)
+            .unwrap()
+            .contains("flips.png")
+    );
+    let o = std::process::Command::new(browser)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--virtual-time-budget=5000",
+            "--dump-dom",
+            &format!("file://{}", page.display()),
+        ])
+        .output()
+        .unwrap();
+    let dom = String::from_utf8_lossy(&o.stdout);
+    let attr = |name: &str| {
+        dom.split(&format!("{name}=\""))
+            .nth(1)
+            .and_then(|r| r.split('"').next())
+            .and_then(|v| v.parse::<u32>().ok())
+    };
+    let (loaded, plots) = (attr("data-plots-loaded"), attr("data-plots"));
+    assert!(
+        plots.is_some_and(|n| n >= 9),
+        "{plots:?} plots in {dom:.300}"
+    );
+    assert_eq!(loaded, plots, "not every plot decoded");
+}

@@ -113,13 +113,17 @@ fn heat(path: &Path, cells: &[Vec<f64>]) -> Plot {
 }
 
 fn rate_bars(path: &Path, title: &str, rows: &[Rate]) -> Plot {
+    percent_bars(path, title, rows, "success, %")
+}
+
+fn percent_bars(path: &Path, title: &str, rows: &[Rate], unit: &str) -> Plot {
     // Object ids lose their set prefix (builtin/, a folder) to fit under the bars.
     let labels: Vec<String> = rows
         .iter()
         .map(|r| r.key.rsplit('/').next().unwrap_or(&r.key).to_string())
         .collect();
     let values: Vec<f64> = rows.iter().map(|r| 100.0 * r.rate).collect();
-    bars(path, title, &labels, &values, "success, %")
+    bars(path, title, &labels, &values, unit)
 }
 
 fn hist(path: &Path, title: &str, h: &[u64]) -> Plot {
@@ -199,6 +203,32 @@ pub fn write_html(a: &AuditReport, out: &Path) -> Result<PathBuf, String> {
             &by_trials,
         ),
     )?;
+    // Label robustness: the flip fraction of the 40 objects with the most samples.
+    if !a.robustness.is_empty() {
+        let mut flips: Vec<Rate> = a
+            .robustness
+            .iter()
+            .map(|r| Rate {
+                key: r.object.clone(),
+                trials: r.sampled as u64,
+                successes: r.flipped as u64,
+                rate: r.flipped as f64 / r.sampled.max(1) as f64,
+            })
+            .collect();
+        flips.sort_by(|x, y| y.trials.cmp(&x.trials).then(x.key.cmp(&y.key)));
+        flips.truncate(40);
+        flips.sort_by(|x, y| x.key.cmp(&y.key));
+        add(
+            "flips.png",
+            "Labels that flip when the grasp moves 1 mm and turns 1°, per object".into(),
+            percent_bars(
+                &out.join("flips.png"),
+                "label flips per object",
+                &flips,
+                "flipped, %",
+            ),
+        )?;
+    }
     add(
         "angle-depth.png",
         "Success by angle × depth (cream 0%, dark blue 100%, grey: no trials)".into(),
