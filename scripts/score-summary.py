@@ -3,25 +3,17 @@ centres with GCS 0, mean GCS (raw and normalised), and null targets per table.
 
     .venv/bin/python scripts/score-summary.py STORE [STORE ...]
 """
-import collections
-import glob
-import json
 import os
 import sys
 
 import duckdb
 
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests", "python"))
+from check_scores import tables  # noqa: E402  (each shard's latest commit)
+
 
 def summary(store):
-    # Each shard's latest commit: a store may hold several versions of a dataset.
-    latest = {}
-    for entry in sorted(glob.glob(os.path.join(store, "_log", "*.json"))):
-        e = json.load(open(entry))
-        latest[(e["stage"], e["shard_id"])] = e
-    files = collections.defaultdict(list)
-    for e in latest.values():
-        for f in e["files"]:
-            files[(e["stage"], f["table"])].append(os.path.join(store, f["path"]))
+    files = tables(store)
     con = duckdb.connect()
     rp = lambda t: f"read_parquet({files[('scores', t)]!r}, union_by_name = true)"
     c = con.execute(f"""SELECT count(*), count(*) FILTER (gcs = 0), avg(gcs), avg(gcs_normalised),

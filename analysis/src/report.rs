@@ -112,6 +112,14 @@ fn heat(path: &Path, cells: &[Vec<f64>]) -> Plot {
     root.present().map_err(e)
 }
 
+/// The `n` rows with the most trials, in key order.
+fn most_trials(mut rows: Vec<Rate>, n: usize) -> Vec<Rate> {
+    rows.sort_by(|x, y| y.trials.cmp(&x.trials).then(x.key.cmp(&y.key)));
+    rows.truncate(n);
+    rows.sort_by(|x, y| x.key.cmp(&y.key));
+    rows
+}
+
 fn rate_bars(path: &Path, title: &str, rows: &[Rate]) -> Plot {
     percent_bars(path, title, rows, "success, %")
 }
@@ -190,10 +198,7 @@ pub fn write_html(a: &AuditReport, out: &Path) -> Result<PathBuf, String> {
     )?;
     // Per object: the rates' distribution (it scales to thousands of objects), and the 40
     // objects with the most trials.
-    let mut by_trials = a.per_object.clone();
-    by_trials.sort_by(|x, y| y.trials.cmp(&x.trials).then(x.key.cmp(&y.key)));
-    by_trials.truncate(40);
-    by_trials.sort_by(|x, y| x.key.cmp(&y.key));
+    let by_trials = most_trials(a.per_object.clone(), 40);
     add(
         "per-object.png",
         "Success per object (the 40 with most trials)".into(),
@@ -205,19 +210,18 @@ pub fn write_html(a: &AuditReport, out: &Path) -> Result<PathBuf, String> {
     )?;
     // Label robustness: the flip fraction of the 40 objects with the most samples.
     if !a.robustness.is_empty() {
-        let mut flips: Vec<Rate> = a
-            .robustness
-            .iter()
-            .map(|r| Rate {
-                key: r.object.clone(),
-                trials: r.sampled as u64,
-                successes: r.flipped as u64,
-                rate: r.flipped as f64 / r.sampled.max(1) as f64,
-            })
-            .collect();
-        flips.sort_by(|x, y| y.trials.cmp(&x.trials).then(x.key.cmp(&y.key)));
-        flips.truncate(40);
-        flips.sort_by(|x, y| x.key.cmp(&y.key));
+        let flips = most_trials(
+            a.robustness
+                .iter()
+                .map(|r| Rate {
+                    key: r.object.clone(),
+                    trials: r.sampled as u64,
+                    successes: r.flipped as u64,
+                    rate: r.flipped as f64 / r.sampled.max(1) as f64,
+                })
+                .collect(),
+            40,
+        );
         add(
             "flips.png",
             "Labels that flip when the grasp moves 1 mm and turns 1°, per object".into(),
