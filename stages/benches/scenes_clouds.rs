@@ -10,8 +10,11 @@ use std::time::Duration;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use graspforge_datasets::builtin;
 use graspforge_datasets::process::{Material, ProcessOptions, process};
-use graspforge_stages::clouds::{Camera, Instance, SceneGeometry};
-use graspforge_stages::scenes::{Body, ScenesParams, assemble};
+use graspforge_stages::common::bodies::Body;
+use graspforge_stages::common::camera::Camera;
+use graspforge_stages::common::geometry::{Instance, SceneGeometry};
+use graspforge_stages::common::gripper_frame::gripper_rotation;
+use graspforge_stages::scenes::{ScenesParams, assemble};
 use parry3d::math::{Pose, Vector as Vec3};
 use parry3d::shape::TriMesh;
 
@@ -115,8 +118,8 @@ fn raycast(c: &mut Criterion) {
 
 fn collision(c: &mut Criterion) {
     use graspforge_datasets::gripper::Gripper;
-    use graspforge_stages::candidates::gripper_rotation;
     use graspforge_stages::collision::{Scene, Solid, check};
+    use gripper_rotation;
     use rand::{Rng, SeedableRng};
     let mesh = graspforge_stages::inputs::trimesh(&builtin::torus(0.06, 0.02, 100, 50)).unwrap();
     let scene = Scene {
@@ -180,11 +183,11 @@ fn collision(c: &mut Criterion) {
 /// the top of each object in turn (a realistic mix of early exits and full trials).
 fn simulate(c: &mut Criterion) {
     use graspforge_datasets::gripper::Gripper;
-    use graspforge_stages::candidates::gripper_rotation;
     use graspforge_stages::simulate::trial_body;
     use graspforge_stages::trial::{
         GripperModel, NoObserver, Procedure, TrialParams, TrialScene, run,
     };
+    use gripper_rotation;
     use rapier3d::prelude::SharedShape;
     let g = GripperModel::from_gripper(&Gripper::load("fetch").unwrap()).unwrap();
     let tp = TrialParams::default();

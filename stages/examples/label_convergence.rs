@@ -13,7 +13,10 @@
 //! gives its shards. A SETTING is a comma-separated list of `simulate` parameter overrides on
 //! top of the tagged recipe's (e.g. `solver_iterations=32` or `dt=0.004,contact_frequency=2000`);
 //! none given, the recipe's own. With `--density`, the first setting is also run with every mass × 6 and × 20
-//! (300 and 1000 kg/m³ for a store made at 50) to show how labels move with density.
+//! (300 and 1000 kg/m³ for a store made at 50) to show how labels move with density. With
+//! `--perturb 0.001,1`, each setting is also run from every pose moved by that many mm and
+//! turned by as many degrees (a seeded direction per trial), against itself unmoved: how far
+//! a label is a continuous property of the grasp. `--no-reference` skips the reference runs.
 
 use std::error::Error;
 use std::time::Instant;
@@ -21,9 +24,11 @@ use std::time::Instant;
 use graspforge_datasets::gripper::Gripper;
 use graspforge_pipeline::{Engine, NoProgress, ShardContext, Store, derive_seed};
 use graspforge_stages::study::{
-    MASS_BANDS, StoredTrial, mass_band, stored_trials, stratified_sample, with_overrides,
+    MASS_BANDS, StoredTrial, mass_band, perturb, stored_trials, stratified_sample, with_overrides,
 };
 use graspforge_stages::trial::{GripperModel, Outcome, Procedure, TrialParams};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 struct Args {
@@ -35,6 +40,8 @@ struct Args {
     density: bool,
     mass_scale: f32,
     flips: bool,
+    perturb: Vec<f32>,
+    no_reference: bool,
     settings: Vec<String>,
 }
 
@@ -49,6 +56,8 @@ fn args() -> Result<Args, String> {
         density: false,
         mass_scale: 1.0,
         flips: false,
+        perturb: Vec::new(),
+        no_reference: false,
         settings: Vec::new(),
     };
     let mut positional = Vec::new();
@@ -73,6 +82,13 @@ fn args() -> Result<Args, String> {
             }
             "--density" => a.density = true,
             "--flips" => a.flips = true,
+            "--no-reference" => a.no_reference = true,
+            "--perturb" => {
+                a.perturb = value("--perturb")?
+                    .split(',')
+                    .map(|x| x.parse().map_err(|e| format!("--perturb: {x:?}: {e}")))
+                    .collect::<Result<_, String>>()?
+            }
             "--mass-scale" => {
                 a.mass_scale = value("--mass-scale")?
                     .parse()
@@ -82,7 +98,7 @@ fn args() -> Result<Args, String> {
         }
     }
     if positional.len() < 2 {
-        return Err("usage: label_convergence STORE TAG [--samples N] [--seed S] [--procedures tug,released] [--density] [--mass-scale S] [--flips] [SETTING...]".into());
+        return Err("usage: label_convergence STORE TAG [--samples N] [--seed S] [--procedures tug,released] [--density] [--mass-scale S] [--flips] [--perturb MM,...] [--no-reference] [SETTING...]".into());
     }
     a.store = positional.remove(0);
     a.tag = positional.remove(0);
@@ -100,14 +116,26 @@ fn labels(
     procedures: &[Procedure],
     p: &TrialParams,
     mass_scale: f32,
+    moved: Option<(f32, u64)>,
 ) -> (Vec<Vec<u8>>, f64, Vec<Vec<Outcome>>) {
     let runs: Vec<(Vec<Outcome>, f64)> = trials
         .par_iter()
-        .map(|t| {
+        .enumerate()
+        .map(|(i, t)| {
+            // With `moved = (mm, seed)`, the pose moves by mm and turns by as many degrees,
+            // drawn per trial from the seed.
+            let pose = match moved {
+                Some((mm, seed)) => {
+                    let mut rng =
+                        ChaCha8Rng::seed_from_u64(derive_seed(seed, "perturb", &i.to_string()));
+                    perturb(&t.pose, mm, mm, &mut rng)
+                }
+                None => t.pose,
+            };
             let t0 = Instant::now();
             let l = procedures
                 .iter()
-                .map(|&pr| t.rerun(model, pr, p, &t.pose, mass_scale).outcome)
+                .map(|&pr| t.rerun(model, pr, p, &pose, mass_scale).outcome)
                 .collect();
             (l, t0.elapsed().as_secs_f64())
         })
@@ -259,8 +287,21 @@ fn main() -> Result<(), Box<dyn Error>> {
             solver_iterations: p.solver_iterations * 8,
             ..p.clone()
         };
-        let (l, secs, o) = labels(&sample, &model, &a.procedures, &p, a.mass_scale);
-        let (lr, secs_r, or) = labels(&sample, &model, &a.procedures, &reference, a.mass_scale);
+        let (l, secs, o) = labels(&sample, &model, &a.procedures, &p, a.mass_scale, None);
+        // Without a reference (--no-reference, for the perturbation rows only) the setting is
+        // its own: every cell reads 100%.
+        let (lr, secs_r, or) = if a.no_reference {
+            (l.clone(), secs, o.clone())
+        } else {
+            labels(
+                &sample,
+                &model,
+                &a.procedures,
+                &reference,
+                a.mass_scale,
+                None,
+            )
+        };
         if a.flips {
             for (i, t) in sample.iter().enumerate() {
                 if l[i] != lr[i] {
@@ -287,6 +328,30 @@ fn main() -> Result<(), Box<dyn Error>> {
                 sample.len() as f64 / secs,
                 sample.len() as f64 / secs_r,
             );
+        }
+        // The same setting from poses moved by each --perturb size (mm and degrees): a label
+        // that is a continuous property of the grasp flips less the smaller the move.
+        for &mm in &a.perturb {
+            let (lp, secs_p, _) = labels(
+                &sample,
+                &model,
+                &a.procedures,
+                &p,
+                a.mass_scale,
+                Some((mm, a.seed)),
+            );
+            for (k, name) in names.iter().enumerate() {
+                let (cells, worst) = agreement(&sample, &l, &lp, k);
+                println!(
+                    "| {}, moved {mm} mm / {mm}° | {name} | {} | {:.1}% | {:.1}% / {:.1}% | {:.1} |",
+                    if s.is_empty() { "recipe" } else { s },
+                    cells.join(" | "),
+                    100.0 * worst,
+                    rate(&l, k),
+                    rate(&lp, k),
+                    sample.len() as f64 / secs_p,
+                );
+            }
         }
         if first.is_none() {
             first = Some((p, l));
@@ -327,7 +392,14 @@ fn main() -> Result<(), Box<dyn Error>> {
             );
         }
         for scale in [6.0f32, 20.0] {
-            let (l, _, _) = labels(&sample, &model, &a.procedures, &p, scale * a.mass_scale);
+            let (l, _, _) = labels(
+                &sample,
+                &model,
+                &a.procedures,
+                &p,
+                scale * a.mass_scale,
+                None,
+            );
             for (k, name) in names.iter().enumerate() {
                 let (cells, _) = agreement(&sample, &l, &l50, k);
                 println!(

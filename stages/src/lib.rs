@@ -5,22 +5,18 @@ use std::collections::BTreeMap;
 
 use graspforge_pipeline::{Registry, boxed};
 
-pub mod arrays;
 pub mod candidates;
 pub mod centres;
 pub mod clouds;
 pub mod collision;
-pub mod columns;
-pub mod inputs;
+pub mod common;
 pub mod objects;
-pub mod occupancy;
-pub mod render;
-pub mod replay;
 pub mod scenes;
 pub mod simulate;
 pub mod splits;
-pub mod study;
-pub mod trial;
+
+pub use common::{arrays, columns, inputs, render};
+pub use simulate::{replay, study, trial};
 
 /// Render one view of a committed scene to a PNG (depth | instances): the scene's placed
 /// objects, their meshes and the view's camera are read from the store. `scale` rescales the
@@ -59,7 +55,7 @@ pub fn render_scene_png(
                     .map_err(stage_err)?
                     .unwrap_or_default();
                 let f = |n: &str| r.f64(n, i).map(|x| x as f32 * scale).map_err(stage_err);
-                cam = Some(clouds::Camera {
+                cam = Some(common::camera::Camera {
                     position: parry3d::math::Vector::new(p[0] as f32, p[1] as f32, p[2] as f32),
                     rotation: rapier3d::glamx::Quat::from_xyzw(
                         q[0] as f32,
@@ -91,7 +87,7 @@ pub fn render_scene_png(
         .filter(|b| first_is(b, ss::SCENE_OBJECTS))
         .collect();
     let meshes = engine.read_table(recipe, "objects", os::OBJECT_MESHES)?;
-    let geometry = clouds::scene_geometry(&placed, 0.6, |object, scale| {
+    let geometry = common::geometry::scene_geometry(&placed, 0.6, |object, scale| {
         for b in &meshes {
             let r = Rows::new(os::OBJECT_MESHES, b);
             if !r.is_empty() && r.str("object_id", 0)? == object {

@@ -39,13 +39,14 @@ use parry3d::math::Vector as Vec3;
 use parry3d::query::Ray;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rapier3d::glamx::{Mat3, Quat};
+use rapier3d::glamx::Quat;
 use serde::{Deserialize, Serialize};
 
-use crate::arrays::fixed_f32;
-use crate::clouds::{SceneGeometry, scene_geometry};
-use crate::columns::Rows;
-use crate::inputs::{MeshCache, plan_per_scene};
+use crate::common::arrays::fixed_f32;
+use crate::common::columns::Rows;
+use crate::common::geometry::{SceneGeometry, scene_geometry};
+use crate::common::gripper_frame::gripper_rotation;
+use crate::common::inputs::{MeshCache, plan_per_scene};
 
 pub const NAME: &str = "candidates";
 
@@ -88,20 +89,6 @@ impl Default for CandidatesParams {
             table_half: 0.6,
         }
     }
-}
-
-/// The gripper frame for approach `v` and in-plane angle `a` (radians).
-pub fn gripper_rotation(v: Vec3, a: f32) -> Quat {
-    let z = v.normalize();
-    let mut y = z.cross(Vec3::Z);
-    if y.length() < 1e-6 {
-        y = Vec3::Y;
-    } else {
-        y = y.normalize();
-    }
-    let x = y.cross(z);
-    let base = Mat3::from_cols(x, y, z);
-    Quat::from_mat3(&(base * Mat3::from_rotation_z(a))).normalize()
 }
 
 /// Approach vectors at a centre with outward normal `n` (see the module's convention).
@@ -457,7 +444,7 @@ impl Columns {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::clouds::Instance;
+    use crate::common::geometry::Instance;
     use parry3d::math::Pose;
     use parry3d::shape::TriMesh;
 
@@ -521,7 +508,7 @@ mod tests {
     #[test]
     fn each_preset_casts_its_line_of_sight() {
         let m = graspforge_datasets::builtin::cuboid(0.05, 0.05, 0.01);
-        let mesh = Arc::new(crate::inputs::trimesh(&m).unwrap());
+        let mesh = Arc::new(crate::common::inputs::trimesh(&m).unwrap());
         let scene = SceneGeometry {
             instances: vec![Instance::new(
                 2,

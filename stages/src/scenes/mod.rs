@@ -17,7 +17,7 @@ use graspforge_pipeline::{
     ParamDoc, ParamProblem, PlanContext, Reject, ShardContext, ShardOutput, ShardPlan, Stage,
     StageError,
 };
-use graspforge_schemas::{TableSchema, objects as oschema, scenes as schema};
+use graspforge_schemas::{TableSchema, scenes as schema};
 use parry3d::mass_properties::MassProperties;
 use parry3d::math::{Pose, Vector as Vec3};
 use rand::{Rng, SeedableRng};
@@ -27,8 +27,8 @@ use rapier3d::prelude::{ColliderBuilder, PhysicsWorld, RigidBodyBuilder, RigidBo
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
-use crate::arrays::fixed_f64;
-use crate::columns::Rows;
+use crate::common::arrays::fixed_f64;
+use crate::common::bodies::{Body, load_body};
 
 pub const NAME: &str = "scenes";
 
@@ -538,66 +538,6 @@ fn pick(r: &mut ChaCha8Rng, w: &[f64]) -> usize {
         x -= wi;
     }
     w.iter().rposition(|wi| *wi > 0.0).unwrap_or(0)
-}
-
-/// What physics needs of an object.
-#[derive(Debug, Clone)]
-pub struct Body {
-    pub mass: f64,
-    /// Row-major inertia about the centre of mass.
-    pub inertia: [f64; 9],
-    pub friction: f64,
-    /// Convex parts, object frame.
-    pub hulls: Vec<Vec<Vec3>>,
-}
-
-impl Body {
-    /// The same object scaled uniformly by `s` at the same density: mass × s³, inertia × s⁵.
-    pub fn scaled(&self, s: f64) -> Body {
-        if s == 1.0 {
-            return self.clone();
-        }
-        Body {
-            mass: self.mass * s.powi(3),
-            inertia: self.inertia.map(|x| x * s.powi(5)),
-            friction: self.friction,
-            hulls: self
-                .hulls
-                .iter()
-                .map(|h| h.iter().map(|v| *v * s as f32).collect())
-                .collect(),
-        }
-    }
-}
-
-pub fn load_body(ctx: &ShardContext, id: &str) -> Result<Option<Body>, StageError> {
-    let objs = ctx.inputs.read("objects", id, oschema::OBJECTS)?;
-    let Some(b) = objs.iter().find(|b| b.num_rows() > 0) else {
-        return Ok(None); // rejected by `objects`
-    };
-    let r = Rows::new(oschema::OBJECTS, b);
-    let inertia: [f64; 9] = r
-        .f64s("inertia", 0)?
-        .and_then(|v| v.try_into().ok())
-        .ok_or_else(|| StageError::new(format!("objects/{id}: inertia is not 9 numbers")))?;
-    let mut hulls = Vec::new();
-    for hb in ctx.inputs.read("objects", id, oschema::OBJECT_HULLS)? {
-        let h = Rows::new(oschema::OBJECT_HULLS, &hb);
-        for i in 0..h.len() {
-            let v = h.f32_list("vertices", i)?;
-            hulls.push(
-                v.chunks_exact(3)
-                    .map(|c| Vec3::new(c[0], c[1], c[2]))
-                    .collect(),
-            );
-        }
-    }
-    Ok(Some(Body {
-        mass: r.f64("mass", 0)?,
-        inertia,
-        friction: r.f64("friction", 0)?,
-        hulls,
-    }))
 }
 
 /// A settled scene.

@@ -22,6 +22,11 @@
 //! unchecked remainder (pass and quality null, reason `object_cap`: unknown, not a failure) is
 //! spread evenly and the scores can estimate every centre from its checked share.
 
+pub mod occupancy;
+pub mod sat;
+
+pub use sat::triangle_meets_box;
+
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
@@ -43,10 +48,10 @@ use rand_chacha::ChaCha8Rng;
 
 use serde::{Deserialize, Serialize};
 
-use crate::arrays::lists;
-use crate::columns::Rows;
-use crate::inputs::{MeshCache, candidate_key, candidate_pose, plan_per_scene};
-use crate::occupancy::Occupancy;
+use crate::common::arrays::lists;
+use crate::common::columns::Rows;
+use crate::common::inputs::{MeshCache, candidate_key, candidate_pose, plan_per_scene};
+use occupancy::Occupancy;
 
 pub const NAME: &str = "collision";
 
@@ -147,35 +152,6 @@ impl Solid {
         self.occupancy
             .contains(&self.mesh, self.pose.inverse_transform_point(world))
     }
-}
-
-/// Exact triangle vs axis-aligned box (centred at the origin, half extents `h`) overlap by
-/// the separating axis theorem: the box's 3 face normals, the triangle's normal and the 9 edge
-/// cross products (Akenine-Möller's test).
-pub fn triangle_meets_box(v0: Vec3, v1: Vec3, v2: Vec3, h: Vec3) -> bool {
-    for k in 0..3 {
-        let (lo, hi) = (v0[k].min(v1[k]).min(v2[k]), v0[k].max(v1[k]).max(v2[k]));
-        if lo > h[k] || hi < -h[k] {
-            return false;
-        }
-    }
-    let (e0, e1, e2) = (v1 - v0, v2 - v1, v0 - v2);
-    let n = e0.cross(e1);
-    let radius = |a: Vec3| h.x * a.x.abs() + h.y * a.y.abs() + h.z * a.z.abs();
-    if n.dot(v0).abs() > radius(n) {
-        return false;
-    }
-    for e in [e0, e1, e2] {
-        for u in [Vec3::X, Vec3::Y, Vec3::Z] {
-            let a = u.cross(e);
-            let (p0, p1, p2) = (a.dot(v0), a.dot(v1), a.dot(v2));
-            let r = radius(a);
-            if p0.min(p1).min(p2) > r || p0.max(p1).max(p2) < -r {
-                return false;
-            }
-        }
-    }
-    true
 }
 
 pub struct Scene {
@@ -353,7 +329,7 @@ impl Stage for Collision {
             .inputs
             .read("scenes", &shard.id, sschema::SCENE_OBJECTS)?;
         let mut meshes = MeshCache::new(ctx, true);
-        let solids = crate::inputs::placed(&placed)?
+        let solids = crate::common::inputs::placed(&placed)?
             .into_iter()
             .map(|o| {
                 Ok(Solid::new(
@@ -470,11 +446,11 @@ impl Cols {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::candidates::gripper_rotation;
+    use crate::common::gripper_frame::gripper_rotation;
 
     fn solid_box(id: u32, h: [f64; 3], at: Vec3) -> Solid {
         let m = graspforge_datasets::builtin::cuboid(h[0], h[1], h[2]);
-        let mesh = crate::inputs::trimesh(&m).unwrap();
+        let mesh = crate::common::inputs::trimesh(&m).unwrap();
         Solid::new(id, Arc::new(mesh), Pose::from_translation(at))
     }
 

@@ -12,7 +12,7 @@ use parry3d::math::{Pose, Vector as Vec3};
 use parry3d::shape::{TriMesh, TriMeshFlags};
 use rapier3d::glamx::Quat;
 
-use crate::columns::Rows;
+use crate::common::columns::Rows;
 
 /// One shard per shard of `stage` (named by scene id), reading it, the scene of the same id and
 /// the objects that scene uses.

@@ -17,8 +17,8 @@ use graspforge_pipeline::{
 use graspforge_schemas::{TableSchema, centres as schema, clouds as cschema};
 use serde::{Deserialize, Serialize};
 
-use crate::arrays::fixed_f64;
-use crate::columns::Rows;
+use crate::common::arrays::fixed_f64;
+use crate::common::columns::Rows;
 
 pub const NAME: &str = "centres";
 

@@ -16,20 +16,17 @@ use graspforge_pipeline::{
     StageError,
 };
 use graspforge_schemas::{TableSchema, clouds as schema, scenes as sschema};
-use parry3d::bounding_volume::Aabb;
-use parry3d::math::{Pose, Vector as Vec3};
-use parry3d::query::{Ray, RayCast};
-use parry3d::shape::TriMesh;
+use parry3d::math::Vector as Vec3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr_free::normal;
-use rapier3d::glamx::{Mat3, Quat};
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::arrays::{fixed_f64, lists};
+use crate::common::arrays::{fixed_f64, lists};
+use crate::common::camera::Camera;
+use crate::common::geometry::{Hit, scene_geometry};
 
-use crate::inputs::MeshCache;
+use crate::common::inputs::MeshCache;
 
 pub const NAME: &str = "clouds";
 
@@ -113,142 +110,6 @@ impl CloudsParams {
             (self.cx * s) as f32,
             (self.cy * s) as f32,
         )
-    }
-}
-
-/// A pinhole camera; axes x right, y down, z forward (OpenCV).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Camera {
-    pub position: Vec3,
-    /// Camera-to-world rotation.
-    pub rotation: Quat,
-    pub width: u32,
-    pub height: u32,
-    pub fx: f32,
-    pub fy: f32,
-    pub cx: f32,
-    pub cy: f32,
-}
-
-impl Camera {
-    /// A camera at `position` looking at `target`, world z up.
-    pub fn look_at(position: Vec3, target: Vec3, intr: (u32, u32, f32, f32, f32, f32)) -> Camera {
-        let f = (target - position).normalize();
-        let mut right = f.cross(Vec3::Z);
-        if right.length() < 1e-6 {
-            right = f.cross(Vec3::Y);
-        }
-        let right = right.normalize();
-        let down = f.cross(right);
-        let rotation = Quat::from_mat3(&Mat3::from_cols(right, down, f));
-        let (width, height, fx, fy, cx, cy) = intr;
-        Camera {
-            position,
-            rotation,
-            width,
-            height,
-            fx,
-            fy,
-            cx,
-            cy,
-        }
-    }
-    /// The world-frame ray through pixel (u, v)'s centre.
-    pub fn ray(&self, u: u32, v: u32) -> Ray {
-        let d = Vec3::new(
-            (u as f32 + 0.5 - self.cx) / self.fx,
-            (v as f32 + 0.5 - self.cy) / self.fy,
-            1.0,
-        );
-        Ray::new(self.position, self.rotation * d.normalize())
-    }
-}
-
-/// An object placed in a scene.
-pub struct Instance {
-    pub id: u32,
-    pub mesh: Arc<TriMesh>,
-    pub pose: Pose,
-    aabb: Aabb,
-}
-
-impl Instance {
-    pub fn new(id: u32, mesh: Arc<TriMesh>, pose: Pose) -> Self {
-        let aabb = mesh.aabb(&pose);
-        Instance {
-            id,
-            mesh,
-            pose,
-            aabb,
-        }
-    }
-}
-
-/// What a camera can see: placed meshes and a square table top at z = 0.
-pub struct SceneGeometry {
-    pub instances: Vec<Instance>,
-    pub table_half: f32,
-}
-
-/// One pixel's hit.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Hit {
-    pub point: Vec3,
-    /// Unit normal of the hit triangle, facing the camera.
-    pub normal: Vec3,
-    /// 0 = table.
-    pub instance: u32,
-    /// Distance along the ray.
-    pub depth: f32,
-}
-
-const MAX_DEPTH: f32 = 100.0;
-
-impl SceneGeometry {
-    /// The nearest hit along `ray`.
-    pub fn cast(&self, ray: &Ray) -> Option<Hit> {
-        let mut best: Option<Hit> = None;
-        if ray.dir.z < 0.0 {
-            let t = -ray.origin.z / ray.dir.z;
-            let p = ray.point_at(t);
-            if t > 0.0 && p.x.abs() <= self.table_half && p.y.abs() <= self.table_half {
-                best = Some(Hit {
-                    point: p,
-                    normal: Vec3::Z,
-                    instance: 0,
-                    depth: t,
-                });
-            }
-        }
-        for inst in &self.instances {
-            let limit = best.map_or(MAX_DEPTH, |b| b.depth);
-            if !inst.aabb.intersects_local_ray(ray, limit) {
-                continue;
-            }
-            if let Some(h) = inst
-                .mesh
-                .cast_ray_and_get_normal(&inst.pose, ray, limit, true)
-                && h.time_of_impact < limit
-            {
-                let n = h.normal.normalize_or_zero();
-                let n = if n.dot(ray.dir) > 0.0 { -n } else { n };
-                best = Some(Hit {
-                    point: ray.point_at(h.time_of_impact),
-                    normal: n,
-                    instance: inst.id,
-                    depth: h.time_of_impact,
-                });
-            }
-        }
-        best
-    }
-
-    /// Every pixel of `cam`, row-major; rows are cast in parallel.
-    pub fn render(&self, cam: &Camera) -> Vec<Option<Hit>> {
-        (0..cam.height)
-            .into_par_iter()
-            .flat_map_iter(|v| (0..cam.width).map(move |u| self.cast(&cam.ray(u, v))))
-            .collect()
     }
 }
 
@@ -539,22 +400,6 @@ fn subsample(hits: Vec<Hit>, n: usize, r: &mut ChaCha8Rng) -> Vec<Hit> {
     keep.into_iter().map(|i| hits[i]).collect()
 }
 
-/// The placed meshes of a scene from its `scene_objects` rows (kept instances only).
-pub fn scene_geometry(
-    placed: &[RecordBatch],
-    table_half: f32,
-    mut mesh: impl FnMut(&str, f32) -> Result<Arc<TriMesh>, StageError>,
-) -> Result<SceneGeometry, StageError> {
-    let instances = crate::inputs::placed(placed)?
-        .into_iter()
-        .map(|p| Ok(Instance::new(p.instance, mesh(&p.object, p.scale)?, p.pose)))
-        .collect::<Result<Vec<_>, StageError>>()?;
-    Ok(SceneGeometry {
-        instances,
-        table_half,
-    })
-}
-
 fn views_batch(
     scene: &str,
     views: &[(u32, &str, Camera)],
@@ -634,6 +479,9 @@ mod rand_distr_free {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::common::geometry::{Instance, SceneGeometry};
+    use parry3d::math::Pose;
+    use parry3d::shape::TriMesh;
 
     fn box_mesh(h: [f32; 3]) -> Arc<TriMesh> {
         let m = graspforge_datasets::builtin::cuboid(h[0] as f64, h[1] as f64, h[2] as f64);

@@ -7,6 +7,10 @@
 //! subset spans the object's centres, directions, angles and depths). Trials run in candidate
 //! order; each builds its own world, so a label never depends on which trials ran before it.
 
+pub mod replay;
+pub mod study;
+pub mod trial;
+
 use std::collections::{BTreeMap, HashSet};
 use std::sync::Arc;
 
@@ -26,12 +30,12 @@ use rand_chacha::ChaCha8Rng;
 use rapier3d::glamx::Mat3;
 use rapier3d::prelude::SharedShape;
 
-use crate::columns::Rows;
-use crate::inputs::{CandidateKey, candidate_key, candidate_pose, plan_per_scene};
-use crate::scenes::{Body, load_body};
-use crate::trial::{
+use super::trial::{
     GripperModel, NoObserver, Outcome, Procedure, TrialBody, TrialParams, TrialResult, TrialScene,
 };
+use crate::common::bodies::{Body, load_body};
+use crate::common::columns::Rows;
+use crate::common::inputs::{CandidateKey, candidate_key, candidate_pose, plan_per_scene};
 
 pub const NAME: &str = "simulate";
 
@@ -67,7 +71,7 @@ pub fn trial_scene(ctx: &ShardContext, scene: &str) -> Result<TrialScene, StageE
     let mut shapes: BTreeMap<(String, u32), Option<Arc<TrialBody>>> = BTreeMap::new();
     let mut bodies = Vec::new();
     let placed = ctx.inputs.read("scenes", scene, sschema::SCENE_OBJECTS)?;
-    for o in crate::inputs::placed(&placed)? {
+    for o in crate::common::inputs::placed(&placed)? {
         let k = (o.object.clone(), o.scale.to_bits());
         if !shapes.contains_key(&k) {
             let body =
@@ -408,7 +412,7 @@ impl Stage for Simulate {
         for (key, pose) in &todo {
             let mut results: [Option<TrialResult>; 2] = [None, None];
             for &proc_ in &procedures {
-                let r = crate::trial::run(&scene, key.0, &model, pose, proc_, p, &mut NoObserver)
+                let r = super::trial::run(&scene, key.0, &model, pose, proc_, p, &mut NoObserver)
                     .ok_or_else(|| {
                     StageError::new(format!(
                         "scene {}: candidate of instance {} whose object is not in the scene",

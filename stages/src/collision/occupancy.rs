@@ -18,7 +18,7 @@ use parry3d::bounding_volume::Aabb;
 use parry3d::math::Vector as Vec3;
 use parry3d::shape::TriMesh;
 
-use crate::collision::triangle_meets_box;
+use super::sat::triangle_meets_box;
 
 /// Nudge of the reference point inside its cell, in cells (irrational, small).
 const NUDGE: [f32; 3] = [0.061_803_4, 0.041_421_4, 0.023_606_8];
@@ -250,7 +250,7 @@ mod tests {
     use rand::{Rng, SeedableRng};
 
     fn mesh(m: graspforge_datasets::mesh::RawMesh) -> TriMesh {
-        crate::inputs::trimesh(&m).unwrap()
+        crate::common::inputs::trimesh(&m).unwrap()
     }
 
     fn parity(m: &TriMesh, p: Vec3) -> bool {

@@ -12,12 +12,12 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rapier3d::glamx::Quat;
 
-use crate::columns::Rows;
-use crate::inputs::{CandidateKey, candidate_key};
-use crate::simulate::{passed_candidates, trial_scene};
-use crate::trial::{
+use super::trial::{
     GripperModel, NoObserver, Outcome, Procedure, TrialParams, TrialResult, TrialScene, run,
 };
+use super::{passed_candidates, trial_scene};
+use crate::common::columns::Rows;
+use crate::common::inputs::{CandidateKey, candidate_key};
 
 /// One trial the store holds, with what is needed to run it again.
 #[derive(Clone)]
@@ -262,7 +262,7 @@ pub fn robustness(
         .par_iter()
         .map(|&i| {
             let t = labelled[i];
-            let key = format!("{}/{}", t.scene_id, crate::replay::format_key(t.key));
+            let key = format!("{}/{}", t.scene_id, super::replay::format_key(t.key));
             let mut r = ChaCha8Rng::seed_from_u64(graspforge_pipeline::derive_seed(
                 seed,
                 "robustness",

@@ -927,9 +927,10 @@ pub fn run(
 /// The known-answer trials: each scene, grasp and the outcome physics must give. The unit
 /// tests assert them at the default parameters; `examples/physics_settings.rs` runs them over
 /// a grid of time steps and solver iterations to show which settings keep them right.
+#[cfg(any(test, feature = "cases"))]
 pub mod cases {
     use super::*;
-    use crate::candidates::gripper_rotation;
+    use crate::common::gripper_frame::gripper_rotation;
 
     pub struct Case {
         pub name: &'static str,
@@ -1314,7 +1315,7 @@ mod tests {
     }
 
     fn gripper_rotation_z() -> rapier3d::glamx::Quat {
-        crate::candidates::gripper_rotation(Vec3::Z, 0.0)
+        crate::common::gripper_frame::gripper_rotation(Vec3::Z, 0.0)
     }
 
     #[test]

@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use arrow_array::types::{Float32Type, UInt32Type};
 
-use crate::arrays::{fixed_f64, triple_lists};
+use crate::common::arrays::{fixed_f64, triple_lists};
 use arrow_array::{
     ArrayRef, BooleanArray, Float64Array, RecordBatch, StringArray, UInt8Array, UInt32Array,
 };

@@ -3,7 +3,8 @@
 
 use graspforge_pipeline::StageError;
 
-use crate::clouds::{Camera, SceneGeometry};
+use crate::common::camera::Camera;
+use crate::common::geometry::SceneGeometry;
 
 /// Render `cam` over `scene` and encode depth | instances side by side.
 pub fn render_png(scene: &SceneGeometry, cam: &Camera) -> Result<Vec<u8>, StageError> {

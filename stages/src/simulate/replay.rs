@@ -8,11 +8,11 @@ use graspforge_pipeline::{ShardContext, StageError};
 use parry3d::math::{Pose, Vector as Vec3};
 use rapier3d::prelude::{PhysicsWorld, QueryFilter, RigidBodyHandle};
 
-use crate::clouds::Camera;
-use crate::inputs::CandidateKey;
-use crate::render::{colour, encode_png};
-use crate::simulate::{SimulateParams, passed_candidates, trial_scene};
-use crate::trial::{GRIPPER, GripperModel, Observer, Phase, Procedure, TABLE, TrialResult, run};
+use super::trial::{GRIPPER, GripperModel, Observer, Phase, Procedure, TABLE, TrialResult, run};
+use super::{SimulateParams, passed_candidates, trial_scene};
+use crate::common::camera::Camera;
+use crate::common::inputs::CandidateKey;
+use crate::common::render::{colour, encode_png};
 
 /// One rendered frame (RGB, `width × height`).
 pub struct Frame {
@@ -193,14 +193,14 @@ pub fn replay_from_store(
     let stage = recipe
         .stages
         .iter()
-        .find(|s| s.name == crate::simulate::NAME)
+        .find(|s| s.name == super::NAME)
         .ok_or_else(|| PipelineError::Usage("the recipe has no simulate stage".into()))?;
     let p: SimulateParams = serde_json::from_value(stage.params_json.clone())
         .map_err(|e| PipelineError::Usage(format!("simulate parameters: {e}")))?;
     let out = engine.with_inputs(recipe, |inputs| {
         let ctx = ShardContext {
             recipe_seed: recipe.seed,
-            seed: graspforge_pipeline::derive_seed(recipe.seed, crate::simulate::NAME, scene),
+            seed: graspforge_pipeline::derive_seed(recipe.seed, super::NAME, scene),
             inputs,
             progress: &graspforge_pipeline::NoProgress,
         };
