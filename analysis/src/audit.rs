@@ -14,6 +14,7 @@ use graspforge_schemas::{
     simulations as simschema,
 };
 use graspforge_stages::columns::Rows;
+use graspforge_stages::names;
 use polars::prelude::*;
 use serde::Serialize;
 
@@ -115,7 +116,7 @@ fn label_robustness(
             match stored_trials(&ctx, s) {
                 Ok(t) => all.extend(t),
                 // A scene not simulated yet has no trials to re-run.
-                Err(e) if e.message.contains("is not committed") => {}
+                Err(e) if e.to_string().contains("is not committed") => {}
                 Err(e) => return Err(serr(e)),
             }
         }
@@ -137,7 +138,7 @@ fn perr(e: PolarsError) -> PipelineError {
 }
 
 fn serr(e: graspforge_pipeline::StageError) -> PipelineError {
-    PipelineError::Usage(e.message)
+    PipelineError::Usage(e.to_string())
 }
 
 fn rates(df: &DataFrame, by: &str) -> Result<Vec<Rate>, PipelineError> {
@@ -205,7 +206,7 @@ pub fn audit(
     let status = engine.status(recipe)?;
     // instance → object per scene, object → level.
     let mut level: HashMap<String, u32> = HashMap::new();
-    for b in engine.read_table(recipe, "objects", oschema::OBJECTS)? {
+    for b in engine.read_table(recipe, graspforge_stages::names::OBJECTS, oschema::OBJECTS)? {
         let r = Rows::new(oschema::OBJECTS, &b);
         use arrow_array::cast::AsArray;
         let lv = b
@@ -218,7 +219,11 @@ pub fn audit(
         }
     }
     let mut object_of: HashMap<(String, u32), String> = HashMap::new();
-    for b in engine.read_table(recipe, "scenes", sschema::SCENE_OBJECTS)? {
+    for b in engine.read_table(
+        recipe,
+        graspforge_stages::names::SCENES,
+        sschema::SCENE_OBJECTS,
+    )? {
         let r = Rows::new(sschema::SCENE_OBJECTS, &b);
         for i in 0..r.len() {
             object_of.insert(
@@ -236,7 +241,11 @@ pub fn audit(
     let mut outcomes: BTreeMap<String, BTreeMap<String, u64>> = BTreeMap::new();
     let mut simulated_keys: BTreeSet<(String, u32, u32, u8)> = BTreeSet::new();
     let mut success_keys: BTreeSet<(String, u32, u32, u8)> = BTreeSet::new();
-    let sims = engine.read_table(recipe, "simulate", simschema::SIMULATIONS)?;
+    let sims = engine.read_table(
+        recipe,
+        graspforge_stages::names::SIMULATE,
+        simschema::SIMULATIONS,
+    )?;
     for b in &sims {
         let r = Rows::new(simschema::SIMULATIONS, b);
         use arrow_array::Array;
@@ -343,13 +352,13 @@ pub fn audit(
     let scenes: Vec<String> = status
         .stages
         .iter()
-        .find(|s| s.stage == "candidates")
+        .find(|s| s.stage == names::CANDIDATES)
         .map(|_| {
             engine
                 .plan(recipe)
                 .map(|p| {
                     p.iter()
-                        .find(|s| s.name() == "candidates")
+                        .find(|s| s.name() == names::CANDIDATES)
                         .map(|s| s.shards.iter().map(|k| k.plan.id.clone()).collect())
                         .unwrap_or_default()
                 })
@@ -358,7 +367,9 @@ pub fn audit(
         .unwrap_or_default();
     engine.with_inputs(recipe, |inputs| -> Result<(), PipelineError> {
         for s in &scenes {
-            let Ok(batches) = inputs.read("candidates", s, cschema::CANDIDATES) else {
+            let Ok(batches) =
+                inputs.read(graspforge_stages::names::CANDIDATES, s, cschema::CANDIDATES)
+            else {
                 continue;
             };
             for b in batches {
@@ -392,7 +403,11 @@ pub fn audit(
     // Score histograms and zero-range scenes.
     let mut gcs = Vec::new();
     let mut zero_range: BTreeSet<String> = BTreeSet::new();
-    for b in engine.read_table(recipe, "scores", scschema::CENTRE_SCORES)? {
+    for b in engine.read_table(
+        recipe,
+        graspforge_stages::names::SCORES,
+        scschema::CENTRE_SCORES,
+    )? {
         let r = Rows::new(scschema::CENTRE_SCORES, &b);
         use arrow_array::Array;
         use arrow_array::cast::AsArray;
@@ -411,7 +426,11 @@ pub fn audit(
         }
     }
     let mut ads = Vec::new();
-    for b in engine.read_table(recipe, "scores", scschema::DIRECTION_SCORES)? {
+    for b in engine.read_table(
+        recipe,
+        graspforge_stages::names::SCORES,
+        scschema::DIRECTION_SCORES,
+    )? {
         use arrow_array::Array;
         use arrow_array::cast::AsArray;
         let a = b

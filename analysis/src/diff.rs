@@ -81,7 +81,7 @@ type Labels = HashMap<(String, CandidateKey), (Option<String>, Option<String>, O
 type Objects = HashMap<(String, u32), String>;
 
 fn err(e: graspforge_pipeline::StageError) -> PipelineError {
-    PipelineError::Usage(e.message)
+    PipelineError::Usage(e.to_string())
 }
 
 /// Every trial's (tug outcome, released outcome, tug score), and instance → object.
@@ -92,7 +92,7 @@ fn labels(side: &Side) -> Result<(Labels, Objects), PipelineError> {
     for key in side
         .snapshot
         .shards
-        .get("simulate")
+        .get(graspforge_stages::names::SIMULATE)
         .unwrap_or(&empty)
         .values()
     {
@@ -126,7 +126,7 @@ fn labels(side: &Side) -> Result<(Labels, Objects), PipelineError> {
     for key in side
         .snapshot
         .shards
-        .get("scenes")
+        .get(graspforge_stages::names::SCENES)
         .unwrap_or(&empty)
         .values()
     {

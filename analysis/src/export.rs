@@ -45,7 +45,7 @@ fn stage_err(scene: &str) -> impl Fn(StageError) -> PipelineError + '_ {
     move |e| PipelineError::Stage {
         stage: "export".into(),
         shard: scene.into(),
-        message: e.message,
+        message: e.to_string(),
     }
 }
 
@@ -87,7 +87,7 @@ fn targets(inputs: &dyn InputReader, scene: &str) -> Result<Targets, StageError>
         grasp: Default::default(),
     };
     let mut gcs_of: HashMap<(u32, u32), Option<f32>> = HashMap::new();
-    for b in inputs.read("scores", scene, sc::CENTRE_SCORES)? {
+    for b in inputs.read(graspforge_stages::names::SCORES, scene, sc::CENTRE_SCORES)? {
         let r = Rows::new(sc::CENTRE_SCORES, &b);
         use arrow_array::Array;
         use arrow_array::cast::AsArray;
@@ -101,7 +101,7 @@ fn targets(inputs: &dyn InputReader, scene: &str) -> Result<Targets, StageError>
             gcs_of.insert((r.u32("instance_id", i)?, r.u32("centre_id", i)?), v);
         }
     }
-    for b in inputs.read("centres", scene, ce::CENTRES)? {
+    for b in inputs.read(graspforge_stages::names::CENTRES, scene, ce::CENTRES)? {
         let r = Rows::new(ce::CENTRES, &b);
         for i in 0..r.len() {
             let k = (r.u32("instance_id", i)?, r.u32("centre_id", i)?);
@@ -119,7 +119,11 @@ fn targets(inputs: &dyn InputReader, scene: &str) -> Result<Targets, StageError>
     // class's target; a pair with an unknown score is listed with known = 0.
     let mut per_class: std::collections::BTreeMap<(u32, u16), (Option<f32>, bool)> =
         Default::default();
-    for b in inputs.read("scores", scene, sc::DIRECTION_SCORES)? {
+    for b in inputs.read(
+        graspforge_stages::names::SCORES,
+        scene,
+        sc::DIRECTION_SCORES,
+    )? {
         let r = Rows::new(sc::DIRECTION_SCORES, &b);
         for i in 0..r.len() {
             let k = (r.u32("instance_id", i)?, r.u32("centre_id", i)?);
@@ -144,7 +148,7 @@ fn targets(inputs: &dyn InputReader, scene: &str) -> Result<Targets, StageError>
         t.approach.3.push(bin as u8);
         t.approach.4.push(n.is_some() as u8);
     }
-    for b in inputs.read("scores", scene, sc::GRASP_SCORES)? {
+    for b in inputs.read(graspforge_stages::names::SCORES, scene, sc::GRASP_SCORES)? {
         let r = Rows::new(sc::GRASP_SCORES, &b);
         use arrow_array::Array;
         use arrow_array::cast::AsArray;
@@ -234,7 +238,9 @@ pub fn export_training(
         .iter()
         .map(|s| s.plan.id.clone())
         .collect();
-    let has_splits = plans.iter().any(|p| p.name() == "splits");
+    let has_splits = plans
+        .iter()
+        .any(|p| p.name() == graspforge_stages::names::SPLITS);
     let table = schema::training();
     let io = |p: &Path, e: std::io::Error| PipelineError::Usage(format!("{}: {e}", p.display()));
     let mut files = Vec::new();
@@ -242,7 +248,9 @@ pub fn export_training(
         for scene in &scenes {
             let err = stage_err(scene);
             let (split, tag) = if has_splits {
-                let b = inputs.read("scenes", scene, sp::SPLITS).map_err(&err)?;
+                let b = inputs
+                    .read(graspforge_stages::names::SCENES, scene, sp::SPLITS)
+                    .map_err(&err)?;
                 let b = b
                     .first()
                     .ok_or_else(|| err(StageError::new("no splits row (was it rejected?)")))?;
@@ -256,7 +264,10 @@ pub fn export_training(
             };
             let t = targets(inputs, scene).map_err(&err)?;
             let mut rows: Vec<CloudRow> = Vec::new();
-            for b in inputs.read("clouds", scene, cl::CLOUDS).map_err(&err)? {
+            for b in inputs
+                .read(graspforge_stages::names::CLOUDS, scene, cl::CLOUDS)
+                .map_err(&err)?
+            {
                 let r = Rows::new(cl::CLOUDS, &b);
                 for i in 0..r.len() {
                     let id = r.u32("cloud_id", i).map_err(&err)?;
@@ -320,7 +331,7 @@ pub fn export_training(
                     rep(&|| lists::<UInt8Type>((0..n).map(|_| t.grasp.5.as_slice()))),
                 ],
             )
-            .map_err(|e| err(StageError::new(e.to_string())))?;
+            .map_err(|e| err(StageError::caused_by(e)))?;
             let bytes = encode(
                 &table,
                 &[batch],

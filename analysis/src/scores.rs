@@ -43,25 +43,27 @@
 //! Every normalisation with a zero range is null (but the paper ADS's all-zero class), never a
 //! division by zero.
 
+use graspforge_stages::names;
 use std::collections::{BTreeMap, HashMap};
 use std::sync::Arc;
 
 use arrow_array::{
-    ArrayRef, BooleanArray, Float32Array, Float64Array, RecordBatch, StringArray, UInt8Array,
-    UInt16Array, UInt32Array,
+    ArrayRef, BooleanArray, Float32Array, Float64Array, StringArray, UInt8Array, UInt16Array,
+    UInt32Array,
 };
 use graspforge_pipeline::{
     ParamDoc, ParamProblem, PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError,
+    StageInfo,
 };
 use graspforge_schemas::{
-    TableSchema, candidates as cschema, centres as kschema, collisions as colschema,
+    BatchBuilder, BatchError, candidates as cschema, centres as kschema, collisions as colschema,
     scores as schema, simulations as sschema,
 };
 use graspforge_stages::columns::Rows;
 use graspforge_stages::inputs::{CandidateKey, candidate_key};
 use serde::{Deserialize, Serialize};
 
-pub const NAME: &str = "scores";
+pub const NAME: &str = names::SCORES;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -377,7 +379,11 @@ pub fn score_scene(
 /// The scene's candidates with their collision verdicts and simulation scores.
 fn graded(ctx: &ShardContext, scene: &str, label: &str) -> Result<Vec<Graded>, StageError> {
     let mut verdict: HashMap<CandidateKey, (Option<bool>, Option<f32>)> = HashMap::new();
-    for b in ctx.inputs.read("collision", scene, colschema::COLLISIONS)? {
+    for b in ctx.inputs.read(
+        graspforge_stages::names::COLLISION,
+        scene,
+        colschema::COLLISIONS,
+    )? {
         let r = Rows::new(colschema::COLLISIONS, &b);
         for i in 0..r.len() {
             verdict.insert(
@@ -388,7 +394,11 @@ fn graded(ctx: &ShardContext, scene: &str, label: &str) -> Result<Vec<Graded>, S
     }
     let mut sim: HashMap<CandidateKey, u8> = HashMap::new();
     let column = format!("{label}_score");
-    for b in ctx.inputs.read("simulate", scene, sschema::SIMULATIONS)? {
+    for b in ctx.inputs.read(
+        graspforge_stages::names::SIMULATE,
+        scene,
+        sschema::SIMULATIONS,
+    )? {
         let r = Rows::new(sschema::SIMULATIONS, &b);
         for i in 0..r.len() {
             let s = r.opt_u8(&column, i)?.ok_or_else(|| {
@@ -400,7 +410,11 @@ fn graded(ctx: &ShardContext, scene: &str, label: &str) -> Result<Vec<Graded>, S
         }
     }
     let mut out = Vec::new();
-    for b in ctx.inputs.read("candidates", scene, cschema::CANDIDATES)? {
+    for b in ctx.inputs.read(
+        graspforge_stages::names::CANDIDATES,
+        scene,
+        cschema::CANDIDATES,
+    )? {
         let r = Rows::new(cschema::CANDIDATES, &b);
         for i in 0..r.len() {
             let key = candidate_key(&r, i)?;
@@ -421,31 +435,36 @@ fn graded(ctx: &ShardContext, scene: &str, label: &str) -> Result<Vec<Graded>, S
     Ok(out)
 }
 
+/// The stage's static facts, in one place.
+pub const INFO: StageInfo = StageInfo {
+    name: NAME,
+    version: 2,
+    description: "Sim-Grasp training targets: GCS per centre, ADS per centre and approach class (paper) and per centre and direction (released loader), IGS per candidate; unknown candidates are estimated or null, never failures",
+    inputs: &[
+        names::CENTRES,
+        names::CANDIDATES,
+        names::COLLISION,
+        names::SIMULATE,
+    ],
+    optional_inputs: &[],
+    tables: &[
+        schema::centre_scores,
+        schema::approach_scores,
+        schema::direction_scores,
+        schema::grasp_scores,
+    ],
+    item_unit: None,
+};
+
 pub struct Scores;
 
 impl Stage for Scores {
     type Params = ScoresParams;
 
-    fn name(&self) -> &'static str {
-        NAME
+    fn info(&self) -> StageInfo {
+        INFO
     }
-    fn version(&self) -> u32 {
-        2
-    }
-    fn description(&self) -> &'static str {
-        "Sim-Grasp training targets: GCS per centre, ADS per centre and approach class (paper) and per centre and direction (released loader), IGS per candidate; unknown candidates are estimated or null, never failures"
-    }
-    fn inputs(&self) -> Vec<&'static str> {
-        vec!["centres", "candidates", "collision", "simulate"]
-    }
-    fn tables(&self) -> Vec<TableSchema> {
-        vec![
-            schema::centre_scores(),
-            schema::approach_scores(),
-            schema::direction_scores(),
-            schema::grasp_scores(),
-        ]
-    }
+
     fn param_docs(&self) -> Vec<ParamDoc> {
         let d = |name, unit, doc| ParamDoc { name, unit, doc };
         vec![
@@ -482,15 +501,20 @@ impl Stage for Scores {
         Ok(())
     }
     fn plan(&self, _p: &ScoresParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
-        Ok(ctx.upstream["simulate"]
+        Ok(ctx.upstream[graspforge_stages::names::SIMULATE]
             .iter()
             .map(|s| ShardPlan {
                 id: s.id.clone(),
                 fingerprint: None,
-                reads: ["centres", "candidates", "collision", "simulate"]
-                    .iter()
-                    .map(|st| (st.to_string(), s.id.clone()))
-                    .collect(),
+                reads: [
+                    names::CENTRES,
+                    names::CANDIDATES,
+                    names::COLLISION,
+                    names::SIMULATE,
+                ]
+                .iter()
+                .map(|st| (st.to_string(), s.id.clone()))
+                .collect(),
                 data: serde_json::Value::Null,
             })
             .collect())
@@ -503,7 +527,11 @@ impl Stage for Scores {
     ) -> Result<ShardOutput, StageError> {
         let g = graded(ctx, &shard.id, &p.label)?;
         let mut scene = Vec::new();
-        for b in ctx.inputs.read("centres", &shard.id, kschema::CENTRES)? {
+        for b in ctx.inputs.read(
+            graspforge_stages::names::CENTRES,
+            &shard.id,
+            kschema::CENTRES,
+        )? {
             let r = Rows::new(kschema::CENTRES, &b);
             for i in 0..r.len() {
                 scene.push((r.u32("instance_id", i)?, r.u32("centre_id", i)?));
@@ -530,7 +558,6 @@ impl Stage for Scores {
         if s.centres.first().is_some_and(|c| c.gcs_range_zero) {
             m.insert("scenes_zero_gcs_range".into(), 1.0);
         }
-        let err = |e: arrow_schema::ArrowError| StageError::new(e.to_string());
         let scene = |n: usize| Arc::new(StringArray::from(vec![shard.id.as_str(); n])) as ArrayRef;
         fn u32s<T>(v: &[T], f: impl Fn(&T) -> u32) -> ArrayRef {
             Arc::new(UInt32Array::from_iter_values(v.iter().map(f)))
@@ -538,74 +565,90 @@ impl Stage for Scores {
         fn f64s<T>(v: &[T], f: impl Fn(&T) -> Option<f64>) -> ArrayRef {
             Arc::new(Float64Array::from_iter(v.iter().map(f)))
         }
-        fn tally<T>(v: &[T], t: impl Fn(&T) -> &Tally) -> Vec<ArrayRef> {
-            vec![
-                u32s(v, |x| t(x).candidates),
-                u32s(v, |x| t(x).checked),
-                u32s(v, |x| t(x).passed),
-                u32s(v, |x| t(x).simulated),
-                u32s(v, |x| t(x).successes),
-            ]
+        /// The tally columns every score table carries.
+        fn tally<'a, T>(
+            b: BatchBuilder<'a>,
+            v: &[T],
+            t: impl Fn(&T) -> &Tally,
+        ) -> Result<BatchBuilder<'a>, BatchError> {
+            b.array("candidates", u32s(v, |x| t(x).candidates))?
+                .array("checked", u32s(v, |x| t(x).checked))?
+                .array("passed", u32s(v, |x| t(x).passed))?
+                .array("simulated", u32s(v, |x| t(x).simulated))?
+                .array("successes", u32s(v, |x| t(x).successes))
         }
         let c = &s.centres;
-        let mut cols = vec![
-            scene(c.len()),
-            u32s(c, |r| r.instance),
-            u32s(c, |r| r.centre),
-        ];
-        cols.extend(tally(c, |r| &r.tally));
-        cols.extend([
-            f64s(c, |r| r.gcs),
-            f64s(c, |r| r.gcs_normalised),
-            Arc::new(BooleanArray::from_iter(
-                c.iter().map(|r| Some(r.gcs_range_zero)),
-            )) as ArrayRef,
-        ]);
-        let centres = RecordBatch::try_new(schema::centre_scores().schema, cols).map_err(err)?;
+        let table = schema::centre_scores();
+        let b = BatchBuilder::new(&table)
+            .array("scene_id", scene(c.len()))?
+            .array("instance_id", u32s(c, |r| r.instance))?
+            .array("centre_id", u32s(c, |r| r.centre))?;
+        let centres = tally(b, c, |r| &r.tally)?
+            .array("gcs", f64s(c, |r| r.gcs))?
+            .array("gcs_normalised", f64s(c, |r| r.gcs_normalised))?
+            .col(
+                "gcs_range_zero",
+                BooleanArray::from_iter(c.iter().map(|r| Some(r.gcs_range_zero))),
+            )?
+            .finish()?;
         let a = &s.approaches;
-        let mut cols = vec![
-            scene(a.len()),
-            u32s(a, |r| r.instance),
-            u32s(a, |r| r.centre),
-            Arc::new(UInt16Array::from_iter_values(a.iter().map(|r| r.class))) as ArrayRef,
-        ];
-        cols.extend(tally(a, |r| &r.tally));
-        cols.extend([f64s(a, |r| r.ads), f64s(a, |r| r.ads_normalised)]);
-        let approaches =
-            RecordBatch::try_new(schema::approach_scores().schema, cols).map_err(err)?;
+        let table = schema::approach_scores();
+        let b = BatchBuilder::new(&table)
+            .array("scene_id", scene(a.len()))?
+            .array("instance_id", u32s(a, |r| r.instance))?
+            .array("centre_id", u32s(a, |r| r.centre))?
+            .col(
+                "approach_class",
+                UInt16Array::from_iter_values(a.iter().map(|r| r.class)),
+            )?;
+        let approaches = tally(b, a, |r| &r.tally)?
+            .array("ads", f64s(a, |r| r.ads))?
+            .array("ads_normalised", f64s(a, |r| r.ads_normalised))?
+            .finish()?;
         let d = &s.directions;
-        let mut cols = vec![
-            scene(d.len()),
-            u32s(d, |r| r.instance),
-            u32s(d, |r| r.centre),
-            Arc::new(UInt8Array::from_iter_values(d.iter().map(|r| r.direction))) as ArrayRef,
-            Arc::new(UInt16Array::from_iter_values(d.iter().map(|r| r.class))) as ArrayRef,
-        ];
-        cols.extend(tally(d, |r| &r.tally));
-        cols.extend([
-            f64s(d, |r| r.ads_released),
-            f64s(d, |r| r.ads_released_normalised),
-            Arc::new(BooleanArray::from_iter(d.iter().map(|r| r.ads_binary))) as ArrayRef,
-        ]);
-        let directions =
-            RecordBatch::try_new(schema::direction_scores().schema, cols).map_err(err)?;
-        let grasps = RecordBatch::try_new(
-            schema::grasp_scores().schema,
-            vec![
-                scene(g.len()),
-                Arc::new(UInt32Array::from_iter_values(g.iter().map(|r| r.key.0))),
-                Arc::new(UInt32Array::from_iter_values(g.iter().map(|r| r.key.1))),
-                Arc::new(UInt8Array::from_iter_values(g.iter().map(|r| r.key.2))),
-                Arc::new(UInt8Array::from_iter_values(g.iter().map(|r| r.key.3))),
-                Arc::new(UInt8Array::from_iter_values(g.iter().map(|r| r.key.4))),
-                Arc::new(UInt16Array::from_iter_values(
-                    g.iter().map(|r| r.approach_class),
-                )),
-                Arc::new(UInt8Array::from_iter(g.iter().map(|r| r.igs()))),
-                Arc::new(Float32Array::from_iter(g.iter().map(|r| r.quality))),
-            ],
-        )
-        .map_err(err)?;
+        let table = schema::direction_scores();
+        let b = BatchBuilder::new(&table)
+            .array("scene_id", scene(d.len()))?
+            .array("instance_id", u32s(d, |r| r.instance))?
+            .array("centre_id", u32s(d, |r| r.centre))?
+            .col(
+                "direction_index",
+                UInt8Array::from_iter_values(d.iter().map(|r| r.direction)),
+            )?
+            .col(
+                "approach_class",
+                UInt16Array::from_iter_values(d.iter().map(|r| r.class)),
+            )?;
+        let directions = tally(b, d, |r| &r.tally)?
+            .array("ads_released", f64s(d, |r| r.ads_released))?
+            .array(
+                "ads_released_normalised",
+                f64s(d, |r| r.ads_released_normalised),
+            )?
+            .col(
+                "ads_binary",
+                BooleanArray::from_iter(d.iter().map(|r| r.ads_binary)),
+            )?
+            .finish()?;
+        let u8s =
+            |f: fn(&CandidateKey) -> u8| UInt8Array::from_iter_values(g.iter().map(|r| f(&r.key)));
+        let grasps = BatchBuilder::new(&schema::grasp_scores())
+            .array("scene_id", scene(g.len()))?
+            .array("instance_id", u32s(&g, |r: &Graded| r.key.0))?
+            .array("centre_id", u32s(&g, |r: &Graded| r.key.1))?
+            .col("direction_index", u8s(|k| k.2))?
+            .col("angle_index", u8s(|k| k.3))?
+            .col("depth_index", u8s(|k| k.4))?
+            .col(
+                "approach_class",
+                UInt16Array::from_iter_values(g.iter().map(|r| r.approach_class)),
+            )?
+            .col("igs", UInt8Array::from_iter(g.iter().map(|r| r.igs())))?
+            .col(
+                "collision_quality",
+                Float32Array::from_iter(g.iter().map(|r| r.quality)),
+            )?
+            .finish()?;
         out.tables
             .insert(schema::CENTRE_SCORES.into(), vec![centres]);
         out.tables

@@ -255,7 +255,7 @@ impl Engine {
                 .map_err(|e| PipelineError::Stage {
                     stage: rs.name.clone(),
                     shard: "(plan)".into(),
-                    message: e.message,
+                    message: e.to_string(),
                 })?;
             let mut tables = stage.tables();
             tables.push(rejects_schema());
@@ -466,7 +466,7 @@ impl Engine {
             sp.stage.run_shard(&sp.params, &s.plan, &ctx)
         })) {
             Ok(Ok(o)) => o,
-            Ok(Err(e)) => return fail(e.message),
+            Ok(Err(e)) => return fail(e.to_string()),
             Err(p) => {
                 let msg = p
                     .downcast_ref::<String>()
@@ -1047,7 +1047,7 @@ impl InputReader for StoreReader<'_> {
             .get(key)
             .cloned()
             .ok_or_else(|| StageError::new(format!("{stage}/{shard_id} is not committed")))?;
-        read_committed(self.store, &entry, table).map_err(|e| StageError::new(e.to_string()))
+        read_committed(self.store, &entry, table).map_err(StageError::caused_by)
     }
 }
 

@@ -66,17 +66,36 @@ impl PipelineError {
 }
 
 /// The error a stage returns for a whole shard (per-item problems are rejects, not errors).
-/// Stages keep their own `thiserror` enums and convert into this at the boundary.
+/// Stages keep their own typed errors and hand them over with `caused_by` (or `?`, for the
+/// Arrow and batch errors every stage meets), so the cause's chain survives to the binary.
 #[derive(Debug, thiserror::Error)]
-#[error("{message}")]
-pub struct StageError {
-    pub message: String,
+pub enum StageError {
+    /// A problem the stage describes itself.
+    #[error("{0}")]
+    Message(String),
+    /// A typed error from the stage's machinery or a library, with its source chain.
+    #[error(transparent)]
+    Cause(Box<dyn std::error::Error + Send + Sync + 'static>),
+}
+
+impl From<graspforge_schemas::BatchError> for StageError {
+    fn from(e: graspforge_schemas::BatchError) -> Self {
+        StageError::caused_by(e)
+    }
+}
+
+impl From<arrow_schema::ArrowError> for StageError {
+    fn from(e: arrow_schema::ArrowError) -> Self {
+        StageError::caused_by(e)
+    }
 }
 
 impl StageError {
     pub fn new(message: impl Into<String>) -> Self {
-        StageError {
-            message: message.into(),
-        }
+        StageError::Message(message.into())
+    }
+    /// Wrap a typed error, keeping it as the source.
+    pub fn caused_by(e: impl std::error::Error + Send + Sync + 'static) -> Self {
+        StageError::Cause(Box::new(e))
     }
 }

@@ -20,7 +20,7 @@ pub use key::{ShardKey, derive_seed};
 pub use recipe::{Recipe, RecipeFile};
 pub use stage::{
     DynStage, InputReader, ItemProgress, NoProgress, ParamDoc, ParamProblem, PlanContext, Registry,
-    Reject, ShardContext, ShardOutput, ShardPlan, Stage, boxed,
+    Reject, ShardContext, ShardOutput, ShardPlan, Stage, StageInfo, boxed,
 };
 pub use store::Store;
 #[cfg(test)]

@@ -112,29 +112,31 @@ pub struct ParamProblem {
     pub message: String,
 }
 
+/// A stage's static facts: what the engine, `stages --json` and the docs know of it without
+/// running it. A stage declares them once, as `pub const INFO: StageInfo` beside its impl.
+#[derive(Debug, Clone, Copy)]
+pub struct StageInfo {
+    pub name: &'static str,
+    /// Bump whenever the stage's output for the same inputs changes.
+    pub version: u32,
+    pub description: &'static str,
+    /// Stages this one reads.
+    pub inputs: &'static [&'static str],
+    /// Stages this one reads when the recipe has them (e.g. `scenes` reads `splits` if the
+    /// recipe holds objects out).
+    pub optional_inputs: &'static [&'static str],
+    /// Output tables (the engine adds `rejects`), each built once by its schema function.
+    pub tables: &'static [fn() -> TableSchema],
+    /// If the stage reports item progress (`ShardContext::progress`), what its items are called.
+    pub item_unit: Option<&'static str>,
+}
+
 /// A stage, with typed parameters.
 pub trait Stage: Send + Sync + 'static {
     type Params: Serialize + DeserializeOwned + Default + Send + Sync + 'static;
 
-    fn name(&self) -> &'static str;
-    /// Bump whenever the stage's output for the same inputs changes.
-    fn version(&self) -> u32;
-    fn description(&self) -> &'static str;
-    /// If the stage reports item progress (`ShardContext::progress`), what its items are called.
-    fn item_unit(&self) -> Option<&'static str> {
-        None
-    }
-    /// Stages this one reads.
-    fn inputs(&self) -> Vec<&'static str> {
-        Vec::new()
-    }
-    /// Stages this one reads when the recipe has them (e.g. `scenes` reads `splits` if the
-    /// recipe holds objects out).
-    fn optional_inputs(&self) -> Vec<&'static str> {
-        Vec::new()
-    }
-    /// Output tables (the engine adds `rejects`).
-    fn tables(&self) -> Vec<TableSchema>;
+    /// The stage's static facts (its `INFO`).
+    fn info(&self) -> StageInfo;
     fn param_docs(&self) -> Vec<ParamDoc>;
     /// Semantic checks beyond types (ranges, existence of a folder...).
     fn check(&self, _params: &Self::Params) -> Result<(), ParamProblem> {
@@ -157,15 +159,31 @@ pub trait Stage: Send + Sync + 'static {
 /// Parsed parameters of some stage.
 pub type AnyParams = Arc<dyn Any + Send + Sync>;
 
-/// The object-safe face of a stage the engine works with.
+/// The object-safe face of a stage the engine works with: its facts, then parse, plan and
+/// run. The accessors below only read `info()`.
 pub trait DynStage: Send + Sync {
-    fn name(&self) -> &'static str;
-    fn version(&self) -> u32;
-    fn description(&self) -> &'static str;
-    fn item_unit(&self) -> Option<&'static str>;
-    fn inputs(&self) -> Vec<&'static str>;
-    fn optional_inputs(&self) -> Vec<&'static str>;
-    fn tables(&self) -> Vec<TableSchema>;
+    fn info(&self) -> StageInfo;
+    fn name(&self) -> &'static str {
+        self.info().name
+    }
+    fn version(&self) -> u32 {
+        self.info().version
+    }
+    fn description(&self) -> &'static str {
+        self.info().description
+    }
+    fn item_unit(&self) -> Option<&'static str> {
+        self.info().item_unit
+    }
+    fn inputs(&self) -> Vec<&'static str> {
+        self.info().inputs.to_vec()
+    }
+    fn optional_inputs(&self) -> Vec<&'static str> {
+        self.info().optional_inputs.to_vec()
+    }
+    fn tables(&self) -> Vec<TableSchema> {
+        self.info().tables.iter().map(|t| t()).collect()
+    }
     fn param_docs(&self) -> Vec<ParamDoc>;
     /// Defaults as JSON.
     fn default_params(&self) -> Value;
@@ -196,26 +214,8 @@ impl<S: Stage> Typed<S> {
 }
 
 impl<S: Stage> DynStage for Typed<S> {
-    fn name(&self) -> &'static str {
-        self.0.name()
-    }
-    fn version(&self) -> u32 {
-        self.0.version()
-    }
-    fn description(&self) -> &'static str {
-        self.0.description()
-    }
-    fn item_unit(&self) -> Option<&'static str> {
-        self.0.item_unit()
-    }
-    fn inputs(&self) -> Vec<&'static str> {
-        self.0.inputs()
-    }
-    fn optional_inputs(&self) -> Vec<&'static str> {
-        self.0.optional_inputs()
-    }
-    fn tables(&self) -> Vec<TableSchema> {
-        self.0.tables()
+    fn info(&self) -> StageInfo {
+        self.0.info()
     }
     fn param_docs(&self) -> Vec<ParamDoc> {
         self.0.param_docs()

@@ -21,6 +21,30 @@ fn table(name: &'static str) -> TableSchema {
     }
 }
 
+fn numbers_table() -> TableSchema {
+    table("numbers")
+}
+fn sums_table() -> TableSchema {
+    table("sums")
+}
+
+/// A test stage's facts: only the name, inputs and tables differ.
+fn info(
+    name: &'static str,
+    inputs: &'static [&'static str],
+    tables: &'static [fn() -> TableSchema],
+) -> StageInfo {
+    StageInfo {
+        name,
+        version: 1,
+        description: "test",
+        inputs,
+        optional_inputs: &[],
+        tables,
+        item_unit: None,
+    }
+}
+
 fn batch(t: &TableSchema, v: Vec<u64>) -> RecordBatch {
     RecordBatch::try_new(t.schema.clone(), vec![Arc::new(UInt64Array::from(v))]).unwrap()
 }
@@ -36,17 +60,8 @@ struct NumParams {
 struct Numbers;
 impl Stage for Numbers {
     type Params = NumParams;
-    fn name(&self) -> &'static str {
-        "numbers"
-    }
-    fn version(&self) -> u32 {
-        1
-    }
-    fn description(&self) -> &'static str {
-        "test"
-    }
-    fn tables(&self) -> Vec<TableSchema> {
-        vec![table("numbers")]
+    fn info(&self) -> StageInfo {
+        info("numbers", &[], &[numbers_table])
     }
     fn param_docs(&self) -> Vec<ParamDoc> {
         vec![]
@@ -98,20 +113,8 @@ struct NoParams {}
 struct Sums(&'static [&'static str]);
 impl Stage for Sums {
     type Params = NoParams;
-    fn name(&self) -> &'static str {
-        "sums"
-    }
-    fn version(&self) -> u32 {
-        1
-    }
-    fn description(&self) -> &'static str {
-        "test"
-    }
-    fn inputs(&self) -> Vec<&'static str> {
-        self.0.to_vec()
-    }
-    fn tables(&self) -> Vec<TableSchema> {
-        vec![table("sums")]
+    fn info(&self) -> StageInfo {
+        info("sums", self.0, &[sums_table])
     }
     fn param_docs(&self) -> Vec<ParamDoc> {
         vec![]
@@ -235,20 +238,8 @@ fn the_dag_is_validated_before_anything_runs() {
         ($t:ident, $name:literal, $input:literal) => {
             impl Stage for $t {
                 type Params = NoParams;
-                fn name(&self) -> &'static str {
-                    $name
-                }
-                fn version(&self) -> u32 {
-                    1
-                }
-                fn description(&self) -> &'static str {
-                    ""
-                }
-                fn inputs(&self) -> Vec<&'static str> {
-                    vec![$input]
-                }
-                fn tables(&self) -> Vec<TableSchema> {
-                    vec![]
+                fn info(&self) -> StageInfo {
+                    info($name, &[$input], &[])
                 }
                 fn param_docs(&self) -> Vec<ParamDoc> {
                     vec![]
@@ -288,17 +279,8 @@ fn a_failing_shard_fails_alone_and_blocks_only_its_readers() {
     struct Flaky;
     impl Stage for Flaky {
         type Params = NumParams;
-        fn name(&self) -> &'static str {
-            "numbers"
-        }
-        fn version(&self) -> u32 {
-            1
-        }
-        fn description(&self) -> &'static str {
-            ""
-        }
-        fn tables(&self) -> Vec<TableSchema> {
-            vec![table("numbers")]
+        fn info(&self) -> StageInfo {
+            info("numbers", &[], &[numbers_table])
         }
         fn param_docs(&self) -> Vec<ParamDoc> {
             vec![]

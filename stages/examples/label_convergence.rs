@@ -225,9 +225,7 @@ fn main() -> Result<(), Box<dyn Error>> {
                     inputs,
                     progress: &NoProgress,
                 };
-                all.extend(
-                    stored_trials(&ctx, s).map_err(|e| format!("scene {s}: {}", e.message))?,
-                );
+                all.extend(stored_trials(&ctx, s).map_err(|e| format!("scene {s}: {e}"))?);
             }
             Ok(all)
         })??;

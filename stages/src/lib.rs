@@ -10,6 +10,7 @@ pub mod centres;
 pub mod clouds;
 pub mod collision;
 pub mod common;
+pub mod names;
 pub mod objects;
 pub mod scenes;
 pub mod simulate;
@@ -35,12 +36,12 @@ pub fn render_scene_png(
     let stage_err = |e: graspforge_pipeline::StageError| PipelineError::Stage {
         stage: "render".into(),
         shard: scene.into(),
-        message: e.message,
+        message: e.to_string(),
     };
     let first_is = |b: &arrow_array::RecordBatch, table: &str| {
         b.num_rows() > 0 && Rows::new(table, b).str("scene_id", 0).ok().as_deref() == Some(scene)
     };
-    let views = engine.read_table(recipe, "clouds", cs::VIEWS)?;
+    let views = engine.read_table(recipe, crate::names::CLOUDS, cs::VIEWS)?;
     let mut cam = None;
     for b in views.iter().filter(|b| first_is(b, cs::VIEWS)) {
         let r = Rows::new(cs::VIEWS, b);
@@ -82,11 +83,11 @@ pub fn render_scene_png(
         ))
     })?;
     let placed: Vec<_> = engine
-        .read_table(recipe, "scenes", ss::SCENE_OBJECTS)?
+        .read_table(recipe, crate::names::SCENES, ss::SCENE_OBJECTS)?
         .into_iter()
         .filter(|b| first_is(b, ss::SCENE_OBJECTS))
         .collect();
-    let meshes = engine.read_table(recipe, "objects", os::OBJECT_MESHES)?;
+    let meshes = engine.read_table(recipe, crate::names::OBJECTS, os::OBJECT_MESHES)?;
     let geometry = common::geometry::scene_geometry(&placed, 0.6, |object, scale| {
         for b in &meshes {
             let r = Rows::new(os::OBJECT_MESHES, b);

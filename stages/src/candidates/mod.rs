@@ -25,15 +25,14 @@
 //! Candidate j of a centre is (direction j / 84, angle (j / 7) % 12, depth j % 7) for the
 //! released grid, the released loader's order.
 
-use std::sync::Arc;
-
+use crate::names;
 use arrow_array::{RecordBatch, StringArray, UInt8Array, UInt16Array, UInt32Array};
 use graspforge_pipeline::{
     ParamDoc, ParamProblem, PlanContext, Reject, ShardContext, ShardOutput, ShardPlan, Stage,
-    StageError,
+    StageError, StageInfo,
 };
 use graspforge_schemas::{
-    TableSchema, candidates as schema, centres as kschema, lattice, scenes as sschema,
+    BatchBuilder, BatchError, candidates as schema, centres as kschema, lattice, scenes as sschema,
 };
 use parry3d::math::Vector as Vec3;
 use parry3d::query::Ray;
@@ -48,7 +47,7 @@ use crate::common::geometry::{SceneGeometry, scene_geometry};
 use crate::common::gripper_frame::gripper_rotation;
 use crate::common::inputs::{MeshCache, plan_per_scene};
 
-pub const NAME: &str = "candidates";
+pub const NAME: &str = names::CANDIDATES;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -162,26 +161,26 @@ pub fn sighted_directions(
     )
 }
 
+/// The stage's static facts, in one place.
+pub const INFO: StageInfo = StageInfo {
+    name: NAME,
+    version: 2,
+    description: "Approach-based grasp sampling: line of sight (along the normal, or along each approach for `paper`), approach vectors around the normal, in-plane angles × standoffs.",
+    inputs: &[names::CENTRES, names::SCENES, names::OBJECTS],
+    optional_inputs: &[],
+    tables: &[schema::candidates],
+    item_unit: None,
+};
+
 pub struct Candidates;
 
 impl Stage for Candidates {
     type Params = CandidatesParams;
 
-    fn name(&self) -> &'static str {
-        NAME
+    fn info(&self) -> StageInfo {
+        INFO
     }
-    fn version(&self) -> u32 {
-        2
-    }
-    fn description(&self) -> &'static str {
-        "Approach-based grasp sampling: line of sight (along the normal, or along each approach for `paper`), approach vectors around the normal, in-plane angles × standoffs."
-    }
-    fn inputs(&self) -> Vec<&'static str> {
-        vec!["centres", "scenes", "objects"]
-    }
-    fn tables(&self) -> Vec<TableSchema> {
-        vec![schema::candidates()]
-    }
+
     fn param_docs(&self) -> Vec<ParamDoc> {
         let d = |name, unit, doc| ParamDoc { name, unit, doc };
         vec![
@@ -267,7 +266,7 @@ impl Stage for Candidates {
         Ok(())
     }
     fn plan(&self, _p: &CandidatesParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
-        plan_per_scene(ctx, "centres")
+        plan_per_scene(ctx, names::CENTRES)
     }
     fn run_shard(
         &self,
@@ -278,8 +277,10 @@ impl Stage for Candidates {
         let mut out = ShardOutput::default();
         let placed = ctx
             .inputs
-            .read("scenes", &shard.id, sschema::SCENE_OBJECTS)?;
-        let centres = ctx.inputs.read("centres", &shard.id, kschema::CENTRES)?;
+            .read(crate::names::SCENES, &shard.id, sschema::SCENE_OBJECTS)?;
+        let centres = ctx
+            .inputs
+            .read(crate::names::CENTRES, &shard.id, kschema::CENTRES)?;
         let mut meshes = MeshCache::new(ctx, false);
         let geometry = scene_geometry(&placed, p.table_half as f32, |object, scale| {
             meshes.get_scaled(object, scale)
@@ -375,10 +376,7 @@ impl Stage for Candidates {
             .insert("candidates".into(), cols.inst.len() as f64);
         out.tables.insert(
             schema::CANDIDATES.into(),
-            vec![
-                cols.batch(&shard.id)
-                    .map_err(|e| StageError::new(e.to_string()))?,
-            ],
+            vec![cols.batch(&shard.id).map_err(StageError::caused_by)?],
         );
         Ok(out)
     }
@@ -421,23 +419,30 @@ impl Columns {
         self.position.push(pos.to_array());
         self.orientation.push(q.to_array());
     }
-    fn batch(self, scene: &str) -> Result<RecordBatch, arrow_schema::ArrowError> {
+    fn batch(self, scene: &str) -> Result<RecordBatch, BatchError> {
         let n = self.inst.len();
-        RecordBatch::try_new(
-            schema::candidates().schema,
-            vec![
-                Arc::new(StringArray::from(vec![scene; n])),
-                Arc::new(UInt32Array::from(self.inst)),
-                Arc::new(UInt32Array::from(self.centre)),
-                Arc::new(UInt8Array::from(self.dir)),
-                Arc::new(UInt8Array::from(self.angle)),
-                Arc::new(UInt8Array::from(self.depth)),
+        let table = schema::candidates();
+        BatchBuilder::new(&table)
+            .col("scene_id", StringArray::from(vec![scene; n]))?
+            .col("instance_id", UInt32Array::from(self.inst))?
+            .col("centre_id", UInt32Array::from(self.centre))?
+            .col("direction_index", UInt8Array::from(self.dir))?
+            .col("angle_index", UInt8Array::from(self.angle))?
+            .col("depth_index", UInt8Array::from(self.depth))?
+            .array(
+                "approach",
                 fixed_f32(self.approach.iter().map(|v| &v[..]), 3),
-                Arc::new(UInt16Array::from(self.class)),
+            )?
+            .col("approach_class", UInt16Array::from(self.class))?
+            .array(
+                "position",
                 fixed_f32(self.position.iter().map(|v| &v[..]), 3),
+            )?
+            .array(
+                "orientation",
                 fixed_f32(self.orientation.iter().map(|v| &v[..]), 4),
-            ],
-        )
+            )?
+            .finish()
     }
 }
 
@@ -447,6 +452,7 @@ mod tests {
     use crate::common::geometry::Instance;
     use parry3d::math::Pose;
     use parry3d::shape::TriMesh;
+    use std::sync::Arc;
 
     #[test]
     fn gripper_frame_follows_the_reference() {

@@ -7,20 +7,21 @@
 //! the distance update vectorises, and finds the maximum with an 8-lane reduction; nothing is
 //! allocated per pick.
 
+use crate::names;
 use std::collections::BTreeMap;
-use std::sync::Arc;
 
-use arrow_array::{RecordBatch, StringArray, UInt32Array};
+use arrow_array::{StringArray, UInt32Array};
 use graspforge_pipeline::{
     ParamDoc, ParamProblem, PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError,
+    StageInfo,
 };
-use graspforge_schemas::{TableSchema, centres as schema, clouds as cschema};
+use graspforge_schemas::{BatchBuilder, centres as schema, clouds as cschema};
 use serde::{Deserialize, Serialize};
 
 use crate::common::arrays::fixed_f64;
 use crate::common::columns::Rows;
 
-pub const NAME: &str = "centres";
+pub const NAME: &str = names::CENTRES;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -129,26 +130,26 @@ pub fn fps_reference(p: &[[f32; 3]], k: usize, start: usize) -> Vec<u32> {
     picks
 }
 
+/// The stage's static facts, in one place.
+pub const INFO: StageInfo = StageInfo {
+    name: NAME,
+    version: 1,
+    description: "Pick grasp centres per object instance by exact farthest point sampling on the merged multi-view cloud.",
+    inputs: &[names::CLOUDS],
+    optional_inputs: &[],
+    tables: &[schema::centres],
+    item_unit: None,
+};
+
 pub struct Centres;
 
 impl Stage for Centres {
     type Params = CentresParams;
 
-    fn name(&self) -> &'static str {
-        NAME
+    fn info(&self) -> StageInfo {
+        INFO
     }
-    fn version(&self) -> u32 {
-        1
-    }
-    fn description(&self) -> &'static str {
-        "Pick grasp centres per object instance by exact farthest point sampling on the merged multi-view cloud."
-    }
-    fn inputs(&self) -> Vec<&'static str> {
-        vec!["clouds"]
-    }
-    fn tables(&self) -> Vec<TableSchema> {
-        vec![schema::centres()]
-    }
+
     fn param_docs(&self) -> Vec<ParamDoc> {
         vec![
             ParamDoc {
@@ -173,12 +174,12 @@ impl Stage for Centres {
         Ok(())
     }
     fn plan(&self, _p: &CentresParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
-        Ok(ctx.upstream["clouds"]
+        Ok(ctx.upstream[crate::names::CLOUDS]
             .iter()
             .map(|c| ShardPlan {
                 id: c.id.clone(),
                 fingerprint: None,
-                reads: vec![("clouds".to_string(), c.id.clone())],
+                reads: vec![(crate::names::CLOUDS.to_string(), c.id.clone())],
                 data: serde_json::Value::Null,
             })
             .collect())
@@ -190,7 +191,9 @@ impl Stage for Centres {
         ctx: &ShardContext,
     ) -> Result<ShardOutput, StageError> {
         let mut out = ShardOutput::default();
-        let batches = ctx.inputs.read("clouds", &shard.id, cschema::CLOUDS)?;
+        let batches = ctx
+            .inputs
+            .read(crate::names::CLOUDS, &shard.id, cschema::CLOUDS)?;
         // The merged multi-view cloud is cloud 0 of kind `mv`.
         let mut mv = None;
         for b in &batches {
@@ -268,18 +271,14 @@ impl Stage for Centres {
         out.metrics
             .insert("instances".into(), by_instance.len() as f64);
         let n = cid_col.len();
-        let b = RecordBatch::try_new(
-            schema::centres().schema,
-            vec![
-                Arc::new(StringArray::from(vec![shard.id.as_str(); n])),
-                Arc::new(UInt32Array::from(inst_col)),
-                Arc::new(UInt32Array::from(cid_col)),
-                Arc::new(UInt32Array::from(pidx_col)),
-                fixed_f64(pos.iter().map(|v| Some(&v[..])), 3),
-                fixed_f64(nor.iter().map(|v| Some(&v[..])), 3),
-            ],
-        )
-        .map_err(|e| StageError::new(e.to_string()))?;
+        let b = BatchBuilder::new(&schema::centres())
+            .col("scene_id", StringArray::from(vec![shard.id.as_str(); n]))?
+            .col("instance_id", UInt32Array::from(inst_col))?
+            .col("centre_id", UInt32Array::from(cid_col))?
+            .col("point_index", UInt32Array::from(pidx_col))?
+            .array("position", fixed_f64(pos.iter().map(|v| Some(&v[..])), 3))?
+            .array("normal", fixed_f64(nor.iter().map(|v| Some(&v[..])), 3))?
+            .finish()?;
         out.tables.insert(schema::CENTRES.into(), vec![b]);
         Ok(out)
     }

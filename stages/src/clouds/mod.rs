@@ -7,15 +7,16 @@
 //! Intrinsics default to the released fx = fy = 1466, cx = 640, cy = 360 at 1280×720; a
 //! resolution scale keeps the field of view.
 
+use crate::names;
 use std::sync::Arc;
 
 use arrow_array::types::{Float32Type, UInt32Type};
 use arrow_array::{ArrayRef, Float64Array, RecordBatch, StringArray, UInt32Array};
 use graspforge_pipeline::{
     ParamDoc, ParamProblem, PlanContext, Reject, ShardContext, ShardOutput, ShardPlan, Stage,
-    StageError,
+    StageError, StageInfo,
 };
-use graspforge_schemas::{TableSchema, clouds as schema, scenes as sschema};
+use graspforge_schemas::{clouds as schema, scenes as sschema};
 use parry3d::math::Vector as Vec3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -28,7 +29,7 @@ use crate::common::geometry::{Hit, scene_geometry};
 
 use crate::common::inputs::MeshCache;
 
-pub const NAME: &str = "clouds";
+pub const NAME: &str = names::CLOUDS;
 
 /// The released code's multi-view rig.
 pub const MV_CAMERAS: [[f64; 3]; 5] = [
@@ -127,26 +128,26 @@ pub fn voxel_downsample(hits: Vec<Hit>, size: f32) -> Vec<Hit> {
         .collect()
 }
 
+/// The stage's static facts, in one place.
+pub const INFO: StageInfo = StageInfo {
+    name: NAME,
+    version: 1,
+    description: "Render each scene with virtual depth cameras (ray casting): a merged multi-view cloud and random single views, with normals and instance ids.",
+    inputs: &[names::SCENES, names::OBJECTS],
+    optional_inputs: &[],
+    tables: &[schema::views, schema::clouds],
+    item_unit: None,
+};
+
 pub struct Clouds;
 
 impl Stage for Clouds {
     type Params = CloudsParams;
 
-    fn name(&self) -> &'static str {
-        NAME
+    fn info(&self) -> StageInfo {
+        INFO
     }
-    fn version(&self) -> u32 {
-        1
-    }
-    fn description(&self) -> &'static str {
-        "Render each scene with virtual depth cameras (ray casting): a merged multi-view cloud and random single views, with normals and instance ids."
-    }
-    fn inputs(&self) -> Vec<&'static str> {
-        vec!["scenes", "objects"]
-    }
-    fn tables(&self) -> Vec<TableSchema> {
-        vec![schema::views(), schema::clouds()]
-    }
+
     fn param_docs(&self) -> Vec<ParamDoc> {
         let d = |name, unit, doc| ParamDoc { name, unit, doc };
         vec![
@@ -253,11 +254,16 @@ impl Stage for Clouds {
         Ok(())
     }
     fn plan(&self, _p: &CloudsParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
-        Ok(ctx.upstream["scenes"]
+        Ok(ctx.upstream[crate::names::SCENES]
             .iter()
             .map(|s| {
-                let mut reads = vec![("scenes".to_string(), s.id.clone())];
-                reads.extend(s.reads.iter().filter(|(st, _)| st == "objects").cloned());
+                let mut reads = vec![(crate::names::SCENES.to_string(), s.id.clone())];
+                reads.extend(
+                    s.reads
+                        .iter()
+                        .filter(|(st, _)| st == crate::names::OBJECTS)
+                        .cloned(),
+                );
                 ShardPlan {
                     id: s.id.clone(),
                     fingerprint: None,
@@ -276,7 +282,7 @@ impl Stage for Clouds {
         let mut out = ShardOutput::default();
         let placed = ctx
             .inputs
-            .read("scenes", &shard.id, sschema::SCENE_OBJECTS)?;
+            .read(crate::names::SCENES, &shard.id, sschema::SCENE_OBJECTS)?;
         if placed.iter().all(|b| b.num_rows() == 0) {
             out.rejects.push(Reject {
                 item: shard.id.clone(),
@@ -318,7 +324,7 @@ impl Stage for Clouds {
             points += hits.len();
             cloud_batch(&shard.id, k, kind, &ids, &hits)
                 .map(|b| batches.push(b))
-                .map_err(|e| StageError::new(e.to_string()))
+                .map_err(StageError::caused_by)
         };
         for (i, (kind, cam)) in cams.iter().enumerate() {
             let mut hits: Vec<Hit> = geometry.render(cam).into_iter().flatten().collect();
@@ -349,7 +355,7 @@ impl Stage for Clouds {
         }
         out.metrics.insert("views".into(), view_rows.len() as f64);
         out.metrics.insert("points".into(), points as f64);
-        let v = views_batch(&shard.id, &view_rows).map_err(|e| StageError::new(e.to_string()))?;
+        let v = views_batch(&shard.id, &view_rows).map_err(StageError::caused_by)?;
         out.tables.insert(schema::VIEWS.into(), vec![v]);
         out.tables.insert(schema::CLOUDS.into(), batches);
         Ok(out)

@@ -27,6 +27,7 @@ pub mod sat;
 
 pub use sat::triangle_meets_box;
 
+use crate::names;
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
@@ -35,9 +36,10 @@ use arrow_array::{BooleanArray, Float32Array, RecordBatch, StringArray, UInt8Arr
 use graspforge_datasets::gripper::{Gripper, Role};
 use graspforge_pipeline::{
     ParamDoc, ParamProblem, PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError,
+    StageInfo,
 };
 use graspforge_schemas::{
-    TableSchema, candidates as cschema, collisions as schema, scenes as sschema,
+    BatchBuilder, BatchError, candidates as cschema, collisions as schema, scenes as sschema,
 };
 use parry3d::bounding_volume::{Aabb, BoundingVolume};
 use parry3d::math::{Pose, Vector as Vec3};
@@ -53,7 +55,7 @@ use crate::common::columns::Rows;
 use crate::common::inputs::{MeshCache, candidate_key, candidate_pose, plan_per_scene};
 use occupancy::Occupancy;
 
-pub const NAME: &str = "collision";
+pub const NAME: &str = names::COLLISION;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -255,26 +257,26 @@ fn fraction_inside(t: &Solid, pose: &Pose, half: Vec3, n: u32) -> f32 {
     inside as f32 / (n * n * n) as f32
 }
 
+/// The stage's static facts, in one place.
+pub const INFO: StageInfo = StageInfo {
+    name: NAME,
+    version: 3,
+    description: "Four-box gripper check per candidate: fingers and base free of the scene and table, closing region on the target; overlap fractions and collision quality.",
+    inputs: &[names::CANDIDATES, names::SCENES, names::OBJECTS],
+    optional_inputs: &[],
+    tables: &[schema::collisions],
+    item_unit: None,
+};
+
 pub struct Collision;
 
 impl Stage for Collision {
     type Params = CollisionParams;
 
-    fn name(&self) -> &'static str {
-        NAME
+    fn info(&self) -> StageInfo {
+        INFO
     }
-    fn version(&self) -> u32 {
-        3
-    }
-    fn description(&self) -> &'static str {
-        "Four-box gripper check per candidate: fingers and base free of the scene and table, closing region on the target; overlap fractions and collision quality."
-    }
-    fn inputs(&self) -> Vec<&'static str> {
-        vec!["candidates", "scenes", "objects"]
-    }
-    fn tables(&self) -> Vec<TableSchema> {
-        vec![schema::collisions()]
-    }
+
     fn param_docs(&self) -> Vec<ParamDoc> {
         let d = |name, unit, doc| ParamDoc { name, unit, doc };
         vec![
@@ -316,7 +318,7 @@ impl Stage for Collision {
         Ok(())
     }
     fn plan(&self, _p: &CollisionParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
-        plan_per_scene(ctx, "candidates")
+        plan_per_scene(ctx, names::CANDIDATES)
     }
     fn run_shard(
         &self,
@@ -324,10 +326,10 @@ impl Stage for Collision {
         shard: &ShardPlan,
         ctx: &ShardContext,
     ) -> Result<ShardOutput, StageError> {
-        let gripper = Gripper::load(&p.gripper).map_err(|e| StageError::new(e.to_string()))?;
+        let gripper = Gripper::load(&p.gripper).map_err(StageError::caused_by)?;
         let placed = ctx
             .inputs
-            .read("scenes", &shard.id, sschema::SCENE_OBJECTS)?;
+            .read(crate::names::SCENES, &shard.id, sschema::SCENE_OBJECTS)?;
         let mut meshes = MeshCache::new(ctx, true);
         let solids = crate::common::inputs::placed(&placed)?
             .into_iter()
@@ -350,7 +352,7 @@ impl Stage for Collision {
         let mut of_instance: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
         for b in ctx
             .inputs
-            .read("candidates", &shard.id, cschema::CANDIDATES)?
+            .read(crate::names::CANDIDATES, &shard.id, cschema::CANDIDATES)?
         {
             let r = Rows::new(cschema::CANDIDATES, &b);
             for i in 0..r.len() {
@@ -394,10 +396,7 @@ impl Stage for Collision {
         }
         out.tables.insert(
             schema::COLLISIONS.into(),
-            vec![
-                c.batch(&shard.id)
-                    .map_err(|e| StageError::new(e.to_string()))?,
-            ],
+            vec![c.batch(&shard.id).map_err(StageError::caused_by)?],
         );
         Ok(out)
     }
@@ -410,36 +409,50 @@ struct Cols {
 }
 
 impl Cols {
-    fn batch(self, scene: &str) -> Result<RecordBatch, arrow_schema::ArrowError> {
+    fn batch(self, scene: &str) -> Result<RecordBatch, BatchError> {
         let n = self.keys.len();
         let empty: Vec<f32> = Vec::new();
-        RecordBatch::try_new(
-            schema::collisions().schema,
-            vec![
-                Arc::new(StringArray::from(vec![scene; n])),
-                Arc::new(UInt32Array::from_iter_values(self.keys.iter().map(|k| k.0))),
-                Arc::new(UInt32Array::from_iter_values(self.keys.iter().map(|k| k.1))),
-                Arc::new(UInt8Array::from_iter_values(self.keys.iter().map(|k| k.2))),
-                Arc::new(UInt8Array::from_iter_values(self.keys.iter().map(|k| k.3))),
-                Arc::new(UInt8Array::from_iter_values(self.keys.iter().map(|k| k.4))),
-                Arc::new(BooleanArray::from_iter(
-                    self.verdicts.iter().map(|v| v.as_ref().map(|v| v.pass)),
-                )),
-                Arc::new(Float32Array::from_iter(
+        let u32s = |f: fn(&(u32, u32, u8, u8, u8)) -> u32| {
+            UInt32Array::from_iter_values(self.keys.iter().map(f))
+        };
+        let u8s = |f: fn(&(u32, u32, u8, u8, u8)) -> u8| {
+            UInt8Array::from_iter_values(self.keys.iter().map(f))
+        };
+        let table = schema::collisions();
+        BatchBuilder::new(&table)
+            .col("scene_id", StringArray::from(vec![scene; n]))?
+            .col("instance_id", u32s(|k| k.0))?
+            .col("centre_id", u32s(|k| k.1))?
+            .col("direction_index", u8s(|k| k.2))?
+            .col("angle_index", u8s(|k| k.3))?
+            .col("depth_index", u8s(|k| k.4))?
+            .col(
+                "pass",
+                BooleanArray::from_iter(self.verdicts.iter().map(|v| v.as_ref().map(|v| v.pass))),
+            )?
+            .col(
+                "quality",
+                Float32Array::from_iter(
                     self.verdicts.iter().map(|v| v.as_ref().map(|v| v.quality)),
-                )),
-                Arc::new(StringArray::from_iter(self.verdicts.iter().map(|v| {
+                ),
+            )?
+            .col(
+                "reason",
+                StringArray::from_iter(self.verdicts.iter().map(|v| {
                     Some(
                         v.as_ref()
                             .map_or("object_cap", |v| v.reason.as_deref().unwrap_or("pass")),
                     )
-                }))),
+                })),
+            )?
+            .array(
+                "overlap",
                 lists::<Float32Type>(self.verdicts.iter().map(|v| {
                     v.as_ref()
                         .map_or(empty.as_slice(), |v| v.overlap.as_slice())
                 })),
-            ],
-        )
+            )?
+            .finish()
     }
 }
 

@@ -38,7 +38,9 @@ impl Body {
 }
 
 pub fn load_body(ctx: &ShardContext, id: &str) -> Result<Option<Body>, StageError> {
-    let objs = ctx.inputs.read("objects", id, oschema::OBJECTS)?;
+    let objs = ctx
+        .inputs
+        .read(crate::names::OBJECTS, id, oschema::OBJECTS)?;
     let Some(b) = objs.iter().find(|b| b.num_rows() > 0) else {
         return Ok(None); // rejected by `objects`
     };
@@ -48,7 +50,10 @@ pub fn load_body(ctx: &ShardContext, id: &str) -> Result<Option<Body>, StageErro
         .and_then(|v| v.try_into().ok())
         .ok_or_else(|| StageError::new(format!("objects/{id}: inertia is not 9 numbers")))?;
     let mut hulls = Vec::new();
-    for hb in ctx.inputs.read("objects", id, oschema::OBJECT_HULLS)? {
+    for hb in ctx
+        .inputs
+        .read(crate::names::OBJECTS, id, oschema::OBJECT_HULLS)?
+    {
         let h = Rows::new(oschema::OBJECT_HULLS, &hb);
         for i in 0..h.len() {
             let v = h.f32_list("vertices", i)?;

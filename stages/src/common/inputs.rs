@@ -17,7 +17,7 @@ use crate::common::columns::Rows;
 /// One shard per shard of `stage` (named by scene id), reading it, the scene of the same id and
 /// the objects that scene uses.
 pub fn plan_per_scene(ctx: &PlanContext, stage: &str) -> Result<Vec<ShardPlan>, StageError> {
-    let scenes: BTreeMap<&str, &PlannedShard> = ctx.upstream["scenes"]
+    let scenes: BTreeMap<&str, &PlannedShard> = ctx.upstream[crate::names::SCENES]
         .iter()
         .map(|s| (s.id.as_str(), s))
         .collect();
@@ -29,13 +29,13 @@ pub fn plan_per_scene(ctx: &PlanContext, stage: &str) -> Result<Vec<ShardPlan>, 
                 .ok_or_else(|| StageError::new(format!("{stage}/{} has no scene", c.id)))?;
             let mut reads = vec![
                 (stage.to_string(), c.id.clone()),
-                ("scenes".to_string(), c.id.clone()),
+                (crate::names::SCENES.to_string(), c.id.clone()),
             ];
             reads.extend(
                 scene
                     .reads
                     .iter()
-                    .filter(|(st, _)| st == "objects")
+                    .filter(|(st, _)| st == crate::names::OBJECTS)
                     .cloned(),
             );
             Ok(ShardPlan {
@@ -158,7 +158,7 @@ impl<'a> MeshCache<'a> {
             return Ok(m.clone());
         }
         for b in self.ctx.inputs.read(
-            "objects",
+            crate::names::OBJECTS,
             object,
             graspforge_schemas::objects::OBJECT_MESHES,
         )? {

@@ -37,11 +37,8 @@ pub fn encode_png(w: usize, h: usize, rgb: &[u8]) -> Result<Vec<u8>, StageError>
         let mut enc = png::Encoder::new(&mut out, w as u32, h as u32);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
-        let mut wr = enc
-            .write_header()
-            .map_err(|e| StageError::new(e.to_string()))?;
-        wr.write_image_data(rgb)
-            .map_err(|e| StageError::new(e.to_string()))?;
+        let mut wr = enc.write_header().map_err(StageError::caused_by)?;
+        wr.write_image_data(rgb).map_err(StageError::caused_by)?;
     }
     Ok(out)
 }

@@ -2,6 +2,7 @@
 //! into physics-ready objects. One shard per object, keyed by the mesh bytes (or the
 //! generator's spec) and the parameters, so adding objects to a set processes only the new ones.
 
+use crate::names;
 use std::sync::Arc;
 
 use arrow_array::types::{Float32Type, UInt32Type};
@@ -18,13 +19,13 @@ use graspforge_datasets::{MeshError, unit_scale};
 use graspforge_pipeline::key::{KeyEncoder, canonical_json};
 use graspforge_pipeline::{
     ParamDoc, ParamProblem, PlanContext, Reject, ShardContext, ShardOutput, ShardPlan, Stage,
-    StageError,
+    StageError, StageInfo,
 };
-use graspforge_schemas::{TableSchema, objects as schema};
+use graspforge_schemas::objects as schema;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
-pub const NAME: &str = "objects";
+pub const NAME: &str = names::OBJECTS;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -90,6 +91,17 @@ impl ObjectsParams {
     }
 }
 
+/// The stage's static facts, in one place.
+pub const INFO: StageInfo = StageInfo {
+    name: NAME,
+    version: 1,
+    description: "Ingest an object set (folder of OBJ/STL/PLY meshes, or the built-in procedural set): clean, measure, recentre at the centre of mass, decompose into convex parts.",
+    inputs: &[],
+    optional_inputs: &[],
+    tables: &[schema::objects, schema::object_meshes, schema::object_hulls],
+    item_unit: None,
+};
+
 pub struct Objects;
 
 /// Parameters whose effect is carried by each shard's fingerprint (which file, which spec) or by
@@ -99,22 +111,10 @@ const NOT_IN_KEY: &[&str] = &["source", "builtin_count", "builtin_kinds", "metad
 impl Stage for Objects {
     type Params = ObjectsParams;
 
-    fn name(&self) -> &'static str {
-        NAME
+    fn info(&self) -> StageInfo {
+        INFO
     }
-    fn version(&self) -> u32 {
-        1
-    }
-    fn description(&self) -> &'static str {
-        "Ingest an object set (folder of OBJ/STL/PLY meshes, or the built-in procedural set): clean, measure, recentre at the centre of mass, decompose into convex parts."
-    }
-    fn tables(&self) -> Vec<TableSchema> {
-        vec![
-            schema::objects(),
-            schema::object_meshes(),
-            schema::object_hulls(),
-        ]
-    }
+
     fn param_docs(&self) -> Vec<ParamDoc> {
         let d = |name, unit, doc| ParamDoc { name, unit, doc };
         vec![
@@ -290,8 +290,7 @@ impl Stage for Objects {
                 .collect());
         }
         let root = std::path::Path::new(&p.source);
-        let objs =
-            folder::scan(root, &p.metadata_file).map_err(|e| StageError::new(e.to_string()))?;
+        let objs = folder::scan(root, &p.metadata_file).map_err(StageError::caused_by)?;
         Ok(objs
             .into_iter()
             .map(|o| {
@@ -322,8 +321,7 @@ impl Stage for Objects {
     ) -> Result<ShardOutput, StageError> {
         let t0 = std::time::Instant::now();
         let result = if let Some(spec) = shard.data.get("spec") {
-            let spec: Spec =
-                serde_json::from_value(spec.clone()).map_err(|e| StageError::new(e.to_string()))?;
+            let spec: Spec = serde_json::from_value(spec.clone()).map_err(StageError::caused_by)?;
             let raw = builtin::mesh(&spec);
             let file = shard.id.clone();
             process(
@@ -361,8 +359,7 @@ impl Stage for Objects {
                 out.metrics.insert("hulls".into(), proc_.hulls.len() as f64);
                 out.metrics
                     .insert("watertight".into(), proc_.watertight as u8 as f64);
-                let (o, m, h) =
-                    tables(&shard.id, &info, &proc_).map_err(|e| StageError::new(e.to_string()))?;
+                let (o, m, h) = tables(&shard.id, &info, &proc_).map_err(StageError::caused_by)?;
                 out.tables.insert(schema::OBJECTS.into(), vec![o]);
                 out.tables.insert(schema::OBJECT_MESHES.into(), vec![m]);
                 out.tables.insert(schema::OBJECT_HULLS.into(), vec![h]);
@@ -403,8 +400,8 @@ type Ingested = Result<(Info, Processed), MeshError>;
 fn ingest_file(p: &ObjectsParams, shard: &ShardPlan) -> Result<Ingested, StageError> {
     let path = shard.data["path"].as_str().unwrap_or_default();
     let file = shard.data["file"].as_str().unwrap_or_default().to_string();
-    let meta: MetaEntry = serde_json::from_value(shard.data["meta"].clone())
-        .map_err(|e| StageError::new(e.to_string()))?;
+    let meta: MetaEntry =
+        serde_json::from_value(shard.data["meta"].clone()).map_err(StageError::caused_by)?;
     let bad_meta = |field: &str, message: String| MeshError::BadMetadata {
         file: format!("{}/{}", p.source, p.metadata_file),
         field: format!("objects.{}.{field}", shard.id),

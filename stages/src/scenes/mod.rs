@@ -7,6 +7,7 @@
 //! tilted up to ±5° about each axis, settle (dt 0.01, at most 10 s), then remove objects whose
 //! centre is above 0.3 m or outside ±0.4 m in x or y (the released code's values).
 
+use crate::names;
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
@@ -15,9 +16,9 @@ use arrow_array::{
 };
 use graspforge_pipeline::{
     ParamDoc, ParamProblem, PlanContext, Reject, ShardContext, ShardOutput, ShardPlan, Stage,
-    StageError,
+    StageError, StageInfo,
 };
-use graspforge_schemas::{TableSchema, scenes as schema};
+use graspforge_schemas::scenes as schema;
 use parry3d::mass_properties::MassProperties;
 use parry3d::math::{Pose, Vector as Vec3};
 use rand::{Rng, SeedableRng};
@@ -30,7 +31,7 @@ use serde_json::json;
 use crate::common::arrays::fixed_f64;
 use crate::common::bodies::{Body, load_body};
 
-pub const NAME: &str = "scenes";
+pub const NAME: &str = names::SCENES;
 
 /// A body whose centre drops below this height has left the table: it is removed from the
 /// simulation and marked `fell_off_table`.
@@ -141,33 +142,30 @@ impl ScenesParams {
     }
 }
 
+/// The stage's static facts, in one place.
+pub const INFO: StageInfo = StageInfo {
+    name: NAME,
+    version: 2,
+    description: "Assemble cluttered scenes: drop objects one by one onto a table (rapier3d), settle, keep those at rest in the workspace.",
+    inputs: &[names::OBJECTS],
+    optional_inputs: &[names::SPLITS],
+    tables: &[
+        schema::scenes,
+        schema::scene_objects,
+        graspforge_schemas::splits::splits,
+    ],
+    item_unit: None,
+};
+
 pub struct Scenes;
 
 impl Stage for Scenes {
     type Params = ScenesParams;
 
-    fn name(&self) -> &'static str {
-        NAME
+    fn info(&self) -> StageInfo {
+        INFO
     }
-    fn version(&self) -> u32 {
-        2
-    }
-    fn description(&self) -> &'static str {
-        "Assemble cluttered scenes: drop objects one by one onto a table (rapier3d), settle, keep those at rest in the workspace."
-    }
-    fn inputs(&self) -> Vec<&'static str> {
-        vec!["objects"]
-    }
-    fn optional_inputs(&self) -> Vec<&'static str> {
-        vec![crate::splits::NAME]
-    }
-    fn tables(&self) -> Vec<TableSchema> {
-        vec![
-            schema::scenes(),
-            schema::scene_objects(),
-            graspforge_schemas::splits::splits(),
-        ]
-    }
+
     fn param_docs(&self) -> Vec<ParamDoc> {
         let d = |name, unit, doc| ParamDoc { name, unit, doc };
         vec![
@@ -339,7 +337,7 @@ impl Stage for Scenes {
         Ok(())
     }
     fn plan(&self, p: &ScenesParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
-        let objects = &ctx.upstream["objects"];
+        let objects = &ctx.upstream[crate::names::OBJECTS];
         if objects.is_empty() {
             return Err(StageError::new("the objects stage plans no objects"));
         }
@@ -400,7 +398,7 @@ impl Stage for Scenes {
                 let ids: Vec<String> = drawn.iter().map(|&k| objects[k].id.clone()).collect();
                 let mut reads: Vec<(String, String)> = ids
                     .iter()
-                    .map(|o| ("objects".to_string(), o.clone()))
+                    .map(|o| (crate::names::OBJECTS.to_string(), o.clone()))
                     .collect();
                 if split.is_some() {
                     reads.push((crate::splits::NAME.to_string(), "all".to_string()));
@@ -423,7 +421,7 @@ impl Stage for Scenes {
         ctx: &ShardContext,
     ) -> Result<ShardOutput, StageError> {
         let ids: Vec<String> = serde_json::from_value(shard.data["instances"].clone())
-            .map_err(|e| StageError::new(e.to_string()))?;
+            .map_err(StageError::caused_by)?;
         let mut cache: BTreeMap<String, Option<Arc<Body>>> = BTreeMap::new();
         for id in &ids {
             if !cache.contains_key(id) {
@@ -470,7 +468,7 @@ impl Stage for Scenes {
                 out.metrics.insert("steps".into(), a.steps as f64);
                 out.metrics.insert("kept".into(), a.kept() as f64);
                 let (s, o) = tables(&shard.id, ctx.seed, p, &instances, &scales, &a)
-                    .map_err(|e| StageError::new(e.to_string()))?;
+                    .map_err(StageError::caused_by)?;
                 out.tables.insert(schema::SCENES.into(), vec![s]);
                 out.tables.insert(schema::SCENE_OBJECTS.into(), vec![o]);
                 if let Some([split, tag]) = &split {
@@ -482,7 +480,7 @@ impl Stage for Scenes {
                             Arc::new(StringArray::from(vec![tag.as_str()])),
                         ],
                     )
-                    .map_err(|e| StageError::new(e.to_string()))?;
+                    .map_err(StageError::caused_by)?;
                     out.tables
                         .insert(graspforge_schemas::splits::SPLITS.into(), vec![b]);
                 }

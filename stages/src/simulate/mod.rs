@@ -11,6 +11,7 @@ pub mod replay;
 pub mod study;
 pub mod trial;
 
+use crate::names;
 use std::collections::{BTreeMap, HashSet};
 use std::sync::Arc;
 
@@ -18,9 +19,10 @@ use arrow_array::{Float32Array, RecordBatch, StringArray, UInt8Array, UInt32Arra
 use graspforge_datasets::gripper::Gripper;
 use graspforge_pipeline::{
     ParamDoc, ParamProblem, PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError,
+    StageInfo,
 };
 use graspforge_schemas::{
-    TableSchema, candidates as cschema, collisions as colschema, scenes as sschema,
+    BatchBuilder, BatchError, candidates as cschema, collisions as colschema, scenes as sschema,
     simulations as schema,
 };
 use parry3d::math::Pose;
@@ -37,7 +39,7 @@ use crate::common::bodies::{Body, load_body};
 use crate::common::columns::Rows;
 use crate::common::inputs::{CandidateKey, candidate_key, candidate_pose, plan_per_scene};
 
-pub const NAME: &str = "simulate";
+pub const NAME: &str = names::SIMULATE;
 
 /// The stage's parameters are the trial's (`trial::TrialParams`).
 pub type SimulateParams = TrialParams;
@@ -70,7 +72,9 @@ pub fn trial_body(b: &Body) -> TrialBody {
 pub fn trial_scene(ctx: &ShardContext, scene: &str) -> Result<TrialScene, StageError> {
     let mut shapes: BTreeMap<(String, u32), Option<Arc<TrialBody>>> = BTreeMap::new();
     let mut bodies = Vec::new();
-    let placed = ctx.inputs.read("scenes", scene, sschema::SCENE_OBJECTS)?;
+    let placed = ctx
+        .inputs
+        .read(crate::names::SCENES, scene, sschema::SCENE_OBJECTS)?;
     for o in crate::common::inputs::placed(&placed)? {
         let k = (o.object.clone(), o.scale.to_bits());
         if !shapes.contains_key(&k) {
@@ -95,7 +99,10 @@ pub fn passed_candidates(
     scene: &str,
 ) -> Result<Vec<(CandidateKey, Pose)>, StageError> {
     let mut passed: HashSet<CandidateKey> = HashSet::new();
-    for b in ctx.inputs.read("collision", scene, colschema::COLLISIONS)? {
+    for b in ctx
+        .inputs
+        .read(crate::names::COLLISION, scene, colschema::COLLISIONS)?
+    {
         let r = Rows::new(colschema::COLLISIONS, &b);
         for i in 0..r.len() {
             if r.opt_bool("pass", i)? == Some(true) {
@@ -104,7 +111,10 @@ pub fn passed_candidates(
         }
     }
     let mut out = Vec::new();
-    for b in ctx.inputs.read("candidates", scene, cschema::CANDIDATES)? {
+    for b in ctx
+        .inputs
+        .read(crate::names::CANDIDATES, scene, cschema::CANDIDATES)?
+    {
         let r = Rows::new(cschema::CANDIDATES, &b);
         for i in 0..r.len() {
             let k = candidate_key(&r, i)?;
@@ -139,29 +149,31 @@ fn choose(all: Vec<(CandidateKey, Pose)>, cap: u32, seed: u64) -> Vec<(Candidate
         .collect()
 }
 
+/// The stage's static facts, in one place.
+pub const INFO: StageInfo = StageInfo {
+    name: NAME,
+    version: 2,
+    description: "dynamic grasp trials (rapier3d) of the candidates that passed collision: tug and released procedures",
+    inputs: &[
+        names::OBJECTS,
+        names::SCENES,
+        names::CANDIDATES,
+        names::COLLISION,
+    ],
+    optional_inputs: &[],
+    tables: &[schema::simulations],
+    item_unit: Some("trials"),
+};
+
 pub struct Simulate;
 
 impl Stage for Simulate {
     type Params = SimulateParams;
 
-    fn name(&self) -> &'static str {
-        NAME
+    fn info(&self) -> StageInfo {
+        INFO
     }
-    fn version(&self) -> u32 {
-        2
-    }
-    fn description(&self) -> &'static str {
-        "dynamic grasp trials (rapier3d) of the candidates that passed collision: tug and released procedures"
-    }
-    fn item_unit(&self) -> Option<&'static str> {
-        Some("trials")
-    }
-    fn inputs(&self) -> Vec<&'static str> {
-        vec!["objects", "scenes", "candidates", "collision"]
-    }
-    fn tables(&self) -> Vec<TableSchema> {
-        vec![schema::simulations()]
-    }
+
     fn param_docs(&self) -> Vec<ParamDoc> {
         let d = |name, unit, doc| ParamDoc { name, unit, doc };
         vec![
@@ -384,9 +396,9 @@ impl Stage for Simulate {
         Ok(())
     }
     fn plan(&self, _p: &SimulateParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
-        let mut plans = plan_per_scene(ctx, "collision")?;
+        let mut plans = plan_per_scene(ctx, names::COLLISION)?;
         for p in &mut plans {
-            p.reads.push(("candidates".into(), p.id.clone()));
+            p.reads.push((names::CANDIDATES.into(), p.id.clone()));
         }
         Ok(plans)
     }
@@ -396,7 +408,7 @@ impl Stage for Simulate {
         shard: &ShardPlan,
         ctx: &ShardContext,
     ) -> Result<ShardOutput, StageError> {
-        let gripper = Gripper::load(&p.gripper).map_err(|e| StageError::new(e.to_string()))?;
+        let gripper = Gripper::load(&p.gripper).map_err(StageError::caused_by)?;
         let model = GripperModel::from_gripper(&gripper).map_err(StageError::new)?;
         let scene = trial_scene(ctx, &shard.id)?;
         let todo = choose(
@@ -431,7 +443,7 @@ impl Stage for Simulate {
                         r.outcome.name()
                     ))
                     .or_default() += 1.0;
-                results[(proc_ == Procedure::Released) as usize] = Some(r);
+                results[proc_.slot()] = Some(r);
             }
             rows.push((*key, results));
             ctx.progress.done(1);
@@ -440,7 +452,7 @@ impl Stage for Simulate {
         out.metrics.insert("steps".into(), steps as f64);
         out.tables.insert(
             schema::SIMULATIONS.into(),
-            vec![batch(&shard.id, &rows).map_err(|e| StageError::new(e.to_string()))?],
+            vec![batch(&shard.id, &rows).map_err(StageError::caused_by)?],
         );
         Ok(out)
     }
@@ -448,59 +460,56 @@ impl Stage for Simulate {
 
 type Row = (CandidateKey, [Option<TrialResult>; 2]);
 
-fn batch(scene: &str, rows: &[Row]) -> Result<RecordBatch, arrow_schema::ArrowError> {
+fn batch(scene: &str, rows: &[Row]) -> Result<RecordBatch, BatchError> {
     let n = rows.len();
     let key =
         |f: fn(&CandidateKey) -> u32| UInt32Array::from_iter_values(rows.iter().map(|r| f(&r.0)));
     let idx =
         |f: fn(&CandidateKey) -> u8| UInt8Array::from_iter_values(rows.iter().map(|r| f(&r.0)));
-    let get = |p: usize, f: fn(&TrialResult) -> f32| {
+    let table = schema::simulations();
+    let mut b = BatchBuilder::new(&table)
+        .col("scene_id", StringArray::from(vec![scene; n]))?
+        .col("instance_id", key(|k| k.0))?
+        .col("centre_id", key(|k| k.1))?
+        .col("direction_index", idx(|k| k.2))?
+        .col("angle_index", idx(|k| k.3))?
+        .col("depth_index", idx(|k| k.4))?;
+    for proc_ in Procedure::ALL {
+        let (slot, name) = (proc_.slot(), proc_.name());
+        fn at(r: &Row, slot: usize) -> Option<&TrialResult> {
+            r.1[slot].as_ref()
+        }
+        let trial = |r| at(r, slot);
         // NaN (e.g. no lift happened) is stored as null.
-        Arc::new(Float32Array::from_iter(
-            rows.iter()
-                .map(|r| r.1[p].as_ref().map(f).filter(|v| !v.is_nan())),
-        )) as arrow_array::ArrayRef
-    };
-    let score = |p: usize| {
-        Arc::new(UInt8Array::from_iter(
-            rows.iter().map(|r| r.1[p].as_ref().map(|t| t.score())),
-        ))
-    };
-    let outcome = |p: usize| {
-        Arc::new(StringArray::from_iter(
-            rows.iter()
-                .map(|r| r.1[p].as_ref().map(|t| t.outcome.name())),
-        ))
-    };
-    let steps = |p: usize| {
-        Arc::new(UInt32Array::from_iter(
-            rows.iter().map(|r| r.1[p].as_ref().map(|t| t.steps)),
-        ))
-    };
-    RecordBatch::try_new(
-        schema::simulations().schema,
-        vec![
-            Arc::new(StringArray::from(vec![scene; n])),
-            Arc::new(key(|k| k.0)),
-            Arc::new(key(|k| k.1)),
-            Arc::new(idx(|k| k.2)),
-            Arc::new(idx(|k| k.3)),
-            Arc::new(idx(|k| k.4)),
-            score(0),
-            outcome(0),
-            steps(0),
-            get(0, |t| t.decide_time),
-            get(0, |t| t.closing_displacement),
-            get(0, |t| t.slip_distance),
-            get(0, |t| t.height_change),
-            get(0, |t| t.max_other_displacement),
-            score(1),
-            outcome(1),
-            steps(1),
-            get(1, |t| t.height_change),
-            get(1, |t| t.max_other_displacement),
-        ],
-    )
+        let get = |f: fn(&TrialResult) -> f32| {
+            Float32Array::from_iter(rows.iter().map(|r| trial(r).map(f).filter(|v| !v.is_nan())))
+        };
+        b = b
+            .col(
+                &format!("{name}_score"),
+                UInt8Array::from_iter(rows.iter().map(|r| trial(r).map(|t| t.score()))),
+            )?
+            .col(
+                &format!("{name}_outcome"),
+                StringArray::from_iter(rows.iter().map(|r| trial(r).map(|t| t.outcome.name()))),
+            )?
+            .col(
+                &format!("{name}_steps"),
+                UInt32Array::from_iter(rows.iter().map(|r| trial(r).map(|t| t.steps))),
+            )?
+            .col(&format!("{name}_height_change"), get(|t| t.height_change))?
+            .col(
+                &format!("{name}_max_other_displacement"),
+                get(|t| t.max_other_displacement),
+            )?;
+        if proc_ == Procedure::Tug {
+            b = b
+                .col("tug_decide_time", get(|t| t.decide_time))?
+                .col("tug_closing_displacement", get(|t| t.closing_displacement))?
+                .col("tug_slip_distance", get(|t| t.slip_distance))?;
+        }
+    }
+    b.finish()
 }
 
 /// The outcome names, for reports (kept equal to the schema's list by a test).

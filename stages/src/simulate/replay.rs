@@ -119,8 +119,8 @@ pub fn replay(
     procedure: Procedure,
     rec: &mut dyn FnMut(&Pose) -> Recorder,
 ) -> Result<(TrialResult, Recorder), StageError> {
-    let gripper = graspforge_datasets::gripper::Gripper::load(&p.gripper)
-        .map_err(|e| StageError::new(e.to_string()))?;
+    let gripper =
+        graspforge_datasets::gripper::Gripper::load(&p.gripper).map_err(StageError::caused_by)?;
     let model = GripperModel::from_gripper(&gripper).map_err(StageError::new)?;
     let world = trial_scene(ctx, scene)?;
     let (_, pose) = passed_candidates(ctx, scene)?
@@ -211,6 +211,6 @@ pub fn replay_from_store(
     out.map_err(|e| PipelineError::Stage {
         stage: "replay".into(),
         shard: scene.into(),
-        message: e.message,
+        message: e.to_string(),
     })
 }

@@ -89,7 +89,10 @@ impl StoredTrial {
 pub fn stored_trials(ctx: &ShardContext, scene: &str) -> Result<Vec<StoredTrial>, StageError> {
     let bodies = Arc::new(trial_scene(ctx, scene)?);
     let mut objects: BTreeMap<u32, String> = BTreeMap::new();
-    for b in ctx.inputs.read("scenes", scene, sschema::SCENE_OBJECTS)? {
+    for b in ctx
+        .inputs
+        .read(crate::names::SCENES, scene, sschema::SCENE_OBJECTS)?
+    {
         let r = Rows::new(sschema::SCENE_OBJECTS, &b);
         for i in 0..r.len() {
             objects.insert(r.u32("instance_id", i)?, r.str("object_id", i)?);
@@ -97,7 +100,10 @@ pub fn stored_trials(ctx: &ShardContext, scene: &str) -> Result<Vec<StoredTrial>
     }
     let poses: BTreeMap<CandidateKey, Pose> = passed_candidates(ctx, scene)?.into_iter().collect();
     let mut out = Vec::new();
-    for b in ctx.inputs.read("simulate", scene, schema::SIMULATIONS)? {
+    for b in ctx
+        .inputs
+        .read(crate::names::SIMULATE, scene, schema::SIMULATIONS)?
+    {
         let r = Rows::new(schema::SIMULATIONS, &b);
         for i in 0..r.len() {
             let key = candidate_key(&r, i)?;

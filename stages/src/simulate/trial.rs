@@ -96,12 +96,21 @@ pub enum Procedure {
 }
 
 impl Procedure {
+    /// Every procedure, in the order of their result slots and `simulations` columns.
+    pub const ALL: [Procedure; 2] = [Procedure::Tug, Procedure::Released];
     pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "tug" => Some(Procedure::Tug),
-            "released" => Some(Procedure::Released),
-            _ => None,
+        Procedure::ALL.into_iter().find(|p| p.name() == s)
+    }
+    /// As recipes and column prefixes write it (`tug_score`, `released_outcome`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Procedure::Tug => "tug",
+            Procedure::Released => "released",
         }
+    }
+    /// Its index in a trial's `[Option<TrialResult>; 2]`.
+    pub fn slot(self) -> usize {
+        self as usize
     }
 }
 

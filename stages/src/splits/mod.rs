@@ -13,18 +13,19 @@
 //! only, and writes the `splits` table (scene → split, tag). This stage writes
 //! `object_splits`.
 
+use crate::names;
 use std::sync::Arc;
 
 use arrow_array::{BooleanArray, RecordBatch, StringArray};
 use graspforge_pipeline::{
     ParamDoc, ParamProblem, PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError,
-    derive_seed,
+    StageInfo, derive_seed,
 };
-use graspforge_schemas::{TableSchema, splits as schema};
+use graspforge_schemas::splits as schema;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
-pub const NAME: &str = "splits";
+pub const NAME: &str = names::SPLITS;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -86,26 +87,26 @@ impl Rule {
     }
 }
 
+/// The stage's static facts, in one place.
+pub const INFO: StageInfo = StageInfo {
+    name: NAME,
+    version: 1,
+    description: "held-out novel objects and the train/val/test rule for scenes (runs before scenes)",
+    inputs: &[names::OBJECTS],
+    optional_inputs: &[],
+    tables: &[schema::object_splits],
+    item_unit: None,
+};
+
 pub struct Splits;
 
 impl Stage for Splits {
     type Params = SplitsParams;
 
-    fn name(&self) -> &'static str {
-        NAME
+    fn info(&self) -> StageInfo {
+        INFO
     }
-    fn version(&self) -> u32 {
-        1
-    }
-    fn description(&self) -> &'static str {
-        "held-out novel objects and the train/val/test rule for scenes (runs before scenes)"
-    }
-    fn inputs(&self) -> Vec<&'static str> {
-        vec!["objects"]
-    }
-    fn tables(&self) -> Vec<TableSchema> {
-        vec![schema::object_splits()]
-    }
+
     fn param_docs(&self) -> Vec<ParamDoc> {
         let d = |name, unit, doc| ParamDoc { name, unit, doc };
         vec![
@@ -146,7 +147,7 @@ impl Stage for Splits {
         Ok(())
     }
     fn plan(&self, p: &SplitsParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
-        let mut ids: Vec<&str> = ctx.upstream["objects"]
+        let mut ids: Vec<&str> = ctx.upstream[crate::names::OBJECTS]
             .iter()
             .map(|o| o.id.as_str())
             .collect();
@@ -178,10 +179,10 @@ impl Stage for Splits {
         shard: &ShardPlan,
         _ctx: &ShardContext,
     ) -> Result<ShardOutput, StageError> {
-        let rule: Rule = serde_json::from_value(shard.data["rule"].clone())
-            .map_err(|e| StageError::new(e.to_string()))?;
-        let ids: Vec<String> = serde_json::from_value(shard.data["objects"].clone())
-            .map_err(|e| StageError::new(e.to_string()))?;
+        let rule: Rule =
+            serde_json::from_value(shard.data["rule"].clone()).map_err(StageError::caused_by)?;
+        let ids: Vec<String> =
+            serde_json::from_value(shard.data["objects"].clone()).map_err(StageError::caused_by)?;
         let mut out = ShardOutput::default();
         out.metrics
             .insert("novel_objects".into(), rule.novel.len() as f64);
@@ -196,7 +197,7 @@ impl Stage for Splits {
                 )),
             ],
         )
-        .map_err(|e| StageError::new(e.to_string()))?;
+        .map_err(StageError::caused_by)?;
         out.tables.insert(schema::OBJECT_SPLITS.into(), vec![b]);
         Ok(out)
     }
