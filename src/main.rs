@@ -720,7 +720,8 @@ fn run(cli: Cli) -> Result<ExitCode> {
                     .iter()
                     .map(|d| {
                         serde_json::json!({
-                            "name": d.name, "default": defaults.get(d.name), "unit": d.unit, "doc": d.doc,
+                            "name": d.name, "default": defaults.get(d.name), "unit": d.unit,
+                            "range": d.range, "doc": d.doc,
                         })
                     })
                     .collect();
@@ -743,15 +744,15 @@ fn run(cli: Cli) -> Result<ExitCode> {
                     println!("  reads: {}   writes: {}", s["inputs"], s["tables"]);
                     for p in s["params"].as_array().into_iter().flatten() {
                         let unit = p["unit"].as_str().unwrap_or("");
+                        let range = p["range"]
+                            .as_str()
+                            .map(|r| format!(" (range {r})"))
+                            .unwrap_or_default();
                         println!(
-                            "  {:<18} = {:<24} {:<8} {}",
+                            "  {:<18} = {:<24} {:<8} {}{range}",
                             p["name"].as_str().unwrap_or(""),
                             p["default"].to_string(),
-                            if unit.is_empty() {
-                                String::new()
-                            } else {
-                                format!("[{unit}]")
-                            },
+                            format!("[{unit}]"),
                             p["doc"].as_str().unwrap_or("")
                         );
                     }

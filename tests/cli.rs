@@ -78,36 +78,59 @@ fn set_overrides_parameters_with_the_same_validation() {
 }
 
 #[test]
-fn stages_lists_every_parameter_with_default_and_unit() {
+fn stages_lists_every_parameter_of_every_stage_with_doc_default_and_unit() {
     let dir = tempfile::tempdir().unwrap();
     let o = gf(dir.path(), &["stages", "--json"]);
     let v = json(&o);
-    let objects = v
+    let stages = v.as_array().unwrap();
+    let names: Vec<&str> = stages.iter().map(|s| s["name"].as_str().unwrap()).collect();
+    assert_eq!(
+        names,
+        [
+            "objects",
+            "splits",
+            "scenes",
+            "clouds",
+            "centres",
+            "candidates",
+            "collision",
+            "simulate",
+            "scores"
+        ]
+    );
+    let mut total = 0;
+    for s in stages {
+        let params = s["params"].as_array().unwrap();
+        assert!(!params.is_empty(), "{}: no parameters listed", s["name"]);
+        for p in params {
+            let what = format!("{}.{}", s["name"], p["name"]);
+            assert!(
+                p["doc"].as_str().is_some_and(|d| d.len() > 3),
+                "{what} has no doc"
+            );
+            assert!(
+                p["unit"].as_str().is_some_and(|u| !u.is_empty()),
+                "{what} has no unit"
+            );
+            assert!(!p["default"].is_null(), "{what} has no default");
+            total += 1;
+        }
+    }
+    // Every parameter the recipe accepts is listed: the simulate stage's 37 included.
+    assert!(total > 120, "only {total} parameters listed");
+    let simulate = stages.iter().find(|s| s["name"] == "simulate").unwrap();
+    assert_eq!(simulate["params"].as_array().unwrap().len(), 37);
+    let objects = stages.iter().find(|s| s["name"] == "objects").unwrap();
+    let density = objects["params"]
         .as_array()
         .unwrap()
         .iter()
-        .find(|s| s["name"] == "objects")
+        .find(|p| p["name"] == "density")
         .unwrap();
-    let params = objects["params"].as_array().unwrap();
-    let density = params.iter().find(|p| p["name"] == "density").unwrap();
     assert_eq!(density["default"], 50.0);
     assert_eq!(density["unit"], "kg/m^3");
-    // Every parameter the stage accepts is documented, and nothing else is.
     let o = gf(dir.path(), &["stages"]);
     assert!(text(&o).contains("density"));
-    let mut documented: Vec<&str> = params.iter().map(|p| p["name"].as_str().unwrap()).collect();
-    documented.sort();
-    let mut accepted: Vec<&str> = params
-        .iter()
-        .filter(|p| !p["default"].is_null())
-        .map(|p| p["name"].as_str().unwrap())
-        .collect();
-    accepted.sort();
-    assert_eq!(
-        documented, accepted,
-        "a documented parameter has no default"
-    );
-    assert_eq!(params.len(), 16);
 }
 
 #[test]

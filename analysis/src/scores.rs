@@ -52,8 +52,7 @@ use arrow_array::{
     UInt32Array,
 };
 use graspforge_pipeline::{
-    ParamDoc, ParamProblem, PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError,
-    StageInfo,
+    ParamProblem, PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError, StageInfo,
 };
 use graspforge_schemas::{
     BatchBuilder, BatchError, candidates as cschema, centres as kschema, collisions as colschema,
@@ -61,28 +60,17 @@ use graspforge_schemas::{
 };
 use graspforge_stages::columns::Rows;
 use graspforge_stages::inputs::{CandidateKey, candidate_key};
-use serde::{Deserialize, Serialize};
 
 pub const NAME: &str = names::SCORES;
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ScoresParams {
-    /// Which simulated label is the simulation score: `tug` or `released`.
-    pub label: String,
-    /// Released loader: a success counts this much in ads_released.
-    pub success_weight: f64,
-    /// Released loader: ads_binary = ads_released_normalised > this.
-    pub binary_threshold: f64,
-}
-
-impl Default for ScoresParams {
-    fn default() -> Self {
-        ScoresParams {
-            label: "tug".into(),
-            success_weight: 10.0,
-            binary_threshold: 0.9,
-        }
+graspforge_pipeline::params! {
+    pub struct ScoresParams {
+        /// Which simulated label is the simulation score: `tug` or `released`.
+        pub label: String = "tug".into(), unit "choice";
+        /// Released loader: a success counts this much in ads_released.
+        pub success_weight: f64 = 10.0, unit "1";
+        /// Released loader: ads_binary = ads_released_normalised > this.
+        pub binary_threshold: f64 = 0.9, unit "1";
     }
 }
 
@@ -465,26 +453,6 @@ impl Stage for Scores {
         INFO
     }
 
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        let d = |name, unit, doc| ParamDoc { name, unit, doc };
-        vec![
-            d(
-                "label",
-                "",
-                "which simulated label is the simulation score: `tug` or `released`",
-            ),
-            d(
-                "success_weight",
-                "",
-                "released loader: a success counts this much in ads_released (10)",
-            ),
-            d(
-                "binary_threshold",
-                "",
-                "released loader: ads_binary = ads_released_normalised > this (0.9)",
-            ),
-        ]
-    }
     fn check(&self, p: &ScoresParams) -> Result<(), ParamProblem> {
         if p.label != "tug" && p.label != "released" {
             return Err(ParamProblem {

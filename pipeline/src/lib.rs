@@ -8,6 +8,7 @@ pub mod error;
 pub mod faults;
 pub mod key;
 pub mod log;
+pub mod params;
 pub mod parquet_io;
 pub mod progress;
 pub mod recipe;
@@ -17,10 +18,11 @@ pub mod store;
 pub use engine::{Engine, RunOptions, RunReport};
 pub use error::{PipelineError, Result, StageError};
 pub use key::{ShardKey, derive_seed};
+pub use params::{ParamDoc, Params};
 pub use recipe::{Recipe, RecipeFile};
 pub use stage::{
-    DynStage, InputReader, ItemProgress, NoProgress, ParamDoc, ParamProblem, PlanContext, Registry,
-    Reject, ShardContext, ShardOutput, ShardPlan, Stage, StageInfo, boxed,
+    DynStage, InputReader, ItemProgress, NoProgress, ParamProblem, PlanContext, Registry, Reject,
+    ShardContext, ShardOutput, ShardPlan, Stage, StageInfo, boxed,
 };
 pub use store::Store;
 #[cfg(test)]

@@ -13,14 +13,7 @@ use serde_json::Value;
 
 use crate::error::{PipelineError, Result, StageError};
 use crate::key::ShardKey;
-
-/// Documentation of one parameter (its default comes from the parameters' `Default`).
-#[derive(Debug, Clone, Serialize)]
-pub struct ParamDoc {
-    pub name: &'static str,
-    pub unit: &'static str,
-    pub doc: &'static str,
-}
+use crate::params::{ParamDoc, Params};
 
 /// One logical shard a stage will produce, decided by `plan` before anything runs.
 #[derive(Debug, Clone)]
@@ -133,12 +126,12 @@ pub struct StageInfo {
 
 /// A stage, with typed parameters.
 pub trait Stage: Send + Sync + 'static {
-    type Params: Serialize + DeserializeOwned + Default + Send + Sync + 'static;
+    /// Declared with `params!`: docs, defaults, units and ranges in one place.
+    type Params: Serialize + DeserializeOwned + Default + Params + Send + Sync + 'static;
 
     /// The stage's static facts (its `INFO`).
     fn info(&self) -> StageInfo;
-    fn param_docs(&self) -> Vec<ParamDoc>;
-    /// Semantic checks beyond types (ranges, existence of a folder...).
+    /// Semantic checks beyond types, declared ranges and finiteness (ranges, existence of a folder...).
     fn check(&self, _params: &Self::Params) -> Result<(), ParamProblem> {
         Ok(())
     }
@@ -218,7 +211,7 @@ impl<S: Stage> DynStage for Typed<S> {
         self.0.info()
     }
     fn param_docs(&self) -> Vec<ParamDoc> {
-        self.0.param_docs()
+        S::Params::docs()
     }
     fn default_params(&self) -> Value {
         serde_json::to_value(S::Params::default()).expect("parameters serialise")
@@ -243,11 +236,14 @@ impl<S: Stage> DynStage for Typed<S> {
                 message: e.into_inner().to_string(),
             }
         })?;
-        self.0.check(&parsed).map_err(|p| PipelineError::Recipe {
-            origin: origin.to_string(),
-            path: format!("{prefix}.{}", p.path),
-            message: p.message,
-        })?;
+        parsed
+            .check_declared()
+            .and_then(|()| self.0.check(&parsed))
+            .map_err(|p| PipelineError::Recipe {
+                origin: origin.to_string(),
+                path: format!("{prefix}.{}", p.path),
+                message: p.message,
+            })?;
         let json = serde_json::to_value(&parsed).expect("parameters serialise");
         Ok((Arc::new(parsed), json))
     }

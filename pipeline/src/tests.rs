@@ -6,7 +6,6 @@ use std::sync::Arc;
 use arrow_array::{Array, RecordBatch, UInt64Array};
 use arrow_schema::{DataType, Field, Schema};
 use graspforge_schemas::TableSchema;
-use serde::{Deserialize, Serialize};
 
 use crate::engine::{Engine, RunOptions};
 use crate::stage::*;
@@ -49,11 +48,13 @@ fn batch(t: &TableSchema, v: Vec<u64>) -> RecordBatch {
     RecordBatch::try_new(t.schema.clone(), vec![Arc::new(UInt64Array::from(v))]).unwrap()
 }
 
-#[derive(Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-struct NumParams {
-    count: u64,
-    scale: u64,
+crate::params! {
+    struct NumParams {
+        /// How many shards.
+        count: u64 = 0, unit "count";
+        /// Each shard's number is its index times this.
+        scale: u64 = 0, unit "1";
+    }
 }
 
 /// `numbers`: shard i holds [i * scale].
@@ -62,9 +63,6 @@ impl Stage for Numbers {
     type Params = NumParams;
     fn info(&self) -> StageInfo {
         info("numbers", &[], &[numbers_table])
-    }
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![]
     }
     /// `count` only decides how many shards exist, so it stays out of the key.
     fn key_params(&self, p: &NumParams) -> serde_json::Value {
@@ -105,9 +103,9 @@ impl Stage for Numbers {
     }
 }
 
-#[derive(Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct NoParams {}
+crate::params! {
+    struct NoParams {}
+}
 
 /// `sums`: one shard per pair of numbers shards, reading both.
 struct Sums(&'static [&'static str]);
@@ -115,9 +113,6 @@ impl Stage for Sums {
     type Params = NoParams;
     fn info(&self) -> StageInfo {
         info("sums", self.0, &[sums_table])
-    }
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![]
     }
     fn plan(&self, _: &NoParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
         let ups = &ctx.upstream["numbers"];
@@ -241,9 +236,6 @@ fn the_dag_is_validated_before_anything_runs() {
                 fn info(&self) -> StageInfo {
                     info($name, &[$input], &[])
                 }
-                fn param_docs(&self) -> Vec<ParamDoc> {
-                    vec![]
-                }
                 fn plan(
                     &self,
                     _: &NoParams,
@@ -281,9 +273,6 @@ fn a_failing_shard_fails_alone_and_blocks_only_its_readers() {
         type Params = NumParams;
         fn info(&self) -> StageInfo {
             info("numbers", &[], &[numbers_table])
-        }
-        fn param_docs(&self) -> Vec<ParamDoc> {
-            vec![]
         }
         fn plan(&self, p: &NumParams, c: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
             Numbers.plan(p, c)

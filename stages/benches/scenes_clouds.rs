@@ -119,7 +119,6 @@ fn raycast(c: &mut Criterion) {
 fn collision(c: &mut Criterion) {
     use graspforge_datasets::gripper::Gripper;
     use graspforge_stages::collision::{Scene, Solid, check};
-    use gripper_rotation;
     use rand::{Rng, SeedableRng};
     let mesh = graspforge_stages::inputs::trimesh(&builtin::torus(0.06, 0.02, 100, 50)).unwrap();
     let scene = Scene {
@@ -183,14 +182,11 @@ fn collision(c: &mut Criterion) {
 /// the top of each object in turn (a realistic mix of early exits and full trials).
 fn simulate(c: &mut Criterion) {
     use graspforge_datasets::gripper::Gripper;
-    use graspforge_stages::simulate::trial_body;
-    use graspforge_stages::trial::{
-        GripperModel, NoObserver, Procedure, TrialParams, TrialScene, run,
-    };
-    use gripper_rotation;
+    use graspforge_stages::simulate::{SimulateParams, trial_body};
+    use graspforge_stages::trial::{GripperModel, NoObserver, Procedure, TrialScene, run};
     use rapier3d::prelude::SharedShape;
     let g = GripperModel::from_gripper(&Gripper::load("fetch").unwrap()).unwrap();
-    let tp = TrialParams::default();
+    let tp = SimulateParams::default();
     let top_down = |x: f32, y: f32, top: f32| {
         Pose::from_parts(Vec3::new(x, y, top - 0.03), gripper_rotation(Vec3::Z, 0.0))
     };

@@ -23,10 +23,11 @@ use std::time::Instant;
 
 use graspforge_datasets::gripper::Gripper;
 use graspforge_pipeline::{Engine, NoProgress, ShardContext, Store, derive_seed};
+use graspforge_stages::simulate::SimulateParams;
 use graspforge_stages::study::{
     MASS_BANDS, StoredTrial, mass_band, perturb, stored_trials, stratified_sample, with_overrides,
 };
-use graspforge_stages::trial::{GripperModel, Outcome, Procedure, TrialParams};
+use graspforge_stages::trial::{GripperModel, Outcome, Procedure};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -114,7 +115,7 @@ fn labels(
     trials: &[&StoredTrial],
     model: &GripperModel,
     procedures: &[Procedure],
-    p: &TrialParams,
+    p: &SimulateParams,
     mass_scale: f32,
     moved: Option<(f32, u64)>,
 ) -> (Vec<Vec<u8>>, f64, Vec<Vec<Outcome>>) {
@@ -205,7 +206,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         .get(sim)
         .ok_or("the tagged recipe has no simulate stage")?
         .clone();
-    let known = serde_json::to_value(TrialParams::default())?;
+    let known = serde_json::to_value(SimulateParams::default())?;
     if let (Some(r), Some(k)) = (recorded.as_object_mut(), known.as_object()) {
         let gone: Vec<String> = r.keys().filter(|x| !k.contains_key(*x)).cloned().collect();
         for g in &gone {
@@ -213,7 +214,7 @@ fn main() -> Result<(), Box<dyn Error>> {
             r.remove(g);
         }
     }
-    let base: TrialParams = serde_json::from_value(recorded)?;
+    let base: SimulateParams = serde_json::from_value(recorded)?;
     let seed = snap.recipe.seed;
     let trials =
         engine.with_snapshot_inputs(&snap, |inputs| -> Result<Vec<StoredTrial>, String> {
@@ -280,7 +281,7 @@ fn main() -> Result<(), Box<dyn Error>> {
             .map(String::from)
             .collect();
         let p = with_overrides(&base, &sets)?;
-        let reference = TrialParams {
+        let reference = SimulateParams {
             dt: p.dt / 4.0,
             solver_iterations: p.solver_iterations * 8,
             ..p.clone()

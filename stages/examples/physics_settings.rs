@@ -8,8 +8,8 @@
 
 use std::time::Instant;
 
+use graspforge_stages::simulate::SimulateParams;
 use graspforge_stages::study::with_overrides;
-use graspforge_stages::trial::TrialParams;
 use graspforge_stages::trial::cases::{all, run_case};
 
 fn main() {
@@ -36,7 +36,7 @@ fn main() {
             .filter(|x| !x.is_empty())
             .map(String::from)
             .collect();
-        let p = with_overrides(&TrialParams::default(), &sets).unwrap_or_else(|e| {
+        let p = with_overrides(&SimulateParams::default(), &sets).unwrap_or_else(|e| {
             eprintln!("{e}");
             std::process::exit(2)
         });

@@ -28,8 +28,8 @@
 use crate::names;
 use arrow_array::{RecordBatch, StringArray, UInt8Array, UInt16Array, UInt32Array};
 use graspforge_pipeline::{
-    ParamDoc, ParamProblem, PlanContext, Reject, ShardContext, ShardOutput, ShardPlan, Stage,
-    StageError, StageInfo,
+    ParamProblem, PlanContext, Reject, ShardContext, ShardOutput, ShardPlan, Stage, StageError,
+    StageInfo,
 };
 use graspforge_schemas::{
     BatchBuilder, BatchError, candidates as schema, centres as kschema, lattice, scenes as sschema,
@@ -39,7 +39,6 @@ use parry3d::query::Ray;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rapier3d::glamx::Quat;
-use serde::{Deserialize, Serialize};
 
 use crate::common::arrays::fixed_f32;
 use crate::common::columns::Rows;
@@ -49,44 +48,34 @@ use crate::common::inputs::{MeshCache, plan_per_scene};
 
 pub const NAME: &str = names::CANDIDATES;
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct CandidatesParams {
-    /// `released` (3 random directions in an 8° cone) or `paper` (cone angles in π/6 steps).
-    pub preset: String,
-    pub los_offset: f64,
-    pub los_length: f64,
-    /// released: directions per centre and the cone's half angle.
-    pub random_directions: u32,
-    pub random_cone_deg: f64,
-    /// paper: largest cone angle (multiples of 30° are taken up to it) and the azimuth step.
-    pub cone_max_deg: f64,
-    pub cone_step_deg: f64,
-    pub azimuth_step_deg: f64,
-    pub angles: u32,
-    pub depth_min: f64,
-    pub depth_step: f64,
-    pub depths: u32,
-    pub table_half: f64,
-}
-
-impl Default for CandidatesParams {
-    fn default() -> Self {
-        CandidatesParams {
-            preset: "released".into(),
-            los_offset: 0.015,
-            los_length: 1.0,
-            random_directions: 3,
-            random_cone_deg: 8.0,
-            cone_max_deg: 60.0,
-            cone_step_deg: 30.0,
-            azimuth_step_deg: 60.0,
-            angles: 12,
-            depth_min: 0.01,
-            depth_step: 0.01,
-            depths: 7,
-            table_half: 0.6,
-        }
+graspforge_pipeline::params! {
+    pub struct CandidatesParams {
+        /// `released` (3 random directions in an 8° cone) or `paper` (cone angles in π/6 steps).
+        pub preset: String = "released".into(), unit "choice";
+        /// Line-of-sight ray starts this far out along the normal (released: 0.015).
+        pub los_offset: f64 = 0.015, unit "m";
+        /// Line-of-sight ray length; any hit drops the centre (released: 1).
+        pub los_length: f64 = 1.0, unit "m";
+        /// released: directions per centre and the cone's half angle.
+        pub random_directions: u32 = 3, unit "count";
+        /// Released: half angle of the cone around the inward normal (8).
+        pub random_cone_deg: f64 = 8.0, unit "deg";
+        /// paper: largest cone angle (multiples of 30° are taken up to it) and the azimuth step.
+        pub cone_max_deg: f64 = 60.0, unit "deg";
+        /// Paper: step between cone angles (π/6 = 30).
+        pub cone_step_deg: f64 = 30.0, unit "deg";
+        /// Paper: step between azimuths at each α > 0.
+        pub azimuth_step_deg: f64 = 60.0, unit "deg";
+        /// In-plane rotations A = π·j/angles (released: 12).
+        pub angles: u32 = 12, unit "count";
+        /// Smallest standoff D (released: 0.01).
+        pub depth_min: f64 = 0.01, unit "m";
+        /// Standoff step (released: 0.01).
+        pub depth_step: f64 = 0.01, unit "m";
+        /// Standoffs (released: 7, so 0.01..0.07).
+        pub depths: u32 = 7, unit "count";
+        /// Half size of the table the line of sight can hit.
+        pub table_half: f64 = 0.6, unit "m";
     }
 }
 
@@ -181,60 +170,6 @@ impl Stage for Candidates {
         INFO
     }
 
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        let d = |name, unit, doc| ParamDoc { name, unit, doc };
-        vec![
-            d(
-                "preset",
-                "",
-                "`released` (random directions in a cone) or `paper` (cone angles in steps, azimuth steps)",
-            ),
-            d(
-                "los_offset",
-                "m",
-                "line-of-sight ray starts this far out along the normal (released: 0.015)",
-            ),
-            d(
-                "los_length",
-                "m",
-                "line-of-sight ray length; any hit drops the centre (released: 1)",
-            ),
-            d(
-                "random_directions",
-                "",
-                "released: approach directions per centre (3)",
-            ),
-            d(
-                "random_cone_deg",
-                "deg",
-                "released: half angle of the cone around the inward normal (8)",
-            ),
-            d("cone_max_deg", "deg", "paper: largest cone angle α"),
-            d(
-                "cone_step_deg",
-                "deg",
-                "paper: step between cone angles (π/6 = 30)",
-            ),
-            d(
-                "azimuth_step_deg",
-                "deg",
-                "paper: step between azimuths at each α > 0",
-            ),
-            d(
-                "angles",
-                "",
-                "in-plane rotations A = π·j/angles (released: 12)",
-            ),
-            d("depth_min", "m", "smallest standoff D (released: 0.01)"),
-            d("depth_step", "m", "standoff step (released: 0.01)"),
-            d("depths", "", "standoffs (released: 7, so 0.01..0.07)"),
-            d(
-                "table_half",
-                "m",
-                "half size of the table the line of sight can hit",
-            ),
-        ]
-    }
     fn check(&self, p: &CandidatesParams) -> Result<(), ParamProblem> {
         let bad = |path: &str, message: String| {
             Err(ParamProblem {

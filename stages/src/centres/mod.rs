@@ -12,32 +12,21 @@ use std::collections::BTreeMap;
 
 use arrow_array::{StringArray, UInt32Array};
 use graspforge_pipeline::{
-    ParamDoc, ParamProblem, PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError,
-    StageInfo,
+    ParamProblem, PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError, StageInfo,
 };
 use graspforge_schemas::{BatchBuilder, centres as schema, clouds as cschema};
-use serde::{Deserialize, Serialize};
 
 use crate::common::arrays::fixed_f64;
 use crate::common::columns::Rows;
 
 pub const NAME: &str = names::CENTRES;
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct CentresParams {
-    /// Centres per object instance (all points if fewer; released: 300).
-    pub per_object: u32,
-    /// Instances with fewer points than this get no centres.
-    pub min_points: u32,
-}
-
-impl Default for CentresParams {
-    fn default() -> Self {
-        CentresParams {
-            per_object: 300,
-            min_points: 1,
-        }
+graspforge_pipeline::params! {
+    pub struct CentresParams {
+        /// Centres per object instance (all points if fewer; released: 300).
+        pub per_object: u32 = 300, unit "count";
+        /// Instances with fewer points than this get no centres.
+        pub min_points: u32 = 1, unit "count";
     }
 }
 
@@ -150,20 +139,6 @@ impl Stage for Centres {
         INFO
     }
 
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        vec![
-            ParamDoc {
-                name: "per_object",
-                unit: "",
-                doc: "centres per object instance, all points if fewer (released: 300)",
-            },
-            ParamDoc {
-                name: "min_points",
-                unit: "",
-                doc: "instances with fewer cloud points get no centres",
-            },
-        ]
-    }
     fn check(&self, p: &CentresParams) -> Result<(), ParamProblem> {
         if p.per_object == 0 {
             return Err(ParamProblem {

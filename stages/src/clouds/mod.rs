@@ -13,15 +13,14 @@ use std::sync::Arc;
 use arrow_array::types::{Float32Type, UInt32Type};
 use arrow_array::{ArrayRef, Float64Array, RecordBatch, StringArray, UInt32Array};
 use graspforge_pipeline::{
-    ParamDoc, ParamProblem, PlanContext, Reject, ShardContext, ShardOutput, ShardPlan, Stage,
-    StageError, StageInfo,
+    ParamProblem, PlanContext, Reject, ShardContext, ShardOutput, ShardPlan, Stage, StageError,
+    StageInfo,
 };
 use graspforge_schemas::{clouds as schema, scenes as sschema};
 use parry3d::math::Vector as Vec3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr_free::normal;
-use serde::{Deserialize, Serialize};
 
 use crate::common::arrays::{fixed_f64, lists};
 use crate::common::camera::Camera;
@@ -40,54 +39,42 @@ pub const MV_CAMERAS: [[f64; 3]; 5] = [
     [-3.0, 0.0, 1.5],
 ];
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct CloudsParams {
-    /// `released` (100 single views) or `paper` (200).
-    pub preset: String,
-    /// Single views per scene (negative: the preset's).
-    pub sv_views: i64,
-    pub mv: bool,
-    pub mv_cameras: Vec<[f64; 3]>,
-    pub width: u32,
-    pub height: u32,
-    pub fx: f64,
-    pub fy: f64,
-    pub cx: f64,
-    pub cy: f64,
-    pub resolution_scale: f64,
-    pub sv_radius: [f64; 2],
-    pub sv_min_height: f64,
-    /// Depth noise: σ = noise_k · depth² (m), along each ray; 0 = none.
-    pub noise_k: f64,
-    /// Voxel-grid downsampling cell (m); 0 = none.
-    pub voxel_size: f64,
-    /// Random (seeded) subsample to at most this many points per cloud; 0 = all.
-    pub max_points: u32,
-    pub table_half: f64,
-}
-
-impl Default for CloudsParams {
-    fn default() -> Self {
-        CloudsParams {
-            preset: "released".into(),
-            sv_views: -1,
-            mv: true,
-            mv_cameras: MV_CAMERAS.to_vec(),
-            width: 1280,
-            height: 720,
-            fx: 1466.0,
-            fy: 1466.0,
-            cx: 640.0,
-            cy: 360.0,
-            resolution_scale: 1.0,
-            sv_radius: [1.0, 4.0],
-            sv_min_height: 0.5,
-            noise_k: 0.0,
-            voxel_size: 0.0,
-            max_points: 0,
-            table_half: 0.6,
-        }
+graspforge_pipeline::params! {
+    pub struct CloudsParams {
+        /// `released` (100 single views) or `paper` (200).
+        pub preset: String = "released".into(), unit "choice";
+        /// Single views per scene (negative: the preset's).
+        pub sv_views: i64 = -1, unit "count";
+        /// Render the multi-view rig and merge it into cloud 0.
+        pub mv: bool = true, unit "flag";
+        /// Multi-view camera positions, all looking at the origin (released: 5 cameras).
+        pub mv_cameras: Vec<[f64; 3]> = MV_CAMERAS.to_vec(), unit "m";
+        /// Image width before resolution_scale (released: 1280).
+        pub width: u32 = 1280, unit "px";
+        /// Image height before resolution_scale (released: 720).
+        pub height: u32 = 720, unit "px";
+        /// Focal length x (released: 1466).
+        pub fx: f64 = 1466.0, unit "px";
+        /// Focal length y (released: 1466).
+        pub fy: f64 = 1466.0, unit "px";
+        /// Principal point x (released: 640).
+        pub cx: f64 = 640.0, unit "px";
+        /// Principal point y (released: 360).
+        pub cy: f64 = 360.0, unit "px";
+        /// Scales width, height and intrinsics together (the field of view stays).
+        pub resolution_scale: f64 = 1.0, unit "1";
+        /// Single-view camera distance from the origin, uniform in this range (released: 1..4).
+        pub sv_radius: [f64; 2] = [1.0, 4.0], unit "m";
+        /// Single-view cameras are at least this high (released: 0.5).
+        pub sv_min_height: f64 = 0.5, unit "m";
+        /// Depth noise: σ = noise_k · depth² (m), along each ray; 0 = none.
+        pub noise_k: f64 = 0.0, unit "1/m";
+        /// Voxel-grid downsampling cell (m); 0 = none.
+        pub voxel_size: f64 = 0.0, unit "m";
+        /// Random (seeded) subsample to at most this many points per cloud; 0 = all.
+        pub max_points: u32 = 0, unit "count";
+        /// Half size of the rendered table top.
+        pub table_half: f64 = 0.6, unit "m";
     }
 }
 
@@ -148,72 +135,6 @@ impl Stage for Clouds {
         INFO
     }
 
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        let d = |name, unit, doc| ParamDoc { name, unit, doc };
-        vec![
-            d(
-                "preset",
-                "",
-                "`released` (100 single views per scene) or `paper` (200)",
-            ),
-            d(
-                "sv_views",
-                "",
-                "single views per scene (negative: the preset's)",
-            ),
-            d(
-                "mv",
-                "",
-                "render the multi-view rig and merge it into cloud 0",
-            ),
-            d(
-                "mv_cameras",
-                "m",
-                "multi-view camera positions, all looking at the origin (released: 5 cameras)",
-            ),
-            d(
-                "width",
-                "px",
-                "image width before resolution_scale (released: 1280)",
-            ),
-            d(
-                "height",
-                "px",
-                "image height before resolution_scale (released: 720)",
-            ),
-            d("fx", "px", "focal length x (released: 1466)"),
-            d("fy", "px", "focal length y (released: 1466)"),
-            d("cx", "px", "principal point x (released: 640)"),
-            d("cy", "px", "principal point y (released: 360)"),
-            d(
-                "resolution_scale",
-                "",
-                "scales width, height and intrinsics together (the field of view stays)",
-            ),
-            d(
-                "sv_radius",
-                "m",
-                "single-view camera distance from the origin, uniform in this range (released: 1..4)",
-            ),
-            d(
-                "sv_min_height",
-                "m",
-                "single-view cameras are at least this high (released: 0.5)",
-            ),
-            d(
-                "noise_k",
-                "1/m",
-                "depth noise σ = noise_k · depth² along each ray (0: none)",
-            ),
-            d("voxel_size", "m", "voxel-grid downsampling cell (0: none)"),
-            d(
-                "max_points",
-                "",
-                "seeded random subsample to at most this many points per cloud (0: all)",
-            ),
-            d("table_half", "m", "half size of the rendered table top"),
-        ]
-    }
     fn check(&self, p: &CloudsParams) -> Result<(), ParamProblem> {
         let bad = |path: &str, message: String| {
             Err(ParamProblem {

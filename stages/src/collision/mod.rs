@@ -35,8 +35,7 @@ use arrow_array::types::Float32Type;
 use arrow_array::{BooleanArray, Float32Array, RecordBatch, StringArray, UInt8Array, UInt32Array};
 use graspforge_datasets::gripper::{Gripper, Role};
 use graspforge_pipeline::{
-    ParamDoc, ParamProblem, PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError,
-    StageInfo,
+    ParamProblem, PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError, StageInfo,
 };
 use graspforge_schemas::{
     BatchBuilder, BatchError, candidates as cschema, collisions as schema, scenes as sschema,
@@ -48,8 +47,6 @@ use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 
-use serde::{Deserialize, Serialize};
-
 use crate::common::arrays::lists;
 use crate::common::columns::Rows;
 use crate::common::inputs::{MeshCache, candidate_key, candidate_pose, plan_per_scene};
@@ -57,26 +54,16 @@ use occupancy::Occupancy;
 
 pub const NAME: &str = names::COLLISION;
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct CollisionParams {
-    /// `fetch`, `franka_panda`, or a path to a gripper TOML.
-    pub gripper: String,
-    /// Stop checking an object once this many of its candidates pass (0 = no cap).
-    pub object_cap: u32,
-    /// Samples per axis for the overlap fraction.
-    pub overlap_samples: u32,
-    pub table_half: f64,
-}
-
-impl Default for CollisionParams {
-    fn default() -> Self {
-        CollisionParams {
-            gripper: "fetch".into(),
-            object_cap: 500,
-            overlap_samples: 4,
-            table_half: 0.6,
-        }
+graspforge_pipeline::params! {
+    pub struct CollisionParams {
+        /// `fetch`, `franka_panda`, or a path to a gripper TOML.
+        pub gripper: String = "fetch".into(), unit "path";
+        /// Stop checking an object once this many of its candidates pass (0 = no cap).
+        pub object_cap: u32 = 500, unit "count";
+        /// Samples per axis for the overlap fraction.
+        pub overlap_samples: u32 = 4, unit "count";
+        /// Half size of the table top the boxes must stay above.
+        pub table_half: f64 = 0.6, unit "m";
     }
 }
 
@@ -277,31 +264,6 @@ impl Stage for Collision {
         INFO
     }
 
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        let d = |name, unit, doc| ParamDoc { name, unit, doc };
-        vec![
-            d(
-                "gripper",
-                "",
-                "`fetch` (the reference's four boxes), `franka_panda`, or a path to a gripper TOML",
-            ),
-            d(
-                "object_cap",
-                "",
-                "stop checking an object once this many of its candidates pass (released: 500; 0 = no cap)",
-            ),
-            d(
-                "overlap_samples",
-                "",
-                "samples per axis for each box's overlap fraction",
-            ),
-            d(
-                "table_half",
-                "m",
-                "half size of the table top the boxes must stay above",
-            ),
-        ]
-    }
     fn check(&self, p: &CollisionParams) -> Result<(), ParamProblem> {
         Gripper::load(&p.gripper)
             .map(|_| ())

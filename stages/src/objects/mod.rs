@@ -18,58 +18,48 @@ use graspforge_datasets::process::{Material, ProcessOptions, Processed, process}
 use graspforge_datasets::{MeshError, unit_scale};
 use graspforge_pipeline::key::{KeyEncoder, canonical_json};
 use graspforge_pipeline::{
-    ParamDoc, ParamProblem, PlanContext, Reject, ShardContext, ShardOutput, ShardPlan, Stage,
-    StageError, StageInfo,
+    ParamProblem, PlanContext, Reject, ShardContext, ShardOutput, ShardPlan, Stage, StageError,
+    StageInfo,
 };
 use graspforge_schemas::objects as schema;
-use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
 pub const NAME: &str = names::OBJECTS;
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ObjectsParams {
-    pub source: String,
-    pub builtin_count: u32,
-    pub builtin_kinds: Vec<String>,
-    pub metadata_file: String,
-    pub units: String,
-    pub level: i64,
-    pub density: f64,
-    pub friction: f64,
-    pub weld_tolerance: f64,
-    pub min_extent: f64,
-    pub max_extent: f64,
-    pub min_volume: f64,
-    pub convex_tolerance: f64,
-    pub hull_resolution: u32,
-    pub hull_max_parts: u32,
-    pub hull_concavity: f64,
-}
-
-impl Default for ObjectsParams {
-    fn default() -> Self {
-        let p = ProcessOptions::default();
-        ObjectsParams {
-            source: "builtin".into(),
-            builtin_count: 24,
-            builtin_kinds: builtin::KINDS.iter().map(|s| s.to_string()).collect(),
-            metadata_file: "objects.toml".into(),
-            units: "m".into(),
-            level: 2,
-            // The released Sim-Grasp code's density (docs/reference.md, "Objects").
-            density: 50.0,
-            friction: 0.5,
-            weld_tolerance: p.weld_tolerance,
-            min_extent: p.min_extent,
-            max_extent: p.max_extent,
-            min_volume: p.min_volume,
-            convex_tolerance: p.convex_tolerance,
-            hull_resolution: p.hull_resolution,
-            hull_max_parts: p.hull_max_parts,
-            hull_concavity: p.hull_concavity,
-        }
+graspforge_pipeline::params! {
+    pub struct ObjectsParams {
+        /// `builtin`, or a folder of meshes (relative to the working directory).
+        pub source: String = "builtin".into(), unit "path";
+        /// Number of built-in objects (kinds cycle through builtin_kinds).
+        pub builtin_count: u32 = 24, unit "count";
+        /// Built-in kinds to draw: box, cylinder, sphere, capsule, cone, torus, ellipsoid, adversarial.
+        pub builtin_kinds: Vec<String> = builtin::KINDS.iter().map(|s| s.to_string()).collect(), unit "list";
+        /// Metadata file at the folder's root (name, level, units, scale, density, friction per object).
+        pub metadata_file: String = "objects.toml".into(), unit "choice";
+        /// Length unit of folder meshes without metadata: m, cm, mm, in.
+        pub units: String = "m".into(), unit "choice";
+        /// Difficulty level (1-4) of folder meshes without metadata.
+        pub level: i64 = 2, unit "count";
+        /// Density of objects without metadata (released Sim-Grasp code: 50).
+        pub density: f64 = 50.0, unit "kg/m^3";
+        /// Friction coefficient of objects without metadata.
+        pub friction: f64 = 0.5, unit "1";
+        /// Vertices closer than this per axis are merged.
+        pub weld_tolerance: f64 = ProcessOptions::default().weld_tolerance, unit "m";
+        /// Objects whose largest extent is below this are rejected (absurd_size).
+        pub min_extent: f64 = ProcessOptions::default().min_extent, unit "m";
+        /// Objects whose largest extent is above this are rejected (absurd_size).
+        pub max_extent: f64 = ProcessOptions::default().max_extent, unit "m";
+        /// Objects with less volume are rejected (zero_volume).
+        pub min_volume: f64 = ProcessOptions::default().min_volume, unit "m^3";
+        /// Relative gap between mesh and hull volume under which an object is convex (one hull).
+        pub convex_tolerance: f64 = ProcessOptions::default().convex_tolerance, unit "1";
+        /// VHACD voxel resolution for convex decomposition.
+        pub hull_resolution: u32 = ProcessOptions::default().hull_resolution, unit "voxels";
+        /// Maximum convex parts per object.
+        pub hull_max_parts: u32 = ProcessOptions::default().hull_max_parts, unit "count";
+        /// VHACD concavity threshold.
+        pub hull_concavity: f64 = ProcessOptions::default().hull_concavity, unit "1";
     }
 }
 
@@ -115,83 +105,6 @@ impl Stage for Objects {
         INFO
     }
 
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        let d = |name, unit, doc| ParamDoc { name, unit, doc };
-        vec![
-            d(
-                "source",
-                "",
-                "`builtin`, or a folder of meshes (relative to the working directory)",
-            ),
-            d(
-                "builtin_count",
-                "",
-                "number of built-in objects (kinds cycle through builtin_kinds)",
-            ),
-            d(
-                "builtin_kinds",
-                "",
-                "built-in kinds to draw: box, cylinder, sphere, capsule, cone, torus, ellipsoid, adversarial",
-            ),
-            d(
-                "metadata_file",
-                "",
-                "metadata file at the folder's root (name, level, units, scale, density, friction per object)",
-            ),
-            d(
-                "units",
-                "",
-                "length unit of folder meshes without metadata: m, cm, mm, in",
-            ),
-            d(
-                "level",
-                "",
-                "difficulty level (1-4) of folder meshes without metadata",
-            ),
-            d(
-                "density",
-                "kg/m^3",
-                "density of objects without metadata (released Sim-Grasp code: 50)",
-            ),
-            d(
-                "friction",
-                "",
-                "friction coefficient of objects without metadata",
-            ),
-            d(
-                "weld_tolerance",
-                "m",
-                "vertices closer than this per axis are merged",
-            ),
-            d(
-                "min_extent",
-                "m",
-                "objects whose largest extent is below this are rejected (absurd_size)",
-            ),
-            d(
-                "max_extent",
-                "m",
-                "objects whose largest extent is above this are rejected (absurd_size)",
-            ),
-            d(
-                "min_volume",
-                "m^3",
-                "objects with less volume are rejected (zero_volume)",
-            ),
-            d(
-                "convex_tolerance",
-                "",
-                "relative gap between mesh and hull volume under which an object is convex (one hull)",
-            ),
-            d(
-                "hull_resolution",
-                "voxels",
-                "VHACD voxel resolution for convex decomposition",
-            ),
-            d("hull_max_parts", "", "maximum convex parts per object"),
-            d("hull_concavity", "", "VHACD concavity threshold"),
-        ]
-    }
     fn check(&self, p: &ObjectsParams) -> Result<(), ParamProblem> {
         let bad = |path: &str, message: String| {
             Err(ParamProblem {

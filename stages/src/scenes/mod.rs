@@ -15,8 +15,8 @@ use arrow_array::{
     ArrayRef, BooleanArray, Float64Array, RecordBatch, StringArray, UInt32Array, UInt64Array,
 };
 use graspforge_pipeline::{
-    ParamDoc, ParamProblem, PlanContext, Reject, ShardContext, ShardOutput, ShardPlan, Stage,
-    StageError, StageInfo,
+    ParamProblem, PlanContext, Reject, ShardContext, ShardOutput, ShardPlan, Stage, StageError,
+    StageInfo,
 };
 use graspforge_schemas::scenes as schema;
 use parry3d::mass_properties::MassProperties;
@@ -25,7 +25,6 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rapier3d::glamx::{Mat3, Quat};
 use rapier3d::prelude::{ColliderBuilder, PhysicsWorld, RigidBodyBuilder, RigidBodyHandle};
-use serde::{Deserialize, Serialize};
 use serde_json::json;
 
 use crate::common::arrays::fixed_f64;
@@ -37,76 +36,63 @@ pub const NAME: &str = names::SCENES;
 /// simulation and marked `fell_off_table`.
 const FELL_BELOW: f64 = -0.2;
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ScenesParams {
-    /// `released` or `paper`: the default object-count distribution.
-    pub preset: String,
-    pub count: u32,
-    /// Override the preset's count range / distribution (0 = the preset's).
-    pub min_objects: u32,
-    pub max_objects: u32,
-    /// Normal-pdf weights over the count range (sd 0 = uniform); negative = the preset's.
-    pub count_mean: f64,
-    pub count_sd: f64,
-    /// Object-id prefix → draw weight (objects matching no prefix weigh 1).
-    pub source_weights: BTreeMap<String, f64>,
-    pub drop_interval_steps: u32,
-    pub drop_x: [f64; 2],
-    pub drop_y: [f64; 2],
-    pub drop_z: [f64; 2],
-    pub tilt_deg: f64,
-    pub dt: f64,
-    pub solver_iterations: u32,
-    pub settle_max_steps: u32,
-    pub settle_energy: f64,
-    pub settle_window: u32,
-    pub explode_speed: f64,
-    pub moving_speed: f64,
-    pub keep_max_z: f64,
-    pub keep_max_xy: f64,
-    /// `table` or `bin`.
-    pub support: String,
-    pub table_half: f64,
-    pub table_friction: f64,
-    pub bin_half: [f64; 2],
-    pub bin_wall_height: f64,
-    /// Similar-test scenes (a `splits` stage): each instance's mesh is scaled by a seeded
-    /// factor uniform in this range, as the paper's similar objects "differ in scale".
-    pub similar_scale: [f64; 2],
-}
-
-impl Default for ScenesParams {
-    fn default() -> Self {
-        ScenesParams {
-            preset: "released".into(),
-            count: 4,
-            min_objects: 0,
-            max_objects: 0,
-            count_mean: -1.0,
-            count_sd: -1.0,
-            source_weights: BTreeMap::new(),
-            drop_interval_steps: 30,
-            drop_x: [-0.2, 0.2],
-            drop_y: [-0.05, 0.05],
-            drop_z: [0.4, 0.8],
-            tilt_deg: 5.0,
-            dt: 0.01,
-            solver_iterations: 8,
-            settle_max_steps: 1000,
-            settle_energy: 1e-5,
-            settle_window: 20,
-            explode_speed: 20.0,
-            moving_speed: 0.05,
-            keep_max_z: 0.3,
-            keep_max_xy: 0.4,
-            support: "table".into(),
-            table_half: 0.6,
-            table_friction: 0.5,
-            bin_half: [0.25, 0.2],
-            bin_wall_height: 0.15,
-            similar_scale: [0.8, 1.25],
-        }
+graspforge_pipeline::params! {
+    pub struct ScenesParams {
+        /// `released` or `paper`: the default object-count distribution.
+        pub preset: String = "released".into(), unit "choice";
+        /// Number of scenes.
+        pub count: u32 = 4, unit "count";
+        /// Override the preset's count range / distribution (0 = the preset's).
+        pub min_objects: u32 = 0, unit "count";
+        /// Most objects per scene (0: the preset's).
+        pub max_objects: u32 = 0, unit "count";
+        /// Normal-pdf weights over the count range (sd 0 = uniform); negative = the preset's.
+        pub count_mean: f64 = -1.0, unit "1";
+        /// Sd of the normal-pdf count weights; 0 = uniform (negative: the preset's).
+        pub count_sd: f64 = -1.0, unit "1";
+        /// Object-id prefix → draw weight (objects matching no prefix weigh 1).
+        pub source_weights: BTreeMap<String, f64> = BTreeMap::new(), unit "map";
+        /// One object is dropped every this many steps (released: 30).
+        pub drop_interval_steps: u32 = 30, unit "steps";
+        /// Drop position range in x (released: −0.2..0.2).
+        pub drop_x: [f64; 2] = [-0.2, 0.2], unit "m";
+        /// Drop position range in y (released: −0.05..0.05).
+        pub drop_y: [f64; 2] = [-0.05, 0.05], unit "m";
+        /// Drop height range (released: 0.4..0.8).
+        pub drop_z: [f64; 2] = [0.4, 0.8], unit "m";
+        /// Random tilt about each axis at drop, ± this (released: 5).
+        pub tilt_deg: f64 = 5.0, unit "deg";
+        /// Physics time step (released: 0.01).
+        pub dt: f64 = 0.01, unit "s";
+        /// Rapier solver iterations per step (8: worst measured interpenetration 2.3 mm at dt 0.01; 4 gave 6.1 mm).
+        pub solver_iterations: u32 = 8, unit "count";
+        /// Settling cap after the last drop (released: 10 s = 1000 steps).
+        pub settle_max_steps: u32 = 1000, unit "steps";
+        /// Settled once the kinetic energy per kilogram of all bodies stays below this for settle_window steps.
+        pub settle_energy: f64 = 1e-5, unit "J/kg";
+        /// Steps the energy must stay below settle_energy.
+        pub settle_window: u32 = 20, unit "steps";
+        /// Any body faster than this rejects the scene (exploded).
+        pub explode_speed: f64 = 20.0, unit "m/s";
+        /// A kept body faster than this at the step cap rejects the scene (not_settled).
+        pub moving_speed: f64 = 0.05, unit "m/s";
+        /// Objects whose centre ends above this are removed (released: 0.3).
+        pub keep_max_z: f64 = 0.3, unit "m";
+        /// Objects whose centre ends outside ± this in x or y are removed (released: 0.4).
+        pub keep_max_xy: f64 = 0.4, unit "m";
+        /// `table` or `bin`.
+        pub support: String = "table".into(), unit "choice";
+        /// Half size of the square table top.
+        pub table_half: f64 = 0.6, unit "m";
+        /// Friction of the table and bin.
+        pub table_friction: f64 = 0.5, unit "1";
+        /// Inner half size of the bin in x, y.
+        pub bin_half: [f64; 2] = [0.25, 0.2], unit "m";
+        /// Height of the bin walls.
+        pub bin_wall_height: f64 = 0.15, unit "m";
+        /// Similar-test scenes (a `splits` stage): each instance's mesh is scaled by a seeded
+        /// factor uniform in this range, as the paper's similar objects "differ in scale".
+        pub similar_scale: [f64; 2] = [0.8, 1.25], unit "1";
     }
 }
 
@@ -166,118 +152,6 @@ impl Stage for Scenes {
         INFO
     }
 
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        let d = |name, unit, doc| ParamDoc { name, unit, doc };
-        vec![
-            d(
-                "preset",
-                "",
-                "`released` (1..19 objects, normal-pdf weights mean 10.5 sd 5) or `paper` (1..20 uniform)",
-            ),
-            d("count", "", "number of scenes"),
-            d(
-                "min_objects",
-                "",
-                "fewest objects per scene (0: the preset's)",
-            ),
-            d(
-                "max_objects",
-                "",
-                "most objects per scene (0: the preset's)",
-            ),
-            d(
-                "count_mean",
-                "",
-                "mean of the normal-pdf count weights (negative: the preset's)",
-            ),
-            d(
-                "count_sd",
-                "",
-                "sd of the normal-pdf count weights; 0 = uniform (negative: the preset's)",
-            ),
-            d(
-                "source_weights",
-                "",
-                "object-id prefix → draw weight (others weigh 1)",
-            ),
-            d(
-                "drop_interval_steps",
-                "steps",
-                "one object is dropped every this many steps (released: 30)",
-            ),
-            d(
-                "drop_x",
-                "m",
-                "drop position range in x (released: −0.2..0.2)",
-            ),
-            d(
-                "drop_y",
-                "m",
-                "drop position range in y (released: −0.05..0.05)",
-            ),
-            d("drop_z", "m", "drop height range (released: 0.4..0.8)"),
-            d(
-                "tilt_deg",
-                "deg",
-                "random tilt about each axis at drop, ± this (released: 5)",
-            ),
-            d("dt", "s", "physics time step (released: 0.01)"),
-            d(
-                "solver_iterations",
-                "",
-                "rapier solver iterations per step (8: worst measured interpenetration 2.3 mm at dt 0.01; 4 gave 6.1 mm)",
-            ),
-            d(
-                "settle_max_steps",
-                "steps",
-                "settling cap after the last drop (released: 10 s = 1000 steps)",
-            ),
-            d(
-                "settle_energy",
-                "J/kg",
-                "settled once the kinetic energy per kilogram of all bodies stays below this for settle_window steps",
-            ),
-            d(
-                "settle_window",
-                "steps",
-                "steps the energy must stay below settle_energy",
-            ),
-            d(
-                "explode_speed",
-                "m/s",
-                "any body faster than this rejects the scene (exploded)",
-            ),
-            d(
-                "moving_speed",
-                "m/s",
-                "a kept body faster than this at the step cap rejects the scene (not_settled)",
-            ),
-            d(
-                "keep_max_z",
-                "m",
-                "objects whose centre ends above this are removed (released: 0.3)",
-            ),
-            d(
-                "keep_max_xy",
-                "m",
-                "objects whose centre ends outside ± this in x or y are removed (released: 0.4)",
-            ),
-            d(
-                "support",
-                "",
-                "`table` (a plane) or `bin` (a table with four walls)",
-            ),
-            d("table_half", "m", "half size of the square table top"),
-            d("table_friction", "", "friction of the table and bin"),
-            d("bin_half", "m", "inner half size of the bin in x, y"),
-            d("bin_wall_height", "m", "height of the bin walls"),
-            d(
-                "similar_scale",
-                "",
-                "similar-test scenes: each instance's mesh is scaled by a seeded factor uniform in this [min, max] (mass × factor³); [1, 1] = unscaled",
-            ),
-        ]
-    }
     fn check(&self, p: &ScenesParams) -> Result<(), ParamProblem> {
         let bad = |path: &str, message: String| {
             Err(ParamProblem {

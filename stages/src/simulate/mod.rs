@@ -17,9 +17,9 @@ use std::sync::Arc;
 
 use arrow_array::{Float32Array, RecordBatch, StringArray, UInt8Array, UInt32Array};
 use graspforge_datasets::gripper::Gripper;
+use graspforge_pipeline::params::{POSITIVE, up_to};
 use graspforge_pipeline::{
-    ParamDoc, ParamProblem, PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError,
-    StageInfo,
+    ParamProblem, PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError, StageInfo,
 };
 use graspforge_schemas::{
     BatchBuilder, BatchError, candidates as cschema, collisions as colschema, scenes as sschema,
@@ -33,7 +33,7 @@ use rapier3d::glamx::Mat3;
 use rapier3d::prelude::SharedShape;
 
 use super::trial::{
-    GripperModel, NoObserver, Outcome, Procedure, TrialBody, TrialParams, TrialResult, TrialScene,
+    GripperModel, NoObserver, Outcome, Procedure, TrialBody, TrialResult, TrialScene,
 };
 use crate::common::bodies::{Body, load_body};
 use crate::common::columns::Rows;
@@ -41,8 +41,104 @@ use crate::common::inputs::{CandidateKey, candidate_key, candidate_pose, plan_pe
 
 pub const NAME: &str = names::SIMULATE;
 
-/// The stage's parameters are the trial's (`trial::TrialParams`).
-pub type SimulateParams = TrialParams;
+graspforge_pipeline::params! {
+    /// The `simulate` stage's parameters: which trials to run (the first three) and the physics
+    /// of each trial (the rest, all that `run` reads).
+    pub struct SimulateParams {
+        /// The gripper `collision` checked (`fetch`, `franka_panda`, or a TOML path).
+        pub gripper: String = "fetch".into(), unit "path";
+        /// Procedures to label with: `tug`, `released`, or both.
+        pub procedures: Vec<String> = vec!["tug".into(), "released".into()], unit "list";
+        /// At most this many trials per object (0 = every candidate that passed).
+        pub max_trials_per_object: u32 = 0, unit "count";
+        /// Physics time step.
+        pub dt: f64 = 1.0 / 120.0, unit "s", range up_to(0.05);
+        /// Rapier solver iterations per step.
+        pub solver_iterations: u32 = 8, unit "count", range 1..;
+        /// Natural frequency of contact constraints (Hz; rapier's default is 30, soft enough that
+        /// a finger pressing 60 N sinks centimetres into a light object).
+        pub contact_frequency: f64 = 300.0, unit "Hz", range POSITIVE;
+        /// Damping ratio of contact constraints (rapier's default 10).
+        pub contact_damping: f64 = 10.0, unit "1", range 0.0..;
+        /// Inner Gauss-Seidel iterations per solver iteration (rapier's default 1).
+        pub pgs_iterations: u32 = 1, unit "count", range 1..;
+        /// Penetration (m) the contact solver leaves uncorrected (rapier's default 0.005, a fifth
+        /// of a small object).
+        pub contact_slop: f64 = 0.005, unit "m", range 0.0..;
+        /// Whether rapier may reuse the contact points of a pair that moved less than 10 slops
+        /// since they were computed (rapier's default: yes).
+        pub contact_recycling: bool = true, unit "flag";
+        /// Before the approach, the scene settles this long (s) with the gripper at its start, so
+        /// that displacements are measured from rest in this integrator (at least one step).
+        pub settle_time: f64 = 0.1, unit "s", range 0.0..;
+        /// A finger counts as touching the target if it touched it within this long (s): one
+        /// step without a contact point (a contact flickering at the prediction distance) is not a
+        /// lost grip (0 = this step only).
+        pub contact_memory: f64 = 0.0, unit "s", range 0.0..;
+        /// One Coulomb friction constraint per contact point (true) instead of rapier's default
+        /// simplified model (one per group of four contacts plus a twist constraint).
+        pub coulomb_friction: bool = true, unit "flag";
+        /// Coupling of the two fingers (1/s): a finger ahead of the other by x closes `x` × this
+        /// slower, as a parallel gripper's linked fingers do (0 = independent fingers, whose pair
+        /// with a held object floats freely along the closing axis).
+        pub finger_coupling: f64 = 0.0, unit "1/s", range 0.0..;
+        /// The fingers close with at most this many times the target's weight (0 = the gripper's
+        /// full force). A rigid Coulomb grip holds whatever the squeeze above its threshold
+        /// (μ · 2F ≥ the load), while 60 N on a gram-scale object is beyond what the contact
+        /// solver resolves; see docs/reference.md.
+        pub grip_force_per_weight: f64 = 100.0, unit "1", range 0.0..;
+        /// The finger force rises linearly from 0 to the gripper's over this time (s) once the
+        /// fingers start closing (0 = the full force at once).
+        pub force_ramp: f64 = 0.0, unit "s", range 0.0..;
+        /// Distance (m) within which contacts are predicted (rapier's default 0.02 lets
+        /// speculative contacts kick bodies that are a centimetre apart).
+        pub contact_prediction: f64 = 0.002, unit "m";
+        /// A gripper part deeper than this (m) inside an object or the table, at the start or
+        /// during the approach, makes the trial `collided`.
+        pub penetration_tolerance: f64 = 0.005, unit "m";
+        /// `tug`: the palm starts this far back along the gripper's +z.
+        pub pregrasp_offset: f64 = 0.05, unit "m";
+        /// `tug`: palm speed on the way to the grasp pose.
+        pub approach_speed: f64 = 0.2, unit "m/s", range POSITIVE;
+        /// An object that a gripper part touches during the approach and that has moved farther
+        /// than this (m) makes the trial `collided` (a displacement, so the test does not depend on
+        /// the object's mass).
+        pub approach_displacement: f64 = 0.005, unit "m", range 0.0..;
+        /// Longest closing phase.
+        pub close_timeout: f64 = 1.5, unit "s";
+        /// A finger closing slower than this (m/s) for `stall_time` has stalled.
+        pub stall_speed: f64 = 0.002, unit "m/s";
+        /// How long both fingers must be stalled to end the closing.
+        pub stall_time: f64 = 0.05, unit "s";
+        /// `tug`: how far the palm lifts.
+        pub lift_height: f64 = 0.10, unit "m";
+        /// `tug`: lift speed.
+        pub lift_speed: f64 = 0.2, unit "m/s", range POSITIVE;
+        /// `tug`: duration of each of the 5 pulls.
+        pub tug_duration: f64 = 0.5, unit "s";
+        /// `tug`: pull force in multiples of the target's weight.
+        pub tug_g: f64 = 1.0, unit "g";
+        /// `tug`: the target must end within this of the palm's rise.
+        pub rise_tolerance: f64 = 0.03, unit "m";
+        /// Friction of every object; negative = each object's own (from `objects`).
+        pub object_friction: f64 = -1.0, unit "1";
+        /// Friction of the table.
+        pub table_friction: f64 = 0.5, unit "1";
+        /// Half size of the table top.
+        pub table_half: f64 = 0.6, unit "m", range POSITIVE;
+        /// Objects farther than this (m, AABB to grasp point) from the grasp point are fixed; 0 =
+        /// every object is dynamic.
+        pub dynamic_radius: f64 = 0.0, unit "m";
+        /// A body faster than this (or non-finite) makes the trial `unstable`.
+        pub explode_speed: f64 = 20.0, unit "m/s", range POSITIVE;
+        /// `released`: table speed (m/s, 0.002 m per 0.01 s step), duration (s), height threshold.
+        pub released_table_speed: f64 = 0.2, unit "m/s";
+        /// `released`: how long the table goes down.
+        pub released_duration: f64 = 1.0, unit "s";
+        /// `released`: success if the target's height changes by at least this.
+        pub released_threshold: f64 = -0.10, unit "m";
+    }
+}
 
 fn procedures(p: &SimulateParams) -> Vec<Procedure> {
     p.procedures
@@ -174,168 +270,6 @@ impl Stage for Simulate {
         INFO
     }
 
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        let d = |name, unit, doc| ParamDoc { name, unit, doc };
-        vec![
-            d(
-                "gripper",
-                "",
-                "the gripper `collision` checked: `fetch`, `franka_panda`, or a TOML path (needs a [dynamics] table)",
-            ),
-            d(
-                "procedures",
-                "",
-                "labels to compute: `tug` (approach, close, lift, 5 tugs) and/or `released` (the authors' table-lowering test)",
-            ),
-            d(
-                "max_trials_per_object",
-                "",
-                "at most this many trials per object, a seeded uniform subset of those that passed (0 = all)",
-            ),
-            d("dt", "s", "physics time step"),
-            d("solver_iterations", "", "rapier solver iterations per step"),
-            d(
-                "contact_frequency",
-                "Hz",
-                "natural frequency of contact constraints (rapier's default 30 lets 60 N fingers sink centimetres into light objects)",
-            ),
-            d(
-                "contact_damping",
-                "",
-                "damping ratio of contact constraints (rapier's default 10)",
-            ),
-            d(
-                "pgs_iterations",
-                "",
-                "inner Gauss-Seidel iterations per solver iteration (rapier's default 1)",
-            ),
-            d(
-                "contact_slop",
-                "m",
-                "penetration the contact solver leaves uncorrected (rapier's default 0.005)",
-            ),
-            d(
-                "contact_recycling",
-                "",
-                "let rapier reuse the contact points of pairs that barely moved (rapier's default true)",
-            ),
-            d(
-                "settle_time",
-                "s",
-                "before the approach the scene settles this long with the gripper at its start; displacements count from there (at least one step)",
-            ),
-            d(
-                "contact_memory",
-                "s",
-                "a finger counts as touching the target if it touched it within this long (0 = this step only)",
-            ),
-            d(
-                "coulomb_friction",
-                "",
-                "one Coulomb friction constraint per contact point instead of rapier's simplified model",
-            ),
-            d(
-                "finger_coupling",
-                "1/s",
-                "a finger ahead of the other by x closes x × this slower, as linked parallel fingers do (0 = independent fingers)",
-            ),
-            d(
-                "grip_force_per_weight",
-                "",
-                "the fingers close with at most this many times the target's weight (0 = the gripper's full force)",
-            ),
-            d(
-                "force_ramp",
-                "s",
-                "the finger force rises linearly from 0 to the gripper's over this time once closing starts (0 = at once)",
-            ),
-            d(
-                "contact_prediction",
-                "m",
-                "distance within which contacts are predicted (rapier's default 0.02 lets speculative contacts kick bodies a centimetre apart)",
-            ),
-            d(
-                "penetration_tolerance",
-                "m",
-                "a gripper part deeper than this inside an object or the table, at the start or during the approach, makes the trial `collided`",
-            ),
-            d(
-                "pregrasp_offset",
-                "m",
-                "`tug`: the palm starts this far back along the gripper's +z",
-            ),
-            d(
-                "approach_speed",
-                "m/s",
-                "`tug`: palm speed on the way to the grasp pose",
-            ),
-            d(
-                "approach_displacement",
-                "m",
-                "`tug`: an object pushed farther than this during the approach makes the trial `collided` (independent of mass)",
-            ),
-            d("close_timeout", "s", "longest closing phase"),
-            d(
-                "stall_speed",
-                "m/s",
-                "a finger slower than this for stall_time has stalled",
-            ),
-            d(
-                "stall_time",
-                "s",
-                "how long both fingers must be stalled to end the closing",
-            ),
-            d("lift_height", "m", "`tug`: how far the palm lifts"),
-            d("lift_speed", "m/s", "`tug`: lift speed"),
-            d(
-                "tug_duration",
-                "s",
-                "`tug`: duration of each of the 5 pulls",
-            ),
-            d(
-                "tug_g",
-                "g",
-                "`tug`: pull force in multiples of the target's weight",
-            ),
-            d(
-                "rise_tolerance",
-                "m",
-                "`tug`: the target must end within this of the palm's rise",
-            ),
-            d(
-                "object_friction",
-                "",
-                "friction of every object; negative = each object's own",
-            ),
-            d("table_friction", "", "friction of the table"),
-            d("table_half", "m", "half size of the table top"),
-            d(
-                "dynamic_radius",
-                "m",
-                "objects farther than this from the grasp point are fixed (0 = all dynamic)",
-            ),
-            d(
-                "explode_speed",
-                "m/s",
-                "a body faster than this (or non-finite) makes the trial `unstable`",
-            ),
-            d(
-                "released_table_speed",
-                "m/s",
-                "`released`: table speed downwards (0.002 m per 0.01 s step)",
-            ),
-            d(
-                "released_duration",
-                "s",
-                "`released`: how long the table goes down",
-            ),
-            d(
-                "released_threshold",
-                "m",
-                "`released`: success if the target's height changes by at least this",
-            ),
-        ]
-    }
     fn check(&self, p: &SimulateParams) -> Result<(), ParamProblem> {
         let bad = |path: &str, message: String| ParamProblem {
             path: path.into(),
@@ -354,44 +288,6 @@ impl Stage for Simulate {
                 "procedures",
                 format!("unknown procedure {x:?} (tug, released)"),
             ));
-        }
-        for (name, v) in [
-            ("dt", p.dt),
-            ("approach_speed", p.approach_speed),
-            ("lift_speed", p.lift_speed),
-            ("contact_frequency", p.contact_frequency),
-            ("explode_speed", p.explode_speed),
-            ("table_half", p.table_half),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(bad(name, format!("must be positive, got {v}")));
-            }
-        }
-        if p.dt > 0.05 {
-            return Err(bad(
-                "dt",
-                format!("{} s is too coarse for grasping (≤ 0.05)", p.dt),
-            ));
-        }
-        for (name, v) in [
-            ("contact_damping", p.contact_damping),
-            ("contact_slop", p.contact_slop),
-            ("force_ramp", p.force_ramp),
-            ("grip_force_per_weight", p.grip_force_per_weight),
-            ("finger_coupling", p.finger_coupling),
-            ("contact_memory", p.contact_memory),
-            ("settle_time", p.settle_time),
-            ("approach_displacement", p.approach_displacement),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(bad(name, format!("must be a finite number ≥ 0, got {v}")));
-            }
-        }
-        if p.pgs_iterations == 0 {
-            return Err(bad("pgs_iterations", "must be at least 1".into()));
-        }
-        if p.solver_iterations == 0 {
-            return Err(bad("solver_iterations", "must be at least 1".into()));
         }
         Ok(())
     }

@@ -12,9 +12,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rapier3d::glamx::Quat;
 
-use super::trial::{
-    GripperModel, NoObserver, Outcome, Procedure, TrialParams, TrialResult, TrialScene, run,
-};
+use super::SimulateParams;
+use super::trial::{GripperModel, NoObserver, Outcome, Procedure, TrialResult, TrialScene, run};
 use super::{passed_candidates, trial_scene};
 use crate::common::columns::Rows;
 use crate::common::inputs::{CandidateKey, candidate_key};
@@ -49,7 +48,7 @@ impl StoredTrial {
         &self,
         model: &GripperModel,
         procedure: Procedure,
-        p: &TrialParams,
+        p: &SimulateParams,
         pose: &Pose,
         mass_scale: f32,
     ) -> TrialResult {
@@ -215,7 +214,7 @@ pub fn perturb(pose: &Pose, mm: f32, deg: f32, rng: &mut ChaCha8Rng) -> Pose {
 }
 
 /// `p` with `key=value` overrides (JSON values; bare words are strings), as `--set` writes them.
-pub fn with_overrides(p: &TrialParams, sets: &[String]) -> Result<TrialParams, String> {
+pub fn with_overrides(p: &SimulateParams, sets: &[String]) -> Result<SimulateParams, String> {
     let mut v = serde_json::to_value(p).map_err(|e| e.to_string())?;
     for s in sets {
         let (k, val) = s
@@ -245,7 +244,7 @@ pub fn robustness(
     trials: &[StoredTrial],
     model: &GripperModel,
     procedure: Procedure,
-    p: &TrialParams,
+    p: &SimulateParams,
     samples: usize,
     seed: u64,
     (mm, deg): (f32, f32),

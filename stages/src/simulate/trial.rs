@@ -32,6 +32,7 @@
 //!
 //! A trial ends as soon as its outcome is decided.
 
+use super::SimulateParams;
 use std::sync::Arc;
 
 use graspforge_datasets::gripper::{Gripper, Role};
@@ -42,7 +43,6 @@ use rapier3d::prelude::{
     InteractionGroups, InteractionTestMode, JointAxis, MassProperties, MotorModel, PhysicsWorld,
     PrismaticJointBuilder, RigidBodyBuilder, RigidBodyHandle, SharedShape, SpringCoefficients,
 };
-use serde::{Deserialize, Serialize};
 
 /// How a trial ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -122,133 +122,6 @@ pub enum Phase {
     Lift,
     Tug,
     LowerTable,
-}
-
-/// The `simulate` stage's parameters: which trials to run (the first three) and the physics
-/// of each trial (the rest, all that `run` reads).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct TrialParams {
-    /// The gripper `collision` checked (`fetch`, `franka_panda`, or a TOML path).
-    pub gripper: String,
-    /// Procedures to label with: `tug`, `released`, or both.
-    pub procedures: Vec<String>,
-    /// At most this many trials per object (0 = every candidate that passed).
-    pub max_trials_per_object: u32,
-    pub dt: f64,
-    pub solver_iterations: u32,
-    /// Natural frequency of contact constraints (Hz; rapier's default is 30, soft enough that
-    /// a finger pressing 60 N sinks centimetres into a light object).
-    pub contact_frequency: f64,
-    /// Damping ratio of contact constraints (rapier's default 10).
-    pub contact_damping: f64,
-    /// Inner Gauss-Seidel iterations per solver iteration (rapier's default 1).
-    pub pgs_iterations: u32,
-    /// Penetration (m) the contact solver leaves uncorrected (rapier's default 0.005, a fifth
-    /// of a small object).
-    pub contact_slop: f64,
-    /// Whether rapier may reuse the contact points of a pair that moved less than 10 slops
-    /// since they were computed (rapier's default: yes).
-    pub contact_recycling: bool,
-    /// Before the approach, the scene settles this long (s) with the gripper at its start, so
-    /// that displacements are measured from rest in this integrator (at least one step).
-    pub settle_time: f64,
-    /// A finger counts as touching the target if it touched it within this long (s): one
-    /// step without a contact point (a contact flickering at the prediction distance) is not a
-    /// lost grip (0 = this step only).
-    pub contact_memory: f64,
-    /// One Coulomb friction constraint per contact point (true) instead of rapier's default
-    /// simplified model (one per group of four contacts plus a twist constraint).
-    pub coulomb_friction: bool,
-    /// Coupling of the two fingers (1/s): a finger ahead of the other by x closes `x` × this
-    /// slower, as a parallel gripper's linked fingers do (0 = independent fingers, whose pair
-    /// with a held object floats freely along the closing axis).
-    pub finger_coupling: f64,
-    /// The fingers close with at most this many times the target's weight (0 = the gripper's
-    /// full force). A rigid Coulomb grip holds whatever the squeeze above its threshold
-    /// (μ · 2F ≥ the load), while 60 N on a gram-scale object is beyond what the contact
-    /// solver resolves; see docs/reference.md.
-    pub grip_force_per_weight: f64,
-    /// The finger force rises linearly from 0 to the gripper's over this time (s) once the
-    /// fingers start closing (0 = the full force at once).
-    pub force_ramp: f64,
-    /// Distance (m) within which contacts are predicted (rapier's default 0.02 lets
-    /// speculative contacts kick bodies that are a centimetre apart).
-    pub contact_prediction: f64,
-    /// A gripper part deeper than this (m) inside an object or the table, at the start or
-    /// during the approach, makes the trial `collided`.
-    pub penetration_tolerance: f64,
-    pub pregrasp_offset: f64,
-    pub approach_speed: f64,
-    /// An object that a gripper part touches during the approach and that has moved farther
-    /// than this (m) makes the trial `collided` (a displacement, so the test does not depend on
-    /// the object's mass).
-    pub approach_displacement: f64,
-    pub close_timeout: f64,
-    /// A finger closing slower than this (m/s) for `stall_time` has stalled.
-    pub stall_speed: f64,
-    pub stall_time: f64,
-    pub lift_height: f64,
-    pub lift_speed: f64,
-    pub tug_duration: f64,
-    pub tug_g: f64,
-    pub rise_tolerance: f64,
-    /// Friction of every object; negative = each object's own (from `objects`).
-    pub object_friction: f64,
-    pub table_friction: f64,
-    pub table_half: f64,
-    /// Objects farther than this (m, AABB to grasp point) from the grasp point are fixed; 0 =
-    /// every object is dynamic.
-    pub dynamic_radius: f64,
-    pub explode_speed: f64,
-    /// `released`: table speed (m/s, 0.002 m per 0.01 s step), duration (s), height threshold.
-    pub released_table_speed: f64,
-    pub released_duration: f64,
-    pub released_threshold: f64,
-}
-
-impl Default for TrialParams {
-    fn default() -> Self {
-        TrialParams {
-            gripper: "fetch".into(),
-            procedures: vec!["tug".into(), "released".into()],
-            max_trials_per_object: 0,
-            dt: 1.0 / 120.0,
-            solver_iterations: 8,
-            contact_frequency: 300.0,
-            contact_damping: 10.0,
-            pgs_iterations: 1,
-            contact_slop: 0.005,
-            contact_recycling: true,
-            force_ramp: 0.0,
-            grip_force_per_weight: 100.0,
-            finger_coupling: 0.0,
-            coulomb_friction: true,
-            contact_memory: 0.0,
-            settle_time: 0.1,
-            contact_prediction: 0.002,
-            penetration_tolerance: 0.005,
-            pregrasp_offset: 0.05,
-            approach_speed: 0.2,
-            approach_displacement: 0.005,
-            close_timeout: 1.5,
-            stall_speed: 0.002,
-            stall_time: 0.05,
-            lift_height: 0.10,
-            lift_speed: 0.2,
-            tug_duration: 0.5,
-            tug_g: 1.0,
-            rise_tolerance: 0.03,
-            object_friction: -1.0,
-            table_friction: 0.5,
-            table_half: 0.6,
-            dynamic_radius: 0.0,
-            explode_speed: 20.0,
-            released_table_speed: 0.2,
-            released_duration: 1.0,
-            released_threshold: -0.10,
-        }
-    }
 }
 
 /// One object of the scene, ready for physics.
@@ -399,7 +272,7 @@ fn build(
     g: &GripperModel,
     pose: &Pose,
     start: &Pose,
-    p: &TrialParams,
+    p: &SimulateParams,
     table_kinematic: bool,
 ) -> Option<World> {
     let mut w = PhysicsWorld::new();
@@ -534,7 +407,7 @@ impl World {
     fn target(&self) -> RigidBodyHandle {
         self.objects[0].1
     }
-    fn step(&mut self, p: &TrialParams, obs: &mut dyn Observer, phase: Phase) -> bool {
+    fn step(&mut self, p: &SimulateParams, obs: &mut dyn Observer, phase: Phase) -> bool {
         self.w.step();
         self.steps += 1;
         let t = self.target();
@@ -709,7 +582,7 @@ pub fn run(
     g: &GripperModel,
     pose: &Pose,
     procedure: Procedure,
-    p: &TrialParams,
+    p: &SimulateParams,
     obs: &mut dyn Observer,
 ) -> Option<TrialResult> {
     let dt = p.dt as f32;
@@ -1215,8 +1088,8 @@ pub mod cases {
     }
 
     /// Run a case under `p` (with the case's friction override).
-    pub fn run_case(c: &Case, p: &TrialParams) -> TrialResult {
-        let p = TrialParams {
+    pub fn run_case(c: &Case, p: &SimulateParams) -> TrialResult {
+        let p = SimulateParams {
             object_friction: c.object_friction,
             ..p.clone()
         };
@@ -1240,7 +1113,7 @@ mod tests {
 
     #[test]
     fn every_known_answer_trial_gets_its_label() {
-        let p = TrialParams::default();
+        let p = SimulateParams::default();
         let mut wrong = Vec::new();
         for c in all() {
             let r = run_case(&c, &p);
@@ -1256,7 +1129,7 @@ mod tests {
 
     #[test]
     fn the_box_rises_with_the_palm_and_a_stack_trial_repeats_exactly() {
-        let p = TrialParams::default();
+        let p = SimulateParams::default();
         let s = TrialScene {
             bodies: vec![block(1, [0.025; 3], 0.1, 1.0, Vec3::new(0.0, 0.0, 0.025))],
         };
@@ -1285,7 +1158,7 @@ mod tests {
     /// parameter docs say, before anything moves.
     #[test]
     fn a_gripper_starting_inside_the_table_collides() {
-        let p = TrialParams::default();
+        let p = SimulateParams::default();
         let s = TrialScene {
             bodies: vec![block(1, [0.025; 3], 0.1, 1.0, Vec3::new(0.0, 0.0, 0.025))],
         };
@@ -1309,7 +1182,7 @@ mod tests {
     /// weighs: the test is a displacement or a penetration, not an impulse.
     #[test]
     fn an_approach_collision_does_not_depend_on_mass() {
-        let p = TrialParams::default();
+        let p = SimulateParams::default();
         for mass in [0.001, 0.1, 2.0] {
             let s = TrialScene {
                 bodies: vec![block(1, [0.025; 3], mass, 1.0, Vec3::new(0.0, 0.0, 0.025))],
@@ -1337,7 +1210,7 @@ mod tests {
                 &fetch(),
                 &pose,
                 Procedure::Tug,
-                &TrialParams::default(),
+                &SimulateParams::default(),
                 &mut NoObserver
             )
             .is_none()

@@ -18,8 +18,8 @@ use std::sync::Arc;
 
 use arrow_array::{BooleanArray, RecordBatch, StringArray};
 use graspforge_pipeline::{
-    ParamDoc, ParamProblem, PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError,
-    StageInfo, derive_seed,
+    ParamProblem, PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError, StageInfo,
+    derive_seed,
 };
 use graspforge_schemas::splits as schema;
 use serde::{Deserialize, Serialize};
@@ -27,26 +27,16 @@ use serde_json::json;
 
 pub const NAME: &str = names::SPLITS;
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SplitsParams {
-    /// Fractions of scenes in train and val (test gets the rest).
-    pub train: f64,
-    pub val: f64,
-    /// Fraction of objects held out as novel.
-    pub novel_objects: f64,
-    /// Fraction of test scenes tagged novel (made of novel objects only).
-    pub novel_test: f64,
-}
-
-impl Default for SplitsParams {
-    fn default() -> Self {
-        SplitsParams {
-            train: 0.8,
-            val: 0.1,
-            novel_objects: 0.1,
-            novel_test: 0.5,
-        }
+graspforge_pipeline::params! {
+    pub struct SplitsParams {
+        /// Fractions of scenes in train and val (test gets the rest).
+        pub train: f64 = 0.8, unit "1";
+        /// Fraction of scenes in val (test gets the rest).
+        pub val: f64 = 0.1, unit "1";
+        /// Fraction of objects held out as novel.
+        pub novel_objects: f64 = 0.1, unit "1";
+        /// Fraction of test scenes tagged novel (made of novel objects only).
+        pub novel_test: f64 = 0.5, unit "1";
     }
 }
 
@@ -107,23 +97,6 @@ impl Stage for Splits {
         INFO
     }
 
-    fn param_docs(&self) -> Vec<ParamDoc> {
-        let d = |name, unit, doc| ParamDoc { name, unit, doc };
-        vec![
-            d("train", "", "fraction of scenes in train"),
-            d("val", "", "fraction of scenes in val (test gets the rest)"),
-            d(
-                "novel_objects",
-                "",
-                "fraction of objects held out as novel (only in novel test scenes)",
-            ),
-            d(
-                "novel_test",
-                "",
-                "fraction of test scenes tagged novel (made of novel objects only)",
-            ),
-        ]
-    }
     fn check(&self, p: &SplitsParams) -> Result<(), ParamProblem> {
         for (name, v) in [
             ("train", p.train),
