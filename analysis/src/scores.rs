@@ -469,7 +469,8 @@ impl Stage for Scores {
         Ok(())
     }
     fn plan(&self, _p: &ScoresParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
-        Ok(ctx.upstream[graspforge_stages::names::SIMULATE]
+        Ok(ctx
+            .upstream(graspforge_stages::names::SIMULATE)?
             .iter()
             .map(|s| ShardPlan {
                 id: s.id.clone(),

@@ -29,6 +29,36 @@ pub struct ShardPlan {
     pub data: Value,
 }
 
+impl ShardPlan {
+    /// A shard with no fingerprint, upstream reads or plan data.
+    pub fn new(id: impl Into<String>) -> Self {
+        ShardPlan {
+            id: id.into(),
+            fingerprint: None,
+            reads: Vec::new(),
+            data: Value::Null,
+        }
+    }
+    /// The same shard carrying `data` (a stage's own plan type) for `run_shard`.
+    pub fn with_data<T: Serialize>(mut self, data: &T) -> Self {
+        self.data = serde_json::to_value(data).expect("plan data serialises");
+        self
+    }
+    /// This shard's plan data as the type `plan` wrote.
+    pub fn data<T: DeserializeOwned>(&self) -> Result<T, StageError> {
+        plan_data(&self.id, &self.data)
+    }
+}
+
+fn plan_data<T: DeserializeOwned>(id: &str, v: &Value) -> Result<T, StageError> {
+    serde_json::from_value(v.clone()).map_err(|e| {
+        StageError::new(format!(
+            "shard {id}: plan data is not a {}: {e}",
+            std::any::type_name::<T>()
+        ))
+    })
+}
+
 /// An upstream shard as planned, with its key and what it reads in turn (so a stage can read
 /// its upstream's inputs too, e.g. `clouds` reads the object meshes a scene uses).
 #[derive(Debug, Clone)]
@@ -40,11 +70,29 @@ pub struct PlannedShard {
     pub data: Value,
 }
 
+impl PlannedShard {
+    /// The upstream stage's plan data for this shard, as the type it wrote.
+    pub fn data<T: DeserializeOwned>(&self) -> Result<T, StageError> {
+        plan_data(&self.id, &self.data)
+    }
+}
+
 /// What `plan` sees.
 pub struct PlanContext<'a> {
     pub recipe_seed: u64,
     /// For every input stage, its planned shards in plan order.
     pub upstream: &'a BTreeMap<String, Vec<PlannedShard>>,
+}
+
+impl PlanContext<'_> {
+    /// The planned shards of input `stage`, or an error naming it if the recipe has none
+    /// (an optional input the recipe left out, or a stage that forgot to declare an input).
+    pub fn upstream(&self, stage: &str) -> Result<&[PlannedShard], StageError> {
+        self.upstream
+            .get(stage)
+            .map(Vec::as_slice)
+            .ok_or_else(|| StageError::new(format!("no planned shards of input stage `{stage}`")))
+    }
 }
 
 /// Reads committed upstream tables for `run_shard`.

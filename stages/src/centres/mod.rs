@@ -149,7 +149,8 @@ impl Stage for Centres {
         Ok(())
     }
     fn plan(&self, _p: &CentresParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
-        Ok(ctx.upstream[crate::names::CLOUDS]
+        Ok(ctx
+            .upstream(crate::names::CLOUDS)?
             .iter()
             .map(|c| ShardPlan {
                 id: c.id.clone(),

@@ -175,7 +175,8 @@ impl Stage for Clouds {
         Ok(())
     }
     fn plan(&self, _p: &CloudsParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
-        Ok(ctx.upstream[crate::names::SCENES]
+        Ok(ctx
+            .upstream(crate::names::SCENES)?
             .iter()
             .map(|s| {
                 let mut reads = vec![(crate::names::SCENES.to_string(), s.id.clone())];

@@ -17,11 +17,12 @@ use crate::common::columns::Rows;
 /// One shard per shard of `stage` (named by scene id), reading it, the scene of the same id and
 /// the objects that scene uses.
 pub fn plan_per_scene(ctx: &PlanContext, stage: &str) -> Result<Vec<ShardPlan>, StageError> {
-    let scenes: BTreeMap<&str, &PlannedShard> = ctx.upstream[crate::names::SCENES]
+    let scenes: BTreeMap<&str, &PlannedShard> = ctx
+        .upstream(crate::names::SCENES)?
         .iter()
         .map(|s| (s.id.as_str(), s))
         .collect();
-    ctx.upstream[stage]
+    ctx.upstream(stage)?
         .iter()
         .map(|c| {
             let scene = scenes

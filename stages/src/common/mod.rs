@@ -10,3 +10,4 @@ pub mod geometry;
 pub mod gripper_frame;
 pub mod inputs;
 pub mod render;
+pub mod split_rule;

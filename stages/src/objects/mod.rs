@@ -22,7 +22,8 @@ use graspforge_pipeline::{
     StageInfo,
 };
 use graspforge_schemas::objects as schema;
-use serde_json::{Value, json};
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
 
 pub const NAME: &str = names::OBJECTS;
 
@@ -197,8 +198,9 @@ impl Stage for Objects {
                         id,
                         fingerprint: Some(blake3::Hash::from_bytes(fp).to_hex().to_string()),
                         reads: vec![],
-                        data: json!({ "spec": spec_json }),
+                        data: serde_json::Value::Null,
                     }
+                    .with_data(&ObjectPlan::Builtin { spec })
                 })
                 .collect());
         }
@@ -211,7 +213,10 @@ impl Stage for Objects {
                 let (bytes_hash, fp) = match std::fs::read(&o.path) {
                     Ok(b) => {
                         let h = blake3::hash(&b).to_hex().to_string();
-                        let fp = KeyEncoder::new("graspforge/objects/file/v1").str(&h).str(&canonical_json(&meta)).finish();
+                        let fp = KeyEncoder::new("graspforge/objects/file/v1")
+                            .str(&h)
+                            .str(&canonical_json(&meta))
+                            .finish();
                         (Some(h), blake3::Hash::from_bytes(fp).to_hex().to_string())
                     }
                     // Keep the object in the plan; run_shard turns this into a reject.
@@ -221,8 +226,14 @@ impl Stage for Objects {
                     id: o.id,
                     fingerprint: Some(fp),
                     reads: vec![],
-                    data: json!({ "path": o.path, "file": o.rel_path, "meta": meta, "bytes_blake3": bytes_hash }),
+                    data: serde_json::Value::Null,
                 }
+                .with_data(&ObjectPlan::File {
+                    path: o.path.clone(),
+                    file: o.rel_path.clone(),
+                    meta: o.meta.clone(),
+                    bytes_blake3: bytes_hash,
+                })
             })
             .collect())
     }
@@ -233,8 +244,8 @@ impl Stage for Objects {
         _ctx: &ShardContext,
     ) -> Result<ShardOutput, StageError> {
         let t0 = std::time::Instant::now();
-        let result = if let Some(spec) = shard.data.get("spec") {
-            let spec: Spec = serde_json::from_value(spec.clone()).map_err(StageError::caused_by)?;
+        let plan: ObjectPlan = shard.data()?;
+        let result = if let ObjectPlan::Builtin { spec } = &plan {
             let raw = builtin::mesh(&spec);
             let file = shard.id.clone();
             process(
@@ -279,11 +290,10 @@ impl Stage for Objects {
             }
             Err(e) => out.rejects.push(Reject {
                 item: shard.id.clone(),
-                file: shard
-                    .data
-                    .get("file")
-                    .and_then(|f| f.as_str())
-                    .map(str::to_string),
+                file: match &plan {
+                    ObjectPlan::File { file, .. } => Some(file.clone()),
+                    ObjectPlan::Builtin { .. } => None,
+                },
                 field: e.field(),
                 reason: e.reason().into(),
                 detail: e.to_string(),
@@ -293,6 +303,22 @@ impl Stage for Objects {
             .insert("seconds".into(), t0.elapsed().as_secs_f64());
         Ok(out)
     }
+}
+
+/// What `plan` hands `run_shard`: a built-in object's drawn shape, or a mesh file with its
+/// metadata and the digest its fingerprint was computed from.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+enum ObjectPlan {
+    Builtin {
+        spec: Spec,
+    },
+    File {
+        path: std::path::PathBuf,
+        /// The path relative to the source folder, as rejects name it.
+        file: String,
+        meta: MetaEntry,
+        bytes_blake3: Option<String>,
+    },
 }
 
 struct Info {
@@ -311,10 +337,19 @@ struct Info {
 type Ingested = Result<(Info, Processed), MeshError>;
 
 fn ingest_file(p: &ObjectsParams, shard: &ShardPlan) -> Result<Ingested, StageError> {
-    let path = shard.data["path"].as_str().unwrap_or_default();
-    let file = shard.data["file"].as_str().unwrap_or_default().to_string();
-    let meta: MetaEntry =
-        serde_json::from_value(shard.data["meta"].clone()).map_err(StageError::caused_by)?;
+    let ObjectPlan::File {
+        path,
+        file,
+        meta,
+        bytes_blake3,
+    } = shard.data()?
+    else {
+        return Err(StageError::new(format!(
+            "objects/{}: not a file object",
+            shard.id
+        )));
+    };
+    let path = path.as_path();
     let bad_meta = |field: &str, message: String| MeshError::BadMetadata {
         file: format!("{}/{}", p.source, p.metadata_file),
         field: format!("objects.{}.{field}", shard.id),
@@ -330,9 +365,10 @@ fn ingest_file(p: &ObjectsParams, shard: &ShardPlan) -> Result<Ingested, StageEr
         }
     };
     let h = blake3::hash(&bytes).to_hex().to_string();
-    if shard.data["bytes_blake3"].as_str() != Some(h.as_str()) {
+    if bytes_blake3.as_deref() != Some(h.as_str()) {
         return Err(StageError::new(format!(
-            "{path} changed since the run was planned; run again"
+            "{} changed since the run was planned; run again",
+            path.display()
         )));
     }
     let units = meta.units.clone().unwrap_or_else(|| p.units.clone());

@@ -25,10 +25,11 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rapier3d::glamx::{Mat3, Quat};
 use rapier3d::prelude::{ColliderBuilder, PhysicsWorld, RigidBodyBuilder, RigidBodyHandle};
-use serde_json::json;
+use serde::{Deserialize, Serialize};
 
 use crate::common::arrays::fixed_f64;
 use crate::common::bodies::{Body, load_body};
+use crate::common::split_rule::{Rule, SplitsPlan};
 
 pub const NAME: &str = names::SCENES;
 
@@ -128,6 +129,14 @@ impl ScenesParams {
     }
 }
 
+/// What `plan` hands `run_shard`: the objects to drop, in order, and the scene's split and
+/// tag when the recipe has a `splits` stage.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ScenePlan {
+    pub instances: Vec<String>,
+    pub split: Option<[String; 2]>,
+}
+
 /// The stage's static facts, in one place.
 pub const INFO: StageInfo = StageInfo {
     name: NAME,
@@ -211,7 +220,7 @@ impl Stage for Scenes {
         Ok(())
     }
     fn plan(&self, p: &ScenesParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
-        let objects = &ctx.upstream[crate::names::OBJECTS];
+        let objects = &ctx.upstream(crate::names::OBJECTS)?;
         if objects.is_empty() {
             return Err(StageError::new("the objects stage plans no objects"));
         }
@@ -230,11 +239,8 @@ impl Stage for Scenes {
             return Err(StageError::new("source_weights give every object weight 0"));
         }
         // With a `splits` stage: each scene's split and tag, and the objects it may draw.
-        let rule: Option<crate::splits::Rule> = match ctx.upstream.get(crate::splits::NAME) {
-            Some(s) => Some(
-                serde_json::from_value(s[0].data["rule"].clone())
-                    .map_err(|e| StageError::new(format!("splits rule: {e}")))?,
-            ),
+        let rule: Option<Rule> = match ctx.upstream.get(names::SPLITS) {
+            Some(s) => Some(s[0].data::<SplitsPlan>()?.rule),
             None => None,
         };
         Ok((0..p.count)
@@ -275,7 +281,7 @@ impl Stage for Scenes {
                     .map(|o| (crate::names::OBJECTS.to_string(), o.clone()))
                     .collect();
                 if split.is_some() {
-                    reads.push((crate::splits::NAME.to_string(), "all".to_string()));
+                    reads.push((names::SPLITS.to_string(), "all".to_string()));
                 }
                 reads.sort();
                 reads.dedup();
@@ -283,8 +289,12 @@ impl Stage for Scenes {
                     id,
                     fingerprint: None,
                     reads,
-                    data: json!({ "instances": ids, "split": split }),
+                    data: serde_json::Value::Null,
                 }
+                .with_data(&ScenePlan {
+                    instances: ids,
+                    split: split.map(|(s, t)| [s.to_string(), t.to_string()]),
+                })
             })
             .collect())
     }
@@ -294,17 +304,16 @@ impl Stage for Scenes {
         shard: &ShardPlan,
         ctx: &ShardContext,
     ) -> Result<ShardOutput, StageError> {
-        let ids: Vec<String> = serde_json::from_value(shard.data["instances"].clone())
-            .map_err(StageError::caused_by)?;
+        let ScenePlan {
+            instances: ids,
+            split,
+        } = shard.data()?;
         let mut cache: BTreeMap<String, Option<Arc<Body>>> = BTreeMap::new();
         for id in &ids {
             if !cache.contains_key(id) {
                 cache.insert(id.clone(), load_body(ctx, id)?.map(Arc::new));
             }
         }
-        let split = shard.data["split"]
-            .as_array()
-            .map(|v| [0, 1].map(|k| v.get(k).and_then(|x| x.as_str()).unwrap_or("").to_string()));
         // Similar-test scenes: one seeded scale per instance (recipe seed, stage, scene/instance).
         let similar = split
             .as_ref()

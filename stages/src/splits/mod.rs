@@ -19,11 +19,8 @@ use std::sync::Arc;
 use arrow_array::{BooleanArray, RecordBatch, StringArray};
 use graspforge_pipeline::{
     ParamProblem, PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError, StageInfo,
-    derive_seed,
 };
 use graspforge_schemas::splits as schema;
-use serde::{Deserialize, Serialize};
-use serde_json::json;
 
 pub const NAME: &str = names::SPLITS;
 
@@ -40,42 +37,7 @@ graspforge_pipeline::params! {
     }
 }
 
-/// The rule, as `scenes` receives it through the plan.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Rule {
-    pub seed: u64,
-    pub train: f64,
-    pub val: f64,
-    pub novel_test: f64,
-    /// Novel object ids, sorted.
-    pub novel: Vec<String>,
-}
-
-/// A uniform draw in [0, 1) from (recipe seed, stage, item).
-pub fn unit(seed: u64, stage: &str, item: &str) -> f64 {
-    (derive_seed(seed, stage, item) >> 11) as f64 / (1u64 << 53) as f64
-}
-
-impl Rule {
-    /// (split, tag) of a scene.
-    pub fn scene(&self, scene: &str) -> (&'static str, &'static str) {
-        let u = unit(self.seed, NAME, &format!("scene/{scene}"));
-        if u < self.train {
-            ("train", "similar")
-        } else if u < self.train + self.val {
-            ("val", "similar")
-        } else if unit(self.seed, NAME, &format!("scene-tag/{scene}")) < self.novel_test {
-            ("test", "novel")
-        } else {
-            ("test", "similar")
-        }
-    }
-    pub fn is_novel(&self, object: &str) -> bool {
-        self.novel
-            .binary_search_by(|o| o.as_str().cmp(object))
-            .is_ok()
-    }
-}
+pub use crate::common::split_rule::{Rule, SplitsPlan, unit};
 
 /// The stage's static facts, in one place.
 pub const INFO: StageInfo = StageInfo {
@@ -120,7 +82,8 @@ impl Stage for Splits {
         Ok(())
     }
     fn plan(&self, p: &SplitsParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
-        let mut ids: Vec<&str> = ctx.upstream[crate::names::OBJECTS]
+        let mut ids: Vec<&str> = ctx
+            .upstream(crate::names::OBJECTS)?
             .iter()
             .map(|o| o.id.as_str())
             .collect();
@@ -139,12 +102,18 @@ impl Stage for Splits {
         };
         // The object list is the shard's only input: it enters the key as the fingerprint.
         let fingerprint = blake3::hash(ids.join("\n").as_bytes()).to_hex().to_string();
-        Ok(vec![ShardPlan {
-            id: "all".into(),
-            fingerprint: Some(fingerprint),
-            reads: Vec::new(),
-            data: json!({ "rule": rule, "objects": ids }),
-        }])
+        Ok(vec![
+            ShardPlan {
+                id: "all".into(),
+                fingerprint: Some(fingerprint),
+                reads: Vec::new(),
+                data: serde_json::Value::Null,
+            }
+            .with_data(&SplitsPlan {
+                rule,
+                objects: ids.iter().map(|s| s.to_string()).collect(),
+            }),
+        ])
     }
     fn run_shard(
         &self,
@@ -152,10 +121,7 @@ impl Stage for Splits {
         shard: &ShardPlan,
         _ctx: &ShardContext,
     ) -> Result<ShardOutput, StageError> {
-        let rule: Rule =
-            serde_json::from_value(shard.data["rule"].clone()).map_err(StageError::caused_by)?;
-        let ids: Vec<String> =
-            serde_json::from_value(shard.data["objects"].clone()).map_err(StageError::caused_by)?;
+        let SplitsPlan { rule, objects: ids } = shard.data()?;
         let mut out = ShardOutput::default();
         out.metrics
             .insert("novel_objects".into(), rule.novel.len() as f64);

@@ -1,0 +1,208 @@
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use graspforge_pipeline::engine::Engine;
+use graspforge_pipeline::{PipelineError, Registry};
+
+use super::*;
+
+/// The arguments of `graspforge audit` (its help text is on `Command` in main.rs).
+#[derive(Args)]
+pub struct AuditArgs {
+    #[arg(long)]
+    pub store: Option<String>,
+    /// Recipe (default: the last run's).
+    #[arg(long)]
+    pub recipe: Option<PathBuf>,
+    /// Which simulated label to rate: `tug` or `released`.
+    #[arg(long, default_value = "tug")]
+    pub label: String,
+    /// Label robustness: re-run this many sampled trials from a pose moved 1 mm and
+    /// turned 1° (0 = skip).
+    #[arg(long, default_value_t = 200)]
+    pub robustness: usize,
+    /// Flag an object whose labels flip more often than this under that perturbation.
+    #[arg(long, default_value_t = 0.25)]
+    pub flip_threshold: f64,
+    /// Also write an HTML report with PNG plots to this folder (index.html).
+    #[arg(long)]
+    pub html: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn audit(a: AuditArgs, registry: Registry) -> Result<ExitCode> {
+    let AuditArgs {
+        store,
+        recipe,
+        label,
+        robustness,
+        flip_threshold,
+        html,
+        json,
+    } = a;
+    if label != "tug" && label != "released" {
+        anyhow::bail!(PipelineError::Usage(format!(
+            "--label {label:?}: expected tug or released"
+        )));
+    }
+    let (engine, r) = engine_and_recipe(store, recipe.as_deref(), registry)?;
+    let check = graspforge_analysis::audit::RobustnessCheck {
+        samples: robustness,
+        threshold: flip_threshold,
+    };
+    let a = graspforge_analysis::audit::audit(&engine, &r, &label, check)?;
+    if json {
+        print_json(&a);
+    } else {
+        print!("{}", graspforge_analysis::audit::render_text(&a));
+    }
+    if let Some(dir) = &html {
+        let path = graspforge_analysis::report::write_html(&a, dir)
+            .map_err(|m| anyhow::anyhow!("writing the HTML report: {m}"))?;
+        if !json {
+            println!("\nwrote {}", path.display());
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The arguments of `graspforge diff` (its help text is on `Command` in main.rs).
+#[derive(Args)]
+pub struct DiffArgs {
+    pub a: String,
+    pub b: String,
+    #[arg(long)]
+    pub store: Option<String>,
+    /// Write the changed trials to this Parquet file (schema `trial_changes`).
+    #[arg(long)]
+    pub changes: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn diff(a: DiffArgs, registry: Registry) -> Result<ExitCode> {
+    let DiffArgs {
+        a,
+        b,
+        store,
+        changes,
+        json,
+    } = a;
+    use graspforge_analysis::diff;
+    let home = Engine::new(open_store(store, None)?, registry.clone());
+    let tags: Vec<String> = home.tags()?.into_iter().map(|t| t.name).collect();
+    // A tag of the store, or another store's current state.
+    let open = |x: &str| -> Result<(Engine, bool)> {
+        if tags.iter().any(|t| t == x) {
+            return Ok((Engine::new(home.store.clone(), registry.clone()), true));
+        }
+        if std::path::Path::new(x).join("_log").is_dir() {
+            return Ok((
+                Engine::new(open_store(Some(x.into()), None)?, registry.clone()),
+                false,
+            ));
+        }
+        anyhow::bail!(PipelineError::Usage(format!(
+            "{x}: neither a tag of {} ({}) nor a store",
+            home.store.description(),
+            if tags.is_empty() {
+                "it has none".into()
+            } else {
+                tags.join(", ")
+            }
+        )))
+    };
+    let (ea, ta) = open(&a)?;
+    let (eb, tb) = open(&b)?;
+    let snap =
+        |e: &Engine, x: &str, is_tag: bool| -> Result<graspforge_pipeline::engine::Snapshot> {
+            if is_tag {
+                Ok(e.snapshot(Some(x), None)?)
+            } else {
+                let r = recipe_or_recorded(e, None)?;
+                Ok(e.snapshot(None, Some(&r))?)
+            }
+        };
+    let sa = diff::Side {
+        snapshot: snap(&ea, &a, ta)?,
+        engine: &ea,
+    };
+    let sb = diff::Side {
+        snapshot: snap(&eb, &b, tb)?,
+        engine: &eb,
+    };
+    let rep = diff::diff(&sa, &sb)?;
+    if let Some(path) = &changes {
+        std::fs::write(path, diff::changes_parquet(&rep)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    if json {
+        print_json(&rep);
+    } else {
+        print!("{}", diff::render_text(&rep));
+        if let Some(path) = &changes {
+            println!(
+                "\nwrote {} changed trials to {}",
+                rep.changes.len(),
+                path.display()
+            );
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The arguments of `graspforge export` (its help text is on `Command` in main.rs).
+#[derive(Args)]
+pub struct ExportArgs {
+    /// Output folder (OUT/split=<split>/scene-<id>.parquet).
+    #[arg(long)]
+    pub training: PathBuf,
+    /// Points per cloud (a seeded uniform subset; clouds with fewer keep all).
+    #[arg(long, default_value_t = 40_000)]
+    pub points: usize,
+    #[arg(long)]
+    pub store: Option<String>,
+    /// Recipe (default: the last run's).
+    #[arg(long)]
+    pub recipe: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn export(a: ExportArgs, registry: Registry) -> Result<ExitCode> {
+    let ExportArgs {
+        training,
+        points,
+        store,
+        recipe,
+        json,
+    } = a;
+    let (engine, r) = engine_and_recipe(store, recipe.as_deref(), registry)?;
+    let rep = graspforge_analysis::export::export_training(&engine, &r, &training, points)?;
+    if json {
+        print_json(&rep);
+    } else {
+        let mut by: BTreeMap<&str, (usize, usize, u64)> = BTreeMap::new();
+        for f in &rep.files {
+            let e = by.entry(f.split.as_str()).or_default();
+            e.0 += 1;
+            e.1 += f.rows;
+            e.2 += f.bytes;
+        }
+        for (split, (files, rows, bytes)) in by {
+            println!(
+                "{split}: {rows} clouds in {files} files, {:.1} MB",
+                bytes as f64 / 1e6
+            );
+        }
+        println!(
+            "wrote {} (at most {} points per cloud)",
+            rep.out, rep.points
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,136 @@
+//! The subcommands, by family: `run`; the store (`status`, `verify`, `gc`, `tag`); looking
+//! at data (`render-scene`, `replay`, `stages`, `schemas`); the label analysis (`audit`,
+//! `diff`, `export`). This module holds what several of them share.
+
+use std::collections::BTreeMap;
+
+use anyhow::{Context, Result};
+use graspforge_pipeline::engine::{Engine, StatusReport};
+use graspforge_pipeline::{PipelineError, Recipe, RecipeFile, Registry, Store};
+
+pub mod analysis;
+pub mod look;
+pub mod run;
+pub mod store;
+
+const DEFAULT_STORE: &str = "graspforge-store";
+
+pub fn registry() -> Registry {
+    graspforge_analysis::registry()
+}
+
+pub fn load_recipe(
+    path: &std::path::Path,
+    sets: &[String],
+    registry: &Registry,
+) -> Result<(Recipe, Option<String>)> {
+    let mut file = RecipeFile::load(path)?;
+    for s in sets {
+        file.apply_set(s)?;
+    }
+    let store = file.store.clone();
+    Ok((Recipe::resolve(&file, registry)?, store))
+}
+
+pub fn open_store(flag: Option<String>, recipe_store: Option<String>) -> Result<Store> {
+    let loc = flag
+        .or(recipe_store)
+        .unwrap_or_else(|| DEFAULT_STORE.to_string());
+    Store::open(&loc).with_context(|| format!("opening store {loc}"))
+}
+
+pub fn print_json<T: serde::Serialize>(v: &T) {
+    println!(
+        "{}",
+        serde_json::to_string_pretty(v).expect("reports serialise")
+    );
+}
+
+/// The store's engine and the recipe to read it with: the one given, or the last run's.
+pub fn engine_and_recipe(
+    store: Option<String>,
+    recipe: Option<&std::path::Path>,
+    registry: Registry,
+) -> Result<(Engine, graspforge_pipeline::Recipe)> {
+    let (r, rs) = match recipe {
+        Some(p) => {
+            let (r, rs) = load_recipe(p, &[], &registry)?;
+            (Some(r), rs)
+        }
+        None => (None, None),
+    };
+    let engine = Engine::new(open_store(store, rs)?, registry);
+    let r = recipe_or_recorded(&engine, r)?;
+    Ok((engine, r))
+}
+
+/// The recipe given, or else the one the store's last run recorded.
+pub fn recipe_or_recorded(
+    engine: &Engine,
+    r: Option<graspforge_pipeline::Recipe>,
+) -> Result<graspforge_pipeline::Recipe> {
+    Ok(match r {
+        Some(r) => r,
+        None => engine.recorded_recipe()?.ok_or_else(|| {
+            PipelineError::Usage("the store has no recorded run: pass --recipe".into())
+        })?,
+    })
+}
+
+/// A metric total: whole numbers without decimals.
+pub fn count(v: f64) -> String {
+    if v.fract() == 0.0 && v.abs() < 1e15 {
+        format!("{}", v as i64)
+    } else {
+        format!("{v:.3}")
+    }
+}
+
+pub fn print_status(st: &StatusReport) {
+    println!(
+        "store {} ({} commits), recipe {}",
+        st.store, st.log_entries, st.recipe
+    );
+    println!(
+        "{:>12} {:>9} {:>9} {:>7} {:>8} {:>9}",
+        "stage", "committed", "planned", "stale", "missing", "orphaned"
+    );
+    for s in &st.stages {
+        println!(
+            "{:>12} {:>9} {:>9} {:>7} {:>8} {:>9}",
+            s.stage, s.committed, s.planned, s.stale, s.missing, s.orphaned
+        );
+    }
+    // What each stage produced and what each rule removed, over its current commits.
+    for s in st.stages.iter().filter(|s| s.committed > 0) {
+        let rows: Vec<String> = s.rows.iter().map(|(t, n)| format!("{t} {n}")).collect();
+        println!(
+            "{}: rows: {}; {:.1} s of shard time",
+            s.stage,
+            rows.join(", "),
+            s.shard_seconds
+        );
+        let mut groups: BTreeMap<&str, Vec<String>> = BTreeMap::new();
+        for (k, v) in &s.metrics {
+            let (group, name) = k.split_once('.').unwrap_or(("", k));
+            groups
+                .entry(group)
+                .or_default()
+                .push(format!("{name} {}", count(*v)));
+        }
+        for (group, items) in groups {
+            let label = if group.is_empty() { "counts" } else { group };
+            println!("  {label}: {}", items.join(", "));
+        }
+    }
+    for s in &st.stages {
+        for sh in &s.stale_shards {
+            println!(
+                "stale {}/{}: {}",
+                s.stage,
+                sh.shard_id,
+                sh.reasons.join("; ")
+            );
+        }
+    }
+}

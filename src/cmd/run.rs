@@ -1,0 +1,114 @@
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Result;
+use clap::Args;
+use graspforge_pipeline::Registry;
+use graspforge_pipeline::engine::{Engine, RunOptions};
+use graspforge_pipeline::parquet_io::Layout;
+
+use super::*;
+
+/// The arguments of `graspforge run` (its help text is on `Command` in main.rs).
+#[derive(Args)]
+pub struct RunArgs {
+    pub recipe: PathBuf,
+    /// Store folder (or memory://); default: the recipe's `store`, else ./graspforge-store.
+    #[arg(long)]
+    pub store: Option<String>,
+    /// Override a parameter: STAGE.PARAM=VALUE (VALUE is TOML; bare words are strings).
+    #[arg(long = "set", value_name = "STAGE.PARAM=VALUE")]
+    pub sets: Vec<String>,
+    /// Run only this stage and the stages it reads.
+    #[arg(long)]
+    pub until: Option<String>,
+    /// Worker threads (default: one per core). Never changes the output.
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Rows per Parquet row group (layout only: not part of any key).
+    #[arg(long, default_value_t = Layout::default().row_group_rows)]
+    pub row_group_rows: usize,
+    /// No progress bars.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Print the run report as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(a: RunArgs, registry: Registry) -> Result<ExitCode> {
+    let RunArgs {
+        recipe,
+        store,
+        sets,
+        until,
+        threads,
+        row_group_rows,
+        quiet,
+        json,
+    } = a;
+    let (mut r, recipe_store) = load_recipe(&recipe, &sets, &registry)?;
+    if let Some(u) = &until {
+        r = r.until(u, &registry)?;
+    }
+    let store = open_store(store, recipe_store)?;
+    let engine = Engine::new(store, registry);
+    if !json {
+        println!("store: {}", engine.store.description());
+    }
+    let opts = RunOptions {
+        threads,
+        quiet,
+        layout: Layout {
+            row_group_rows,
+            ..Layout::default()
+        },
+    };
+    let report = engine.run(&r, &opts)?;
+    if json {
+        print_json(&report);
+    } else {
+        for s in &report.stages {
+            println!(
+                "{:>10}: {} planned, {} cached, {} built{}, {} failed{} in {:.1}s",
+                s.stage,
+                s.planned,
+                s.cached,
+                s.built,
+                if s.raced > 0 {
+                    format!(" ({} committed by another run first)", s.raced)
+                } else {
+                    String::new()
+                },
+                s.failed.len(),
+                if s.blocked > 0 {
+                    format!(", {} blocked by missing upstream shards", s.blocked)
+                } else {
+                    String::new()
+                },
+                s.wall_seconds
+            );
+            if s.rejects > 0 {
+                let by: Vec<String> = s
+                    .rejects_by_reason
+                    .iter()
+                    .map(|(k, v)| format!("{k}: {v}"))
+                    .collect();
+                println!(
+                    "{:>10}  {} rejects ({}); see table `rejects`",
+                    "",
+                    s.rejects,
+                    by.join(", ")
+                );
+            }
+            for f in &s.failed {
+                println!("{:>10}  FAILED {}: {}", "", f.shard_id, f.error);
+            }
+        }
+    }
+    Ok(if report.failed() {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
+}

@@ -1,0 +1,237 @@
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Result;
+use clap::Args;
+use graspforge_pipeline::engine::Engine;
+use graspforge_pipeline::{PipelineError, RecipeFile, Registry};
+
+use super::*;
+
+/// The arguments of `graspforge status` (its help text is on `Command` in main.rs).
+#[derive(Args)]
+pub struct StatusArgs {
+    /// Recipe to compare against (default: the one the last run recorded in the store).
+    pub recipe: Option<PathBuf>,
+    #[arg(long)]
+    pub store: Option<String>,
+    #[arg(long = "set", value_name = "STAGE.PARAM=VALUE")]
+    pub sets: Vec<String>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn status(a: StatusArgs, registry: Registry) -> Result<ExitCode> {
+    let StatusArgs {
+        recipe,
+        store,
+        sets,
+        json,
+    } = a;
+    let (r, store) = match &recipe {
+        Some(path) => {
+            let (r, rs) = load_recipe(path, &sets, &registry)?;
+            (Some(r), open_store(store, rs)?)
+        }
+        None => (None, open_store(store, None)?),
+    };
+    let engine = Engine::new(store, registry);
+    let r = match r {
+        Some(r) => r,
+        None => {
+            let Some(mut rec) = engine.recorded_recipe()? else {
+                anyhow::bail!(PipelineError::Usage(format!(
+                    "store {} has no recorded run: name a recipe (graspforge status RECIPE)",
+                    engine.store.description()
+                )));
+            };
+            if !sets.is_empty() {
+                // Re-resolve the recorded recipe with the overrides.
+                let mut file = RecipeFile {
+                    origin: rec.origin.clone(),
+                    path: None,
+                    seed: rec.seed,
+                    store: None,
+                    description: rec.description.clone(),
+                    stages: rec
+                        .stages
+                        .iter()
+                        .map(|s| {
+                            (
+                                s.name.clone(),
+                                toml::Table::try_from(&s.params_json).expect("params are tables"),
+                            )
+                        })
+                        .collect(),
+                    overrides: vec![],
+                };
+                for s in &sets {
+                    file.apply_set(s)?;
+                }
+                rec = Recipe::resolve(&file, &engine.registry)?;
+            }
+            rec
+        }
+    };
+    let st = engine.status(&r)?;
+    if json {
+        print_json(&st);
+    } else {
+        print_status(&st);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The arguments of `graspforge verify` (its help text is on `Command` in main.rs).
+#[derive(Args)]
+pub struct VerifyArgs {
+    #[arg(long)]
+    pub store: Option<String>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn verify(a: VerifyArgs, registry: Registry) -> Result<ExitCode> {
+    let VerifyArgs { store, json } = a;
+    let engine = Engine::new(open_store(store, None)?, registry);
+    let v = engine.verify()?;
+    if json {
+        print_json(&v);
+    } else {
+        println!(
+            "store {}: {} commits, {} files, {} bytes checked",
+            v.store, v.log_entries, v.files_checked, v.bytes_checked
+        );
+        for p in &v.problems {
+            println!("PROBLEM {}: {}", p.path, p.problem);
+        }
+        if v.problems.is_empty() {
+            println!("ok");
+        }
+    }
+    Ok(if v.problems.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
+
+/// The arguments of `graspforge gc` (its help text is on `Command` in main.rs).
+#[derive(Args)]
+pub struct GcArgs {
+    #[arg(long)]
+    pub store: Option<String>,
+    /// Keep unreferenced files younger than this many seconds (a run in progress may still
+    /// commit them). Use a grace period whenever another process may be running.
+    #[arg(long, default_value_t = 0)]
+    pub grace: u64,
+    #[arg(long)]
+    pub dry_run: bool,
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn gc(a: GcArgs, registry: Registry) -> Result<ExitCode> {
+    let GcArgs {
+        store,
+        grace,
+        dry_run,
+        json,
+    } = a;
+    let engine = Engine::new(open_store(store, None)?, registry);
+    let g = engine.gc(grace, dry_run)?;
+    if json {
+        print_json(&g);
+    } else {
+        for p in &g.removed {
+            println!("{} {p}", if dry_run { "would remove" } else { "removed" });
+        }
+        println!(
+            "{} {} unreferenced files ({} bytes); kept {} younger than the grace period",
+            if dry_run { "would remove" } else { "removed" },
+            g.removed.len(),
+            g.bytes,
+            g.kept_recent
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The arguments of `graspforge tag` (its help text is on `Command` in main.rs).
+#[derive(Args)]
+pub struct TagArgs {
+    /// Tag name (letters, digits, '.', '_', '-').
+    pub name: Option<String>,
+    #[arg(long)]
+    pub store: Option<String>,
+    /// Recipe whose shards to tag (default: the last run's).
+    #[arg(long)]
+    pub recipe: Option<PathBuf>,
+    /// Move an existing tag.
+    #[arg(long)]
+    pub force: bool,
+    #[arg(long)]
+    pub list: bool,
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn tag(a: TagArgs, registry: Registry) -> Result<ExitCode> {
+    let TagArgs {
+        name,
+        store,
+        recipe,
+        force,
+        list,
+        json,
+    } = a;
+    let (r, rs) = match &recipe {
+        Some(p) => {
+            let (r, rs) = load_recipe(p, &[], &registry)?;
+            (Some(r), rs)
+        }
+        None => (None, None),
+    };
+    let engine = Engine::new(open_store(store, rs)?, registry);
+    if list {
+        let tags = engine.tags()?;
+        if json {
+            print_json(&tags);
+        } else {
+            for t in tags {
+                let shards: usize = t.stages.values().map(Vec::len).sum();
+                println!(
+                    "{}\t{} shards\t{}",
+                    t.name,
+                    shards,
+                    if t.complete { "complete" } else { "partial" }
+                );
+            }
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    let Some(name) = name else {
+        anyhow::bail!(PipelineError::Usage(
+            "tag: name a tag, or pass --list".into()
+        ));
+    };
+    let r = recipe_or_recorded(&engine, r)?;
+    let t = engine.tag(&name, &r, force)?;
+    if json {
+        print_json(&t);
+    } else {
+        let shards: usize = t.stages.values().map(Vec::len).sum();
+        println!(
+            "tagged {} : {} shards in {} stages{}",
+            t.name,
+            shards,
+            t.stages.len(),
+            if t.complete {
+                ""
+            } else {
+                " (partial: some planned shards are not committed)"
+            }
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
