@@ -99,7 +99,7 @@ fn label_robustness(
     let procedure =
         Procedure::parse(label).ok_or_else(|| PipelineError::Usage(format!("label {label:?}")))?;
     let scenes: Vec<String> = engine
-        .plan(recipe)?
+        .planned(recipe)?
         .iter()
         .find(|sp| sp.name() == SIM)
         .map(|sp| sp.shards.iter().map(|s| s.plan.id.clone()).collect())
@@ -355,7 +355,7 @@ pub fn audit(
         .find(|s| s.stage == names::CANDIDATES)
         .map(|_| {
             engine
-                .plan(recipe)
+                .planned(recipe)
                 .map(|p| {
                     p.iter()
                         .find(|s| s.name() == names::CANDIDATES)

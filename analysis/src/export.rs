@@ -227,7 +227,7 @@ pub fn export_training(
     out: &Path,
     points: usize,
 ) -> Result<ExportReport, PipelineError> {
-    let plans = engine.plan(recipe)?;
+    let plans = engine.planned(recipe)?;
     let scenes: Vec<String> = plans
         .iter()
         .find(|p| p.name() == crate::scores::NAME)

@@ -1,0 +1,406 @@
+//! Running: the missing shards in parallel, their files written and committed.
+
+use std::collections::BTreeMap;
+use std::panic::AssertUnwindSafe;
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use arrow_array::{RecordBatch, StringArray};
+use bytes::Bytes;
+use graspforge_schemas::engine::rejects as rejects_schema;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::error::{PipelineError, Result};
+use crate::faults;
+use crate::key::derive_seed;
+use crate::log::{CommitEntry, CommitOutcome, CommittedFile, ENTRY_FORMAT, Log, Provenance};
+use crate::parquet_io::{self, FileMeta, Layout};
+use crate::progress;
+use crate::recipe::Recipe;
+use crate::stage::ShardContext;
+
+use super::*;
+
+/// How to run (none of this enters a key).
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Worker threads; 0 = one per core.
+    pub threads: usize,
+    pub quiet: bool,
+    pub layout: Layout,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        RunOptions {
+            threads: 0,
+            quiet: true,
+            layout: Layout::default(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct StageRunReport {
+    pub stage: String,
+    pub planned: usize,
+    /// Already committed before this run looked at them.
+    pub cached: usize,
+    /// Computed and committed by this run.
+    pub built: usize,
+    /// Computed here, but another writer committed the same key first.
+    pub raced: usize,
+    pub failed: Vec<ShardFailure>,
+    /// Not run because an upstream shard they read is not committed.
+    pub blocked: usize,
+    pub rejects: u64,
+    pub rejects_by_reason: BTreeMap<String, u64>,
+    pub rows: BTreeMap<String, u64>,
+    pub wall_seconds: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ShardFailure {
+    pub shard_id: String,
+    pub error: String,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct RunReport {
+    pub store: String,
+    pub stages: Vec<StageRunReport>,
+}
+
+impl RunReport {
+    pub fn failed(&self) -> bool {
+        self.stages
+            .iter()
+            .any(|s| !s.failed.is_empty() || s.blocked > 0)
+    }
+}
+
+pub(super) enum ShardResult {
+    /// Committed; `raced` when another writer had committed the same key first.
+    Built {
+        entry: Box<CommitEntry>,
+        raced: bool,
+    },
+    Failed(ShardFailure),
+    Blocked(String),
+    Skipped(String),
+}
+
+impl ShardResult {
+    fn shard_id(&self) -> &str {
+        match self {
+            ShardResult::Built { entry, .. } => &entry.shard_id,
+            ShardResult::Failed(f) => &f.shard_id,
+            ShardResult::Blocked(s) | ShardResult::Skipped(s) => s,
+        }
+    }
+}
+
+pub(super) fn rejects_batch(
+    stage: &str,
+    shard: &str,
+    rejects: &[crate::stage::Reject],
+) -> Result<RecordBatch> {
+    let n = rejects.len();
+    let schema = rejects_schema().schema;
+    RecordBatch::try_new(
+        schema,
+        vec![
+            Arc::new(StringArray::from(vec![stage; n])),
+            Arc::new(StringArray::from(vec![shard; n])),
+            Arc::new(StringArray::from_iter_values(
+                rejects.iter().map(|r| r.item.as_str()),
+            )),
+            Arc::new(StringArray::from_iter(
+                rejects.iter().map(|r| r.file.as_deref()),
+            )),
+            Arc::new(StringArray::from_iter(
+                rejects.iter().map(|r| r.field.as_deref()),
+            )),
+            Arc::new(StringArray::from_iter_values(
+                rejects.iter().map(|r| r.reason.as_str()),
+            )),
+            Arc::new(StringArray::from_iter_values(
+                rejects.iter().map(|r| r.detail.as_str()),
+            )),
+        ],
+    )
+    .map_err(|e| PipelineError::Encode {
+        table: "rejects".into(),
+        message: e.to_string(),
+    })
+}
+
+impl Engine {
+    /// Run `recipe`: every shard not yet committed is computed, written and committed.
+    pub fn run(&self, recipe: &Recipe, opts: &RunOptions) -> Result<RunReport> {
+        let plans = self.replan(recipe)?;
+        let record = serde_json::to_vec_pretty(&recipe.record()).expect("records serialise");
+        self.store.put(RECIPE_RECORD, Bytes::from(record))?;
+        let log = Arc::new(Mutex::new(Log::load(&self.store)?));
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(opts.threads)
+            .build()
+            .map_err(|e| {
+                PipelineError::Usage(format!("cannot start {} threads: {e}", opts.threads))
+            })?;
+        let threads = pool.current_num_threads();
+        let keys = shard_keys(&plans);
+        let reader = StoreReader {
+            store: &self.store,
+            log: log.clone(),
+            keys: &keys,
+        };
+        let mut reports = Vec::new();
+        for sp in plans.iter() {
+            let t0 = Instant::now();
+            let mut rep = StageRunReport {
+                stage: sp.name().to_string(),
+                planned: sp.shards.len(),
+                ..Default::default()
+            };
+            let todo: Vec<&KeyedShard> = {
+                let l = log.lock().expect("log lock");
+                sp.shards.iter().filter(|s| !l.contains(&s.key)).collect()
+            };
+            rep.cached = sp.shards.len() - todo.len();
+            let (bar, items) = progress::stage_bars(
+                sp.name(),
+                sp.shards.len() as u64,
+                opts.quiet,
+                sp.stage.item_unit(),
+            );
+            bar.set_position(rep.cached as u64);
+            let item_progress: &dyn crate::stage::ItemProgress = match &items {
+                Some(b) => b,
+                None => &crate::stage::NoProgress,
+            };
+            let results: Mutex<Vec<ShardResult>> = Mutex::new(Vec::new());
+            pool.install(|| {
+                todo.par_iter().for_each(|s| {
+                    let r = self.run_one(
+                        sp,
+                        s,
+                        recipe.seed,
+                        &log,
+                        &reader,
+                        opts.layout,
+                        threads,
+                        item_progress,
+                    );
+                    bar.inc(1);
+                    if let ShardResult::Failed(f) = &r {
+                        bar.println(format!(
+                            "{}: shard {} failed: {}",
+                            sp.name(),
+                            f.shard_id,
+                            f.error
+                        ));
+                    }
+                    results.lock().expect("results lock").push(r);
+                })
+            });
+            bar.finish_and_clear();
+            if let Some(b) = &items {
+                b.bar.finish_and_clear();
+            }
+            let mut results = results.into_inner().expect("results lock");
+            results.sort_by(|a, b| a.shard_id().cmp(b.shard_id()));
+            for r in results {
+                match r {
+                    ShardResult::Built { entry, raced } => {
+                        if raced {
+                            rep.raced += 1;
+                        } else {
+                            rep.built += 1;
+                        }
+                        rep.rejects += entry.rejects;
+                        for f in &entry.files {
+                            *rep.rows.entry(f.table.clone()).or_default() += f.rows;
+                        }
+                        for (k, v) in &entry.metrics {
+                            if let Some(reason) = k.strip_prefix("rejects.") {
+                                *rep.rejects_by_reason.entry(reason.to_string()).or_default() +=
+                                    *v as u64;
+                            }
+                        }
+                    }
+                    ShardResult::Failed(f) => rep.failed.push(f),
+                    ShardResult::Blocked(_) => rep.blocked += 1,
+                    ShardResult::Skipped(_) => rep.cached += 1,
+                }
+            }
+            rep.wall_seconds = t0.elapsed().as_secs_f64();
+            reports.push(rep);
+        }
+        Ok(RunReport {
+            store: self.store.description().to_string(),
+            stages: reports,
+        })
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn run_one(
+        &self,
+        sp: &StagePlan,
+        s: &KeyedShard,
+        recipe_seed: u64,
+        log: &Arc<Mutex<Log>>,
+        reader: &StoreReader,
+        layout: Layout,
+        threads: usize,
+        progress: &dyn crate::stage::ItemProgress,
+    ) -> ShardResult {
+        let t0 = Instant::now();
+        let id = s.plan.id.clone();
+        let fail = |e: String| {
+            ShardResult::Failed(ShardFailure {
+                shard_id: id.clone(),
+                error: e,
+            })
+        };
+        {
+            let mut l = log.lock().expect("log lock");
+            if let Err(e) = l.refresh(&self.store) {
+                return fail(e.to_string());
+            }
+            if l.contains(&s.key) {
+                return ShardResult::Skipped(id);
+            }
+            if s.inputs.upstream.iter().any(|u| !l.contains(&u.key)) {
+                return ShardResult::Blocked(id);
+            }
+        }
+        faults::point("before-run");
+        let ctx = ShardContext {
+            recipe_seed,
+            seed: derive_seed(recipe_seed, sp.name(), &s.plan.id),
+            inputs: reader,
+            progress,
+        };
+        let out = match std::panic::catch_unwind(AssertUnwindSafe(|| {
+            sp.stage.run_shard(&sp.params, &s.plan, &ctx)
+        })) {
+            Ok(Ok(o)) => o,
+            Ok(Err(e)) => return fail(e.to_string()),
+            Err(p) => {
+                let msg = p
+                    .downcast_ref::<String>()
+                    .cloned()
+                    .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+                    .unwrap_or_else(|| "panic".into());
+                return fail(format!("stage panicked: {msg}"));
+            }
+        };
+        match self.write_and_commit(sp, s, out, log, layout, threads, t0) {
+            Ok((entry, CommitOutcome::Committed(_))) => {
+                faults::point("after-commit");
+                ShardResult::Built {
+                    entry: Box::new(entry),
+                    raced: false,
+                }
+            }
+            Ok((entry, CommitOutcome::AlreadyCommitted(_))) => ShardResult::Built {
+                entry: Box::new(entry),
+                raced: true,
+            },
+            Err(e) => fail(e.to_string()),
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn write_and_commit(
+        &self,
+        sp: &StagePlan,
+        s: &KeyedShard,
+        mut out: crate::stage::ShardOutput,
+        log: &Arc<Mutex<Log>>,
+        layout: Layout,
+        threads: usize,
+        t0: Instant,
+    ) -> Result<(CommitEntry, CommitOutcome)> {
+        let stage = sp.name();
+        for name in out.tables.keys() {
+            if !sp.tables.iter().any(|t| t.name == name)
+                || name == graspforge_schemas::engine::REJECTS
+            {
+                return Err(PipelineError::Stage {
+                    stage: stage.into(),
+                    shard: s.plan.id.clone(),
+                    message: format!("returned undeclared table {name}"),
+                });
+            }
+        }
+        let mut by_reason: BTreeMap<String, u64> = BTreeMap::new();
+        for r in &out.rejects {
+            *by_reason.entry(r.reason.clone()).or_default() += 1;
+        }
+        let rejects_batch = rejects_batch(stage, &s.plan.id, &out.rejects)?;
+        out.tables.insert(
+            graspforge_schemas::engine::REJECTS.to_string(),
+            vec![rejects_batch],
+        );
+        let key_hex = s.key.hex();
+        let meta = FileMeta {
+            stage,
+            shard_id: &s.plan.id,
+            shard_key: &key_hex,
+        };
+        let dir = shard_dir(stage, &s.key);
+        let mut files = Vec::new();
+        for table in &sp.tables {
+            let batches = out.tables.remove(table.name).unwrap_or_default();
+            let rows: u64 = batches.iter().map(|b| b.num_rows() as u64).sum();
+            let bytes = parquet_io::encode(table, &batches, &meta, layout)?;
+            let hash = blake3::hash(&bytes).to_hex().to_string();
+            // Content-addressed name: unique per content, and identical bytes always get the
+            // same name, so a rerun after a crash rewrites the orphan instead of adding one.
+            let path = format!("{dir}/{}-{}.parquet", table.name, &hash[..16]);
+            self.store.put(&path, bytes.clone())?;
+            files.push(CommittedFile {
+                table: table.name.to_string(),
+                path,
+                size: bytes.len() as u64,
+                blake3: hash,
+                rows,
+            });
+        }
+        faults::point("after-files");
+        let mut metrics = std::mem::take(&mut out.metrics);
+        for (r, n) in by_reason {
+            metrics.insert(format!("rejects.{r}"), n as f64);
+        }
+        let entry = CommitEntry {
+            format: ENTRY_FORMAT,
+            stage: stage.to_string(),
+            shard_id: s.plan.id.clone(),
+            key: s.key,
+            stage_version: s.inputs.stage_version,
+            schemas: s.inputs.schemas.clone(),
+            params: s.inputs.params.clone(),
+            seed: s.inputs.seed,
+            fingerprint: s.inputs.fingerprint.clone(),
+            upstream: s.inputs.upstream.clone(),
+            files,
+            rejects: out.rejects.len() as u64,
+            metrics,
+            provenance: Provenance {
+                graspforge: env!("CARGO_PKG_VERSION").to_string(),
+                numerics: self.registry.numerics.clone(),
+                wall_seconds: t0.elapsed().as_secs_f64(),
+                committed_unix: now_unix(),
+                threads,
+            },
+        };
+        let outcome = log
+            .lock()
+            .expect("log lock")
+            .commit(&self.store, entry.clone())?;
+        Ok((entry, outcome))
+    }
+}

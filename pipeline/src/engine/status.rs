@@ -1,0 +1,217 @@
+//! Status: what is committed, planned and stale, and why.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use serde::Serialize;
+use serde_json::Value;
+
+use crate::error::{PipelineError, Result};
+use crate::key::{KeyInputs, ShardKey};
+use crate::log::{CommitEntry, Log};
+use crate::recipe::{Recipe, RecipeRecord};
+
+use super::*;
+
+#[derive(Debug, Clone, Serialize)]
+pub struct StaleShard {
+    pub shard_id: String,
+    pub reasons: Vec<String>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct StageStatus {
+    pub stage: String,
+    pub planned: usize,
+    pub committed: usize,
+    /// Planned, not committed under the current key, but committed under an older one.
+    pub stale: usize,
+    /// Planned and never committed under any key.
+    pub missing: usize,
+    /// Committed shard ids the current plan no longer has.
+    pub orphaned: usize,
+    pub stale_shards: Vec<StaleShard>,
+    /// Over the shards committed under their current key: rows per table.
+    pub rows: BTreeMap<String, u64>,
+    /// Over the same shards: the sum of each metric the stage reported (counts such as
+    /// `rejects.<reason>` or a stage's own `<thing>.<outcome>`).
+    pub metrics: BTreeMap<String, f64>,
+    /// Over the same shards: time spent computing and writing them (summed over workers), s.
+    pub shard_seconds: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct StatusReport {
+    pub store: String,
+    pub recipe: String,
+    pub log_entries: usize,
+    pub stages: Vec<StageStatus>,
+}
+
+/// Why a planned shard's key differs from its last committed version.
+pub(super) fn why_stale(old: &CommitEntry, new: &KeyInputs) -> Vec<String> {
+    let mut r = Vec::new();
+    if old.stage_version != new.stage_version {
+        r.push(format!(
+            "code version changed ({} v{} → v{})",
+            new.stage, old.stage_version, new.stage_version
+        ));
+    }
+    if old.schemas != new.schemas {
+        for (t, v) in &new.schemas {
+            match old.schemas.iter().find(|(ot, _)| ot == t) {
+                Some((_, ov)) if ov != v => {
+                    r.push(format!("schema version changed ({t} v{ov} → v{v})"))
+                }
+                None => r.push(format!("new table {t}")),
+                _ => {}
+            }
+        }
+    }
+    let mut diffs = Vec::new();
+    diff_json("", &old.params, &new.params, &mut diffs);
+    for d in diffs {
+        r.push(format!("parameter changed: {}.{d}", new.stage));
+    }
+    if old.seed != new.seed {
+        r.push(format!("seed changed ({} → {})", old.seed, new.seed));
+    }
+    if old.fingerprint != new.fingerprint {
+        let short = |f: &Option<String>| {
+            f.as_deref()
+                .map(|s| s[..s.len().min(12)].to_string())
+                .unwrap_or("none".into())
+        };
+        r.push(format!(
+            "input changed (fingerprint {} → {})",
+            short(&old.fingerprint),
+            short(&new.fingerprint)
+        ));
+    }
+    if old.upstream != new.upstream {
+        let olds: BTreeMap<(&str, &str), ShardKey> = old
+            .upstream
+            .iter()
+            .map(|u| ((u.stage.as_str(), u.shard_id.as_str()), u.key))
+            .collect();
+        let mut changed = Vec::new();
+        for u in &new.upstream {
+            match olds.get(&(u.stage.as_str(), u.shard_id.as_str())) {
+                Some(k) if *k == u.key => {}
+                Some(_) => changed.push(format!("{}/{}", u.stage, u.shard_id)),
+                None => changed.push(format!("{}/{} (newly read)", u.stage, u.shard_id)),
+            }
+        }
+        let news: BTreeSet<(&str, &str)> = new
+            .upstream
+            .iter()
+            .map(|u| (u.stage.as_str(), u.shard_id.as_str()))
+            .collect();
+        for k in olds.keys() {
+            if !news.contains(k) {
+                changed.push(format!("{}/{} (no longer read)", k.0, k.1));
+            }
+        }
+        r.push(format!("upstream changed: {}", changed.join(", ")));
+    }
+    if r.is_empty() {
+        r.push("key encoding changed".into());
+    }
+    r
+}
+
+pub(super) fn diff_json(path: &str, a: &Value, b: &Value, out: &mut Vec<String>) {
+    match (a, b) {
+        (Value::Object(ma), Value::Object(mb)) => {
+            let keys: BTreeSet<&String> = ma.keys().chain(mb.keys()).collect();
+            for k in keys {
+                let p = if path.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{path}.{k}")
+                };
+                match (ma.get(k), mb.get(k)) {
+                    (Some(x), Some(y)) => diff_json(&p, x, y, out),
+                    (Some(x), None) => out.push(format!("{p}: {x} → (removed)")),
+                    (None, Some(y)) => out.push(format!("{p}: (absent) → {y}")),
+                    (None, None) => {}
+                }
+            }
+        }
+        _ if a != b => out.push(format!("{path}: {a} → {b}")),
+        _ => {}
+    }
+}
+
+impl Engine {
+    /// The recipe recorded by the last run on this store.
+    pub fn recorded_recipe(&self) -> Result<Option<Recipe>> {
+        match self.store.get_opt(RECIPE_RECORD)? {
+            None => Ok(None),
+            Some(b) => {
+                let origin = format!("{}/{RECIPE_RECORD}", self.store.description());
+                let rec: RecipeRecord =
+                    serde_json::from_slice(&b).map_err(|e| PipelineError::Corrupt {
+                        path: origin.clone(),
+                        message: e.to_string(),
+                    })?;
+                Recipe::from_record(&rec, &self.registry, &rec.origin).map(Some)
+            }
+        }
+    }
+
+    /// Per stage: planned, committed, stale (and why), missing, orphaned.
+    pub fn status(&self, recipe: &Recipe) -> Result<StatusReport> {
+        let plans = self.planned(recipe)?;
+        let log = Log::load(&self.store)?;
+        let mut stages = Vec::new();
+        for sp in plans.iter() {
+            let mut st = StageStatus {
+                stage: sp.name().to_string(),
+                planned: sp.shards.len(),
+                committed: 0,
+                stale: 0,
+                missing: 0,
+                orphaned: 0,
+                stale_shards: Vec::new(),
+                rows: BTreeMap::new(),
+                metrics: BTreeMap::new(),
+                shard_seconds: 0.0,
+            };
+            for s in &sp.shards {
+                if let Some(e) = log.get(&s.key) {
+                    st.committed += 1;
+                    for f in &e.files {
+                        *st.rows.entry(f.table.clone()).or_default() += f.rows;
+                    }
+                    for (k, v) in &e.metrics {
+                        *st.metrics.entry(k.clone()).or_default() += v;
+                    }
+                    st.shard_seconds += e.provenance.wall_seconds;
+                } else if let Some(old) = log.latest_for(sp.name(), &s.plan.id) {
+                    st.stale += 1;
+                    st.stale_shards.push(StaleShard {
+                        shard_id: s.plan.id.clone(),
+                        reasons: why_stale(old, &s.inputs),
+                    });
+                } else {
+                    st.missing += 1;
+                }
+            }
+            let planned: BTreeSet<&str> = sp.shards.iter().map(|s| s.plan.id.as_str()).collect();
+            let committed_ids: BTreeSet<&str> = log
+                .entries
+                .iter()
+                .filter(|(_, e)| e.stage == sp.name())
+                .map(|(_, e)| e.shard_id.as_str())
+                .collect();
+            st.orphaned = committed_ids.difference(&planned).count();
+            stages.push(st);
+        }
+        Ok(StatusReport {
+            store: self.store.description().to_string(),
+            recipe: recipe.origin.clone(),
+            log_entries: log.entries.len(),
+            stages,
+        })
+    }
+}
