@@ -52,7 +52,7 @@ use arrow_array::{
     UInt32Array,
 };
 use graspforge_pipeline::{
-    ParamProblem, PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError, StageInfo,
+    PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError, StageInfo,
 };
 use graspforge_schemas::{
     BatchBuilder, BatchError, candidates as cschema, centres as kschema, collisions as colschema,
@@ -60,13 +60,14 @@ use graspforge_schemas::{
 };
 use graspforge_stages::columns::Rows;
 use graspforge_stages::inputs::{CandidateKey, candidate_key};
+use graspforge_stages::trial::Procedure;
 
 pub const NAME: &str = names::SCORES;
 
 graspforge_pipeline::params! {
     pub struct ScoresParams {
         /// Which simulated label is the simulation score: `tug` or `released`.
-        pub label: String = "tug".into(), unit "choice";
+        pub label: Procedure = Procedure::Tug, unit "choice";
         /// Released loader: a success counts this much in ads_released.
         pub success_weight: f64 = 10.0, unit "1";
         /// Released loader: ads_binary = ads_released_normalised > this.
@@ -365,7 +366,8 @@ pub fn score_scene(
 }
 
 /// The scene's candidates with their collision verdicts and simulation scores.
-fn graded(ctx: &ShardContext, scene: &str, label: &str) -> Result<Vec<Graded>, StageError> {
+fn graded(ctx: &ShardContext, scene: &str, label: Procedure) -> Result<Vec<Graded>, StageError> {
+    let label = label.name();
     let mut verdict: HashMap<CandidateKey, (Option<bool>, Option<f32>)> = HashMap::new();
     for b in ctx.inputs.read(
         graspforge_stages::names::COLLISION,
@@ -453,21 +455,6 @@ impl Stage for Scores {
         INFO
     }
 
-    fn check(&self, p: &ScoresParams) -> Result<(), ParamProblem> {
-        if p.label != "tug" && p.label != "released" {
-            return Err(ParamProblem {
-                path: "label".into(),
-                message: format!("{:?}: expected tug or released", p.label),
-            });
-        }
-        if !p.success_weight.is_finite() || !p.binary_threshold.is_finite() {
-            return Err(ParamProblem {
-                path: "success_weight".into(),
-                message: "success_weight and binary_threshold must be finite".into(),
-            });
-        }
-        Ok(())
-    }
     fn plan(&self, _p: &ScoresParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
         Ok(ctx
             .upstream(graspforge_stages::names::SIMULATE)?
@@ -494,7 +481,7 @@ impl Stage for Scores {
         shard: &ShardPlan,
         ctx: &ShardContext,
     ) -> Result<ShardOutput, StageError> {
-        let g = graded(ctx, &shard.id, &p.label)?;
+        let g = graded(ctx, &shard.id, p.label)?;
         let mut scene = Vec::new();
         for b in ctx.inputs.read(
             graspforge_stages::names::CENTRES,

@@ -44,8 +44,11 @@ pub trait Params {
 
 /// A value whose floats can be checked for finiteness (NaN and ±inf are never a parameter:
 /// JSON would write them all as null, so they would share one shard key).
+/// A choice (an enum) is always finite: `impl Finite for MyChoice {}`.
 pub trait Finite {
-    fn finite(&self) -> bool;
+    fn finite(&self) -> bool {
+        true
+    }
 }
 
 macro_rules! finite_always {

@@ -7,6 +7,8 @@ use clap::Args;
 use graspforge_pipeline::engine::Engine;
 use graspforge_pipeline::{PipelineError, Registry};
 
+use graspforge_stages::trial::Procedure;
+
 use super::*;
 
 /// The arguments of `graspforge audit` (its help text is on `Command` in main.rs).
@@ -17,9 +19,9 @@ pub struct AuditArgs {
     /// Recipe (default: the last run's).
     #[arg(long)]
     pub recipe: Option<PathBuf>,
-    /// Which simulated label to rate: `tug` or `released`.
-    #[arg(long, default_value = "tug")]
-    pub label: String,
+    /// Which simulated label to rate.
+    #[arg(long, value_enum, default_value_t = Procedure::Tug)]
+    pub label: Procedure,
     /// Label robustness: re-run this many sampled trials from a pose moved 1 mm and
     /// turned 1° (0 = skip).
     #[arg(long, default_value_t = 200)]
@@ -44,17 +46,12 @@ pub fn audit(a: AuditArgs, registry: Registry) -> Result<ExitCode> {
         html,
         json,
     } = a;
-    if label != "tug" && label != "released" {
-        anyhow::bail!(PipelineError::Usage(format!(
-            "--label {label:?}: expected tug or released"
-        )));
-    }
     let (engine, r) = engine_and_recipe(store, recipe.as_deref(), registry)?;
     let check = graspforge_analysis::audit::RobustnessCheck {
         samples: robustness,
         threshold: flip_threshold,
     };
-    let a = graspforge_analysis::audit::audit(&engine, &r, &label, check)?;
+    let a = graspforge_analysis::audit::audit(&engine, &r, label.name(), check)?;
     if json {
         print_json(&a);
     } else {

@@ -5,6 +5,8 @@ use anyhow::{Context, Result};
 use clap::Args;
 use graspforge_pipeline::{PipelineError, Registry};
 
+use graspforge_stages::trial::Procedure;
+
 use super::*;
 
 /// The arguments of `graspforge render-scene` (its help text is on `Command` in main.rs).
@@ -59,9 +61,9 @@ pub struct ReplayArgs {
     /// Recipe (default: the last run's).
     #[arg(long)]
     pub recipe: Option<PathBuf>,
-    /// `tug` or `released`.
-    #[arg(long, default_value = "tug")]
-    pub procedure: String,
+    /// Which procedure to replay.
+    #[arg(long, value_enum, default_value_t = Procedure::Tug)]
+    pub procedure: Procedure,
     /// A frame every this many physics steps.
     #[arg(long, default_value_t = 6)]
     pub every: u32,
@@ -92,9 +94,7 @@ pub fn replay(a: ReplayArgs, registry: Registry) -> Result<ExitCode> {
             "candidate {candidate:?}: expected instance:centre:direction:angle:depth, e.g. 3:17:0:5:2"
         ))
     })?;
-    let proc_ = graspforge_stages::trial::Procedure::parse(&procedure).ok_or_else(|| {
-        PipelineError::Usage(format!("procedure {procedure:?}: expected tug or released"))
-    })?;
+    let proc_ = procedure;
     let (engine, r) = engine_and_recipe(store, recipe.as_deref(), registry)?;
     let (result, rec) =
         replay::replay_from_store(&engine, &r, &scene, key, proc_, (width, height, every))?;
@@ -113,7 +113,8 @@ pub fn replay(a: ReplayArgs, registry: Registry) -> Result<ExitCode> {
     std::fs::write(&strip, replay::filmstrip(&picks, width, height, 4)?)
         .with_context(|| format!("writing {}", strip.display()))?;
     println!(
-        "scene {scene}, candidate {candidate}, {procedure}: {} after {} steps ({:.2} s); target height change {:+.3} m, closing displacement {:.3} m, others moved up to {:.3} m",
+        "scene {scene}, candidate {candidate}, {}: {} after {} steps ({:.2} s); target height change {:+.3} m, closing displacement {:.3} m, others moved up to {:.3} m",
+        proc_.name(),
         result.outcome.name(),
         result.steps,
         result.decide_time,

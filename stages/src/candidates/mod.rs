@@ -25,6 +25,7 @@
 //! Candidate j of a centre is (direction j / 84, angle (j / 7) % 12, depth j % 7) for the
 //! released grid, the released loader's order.
 
+use crate::common::choices::Preset;
 use crate::names;
 use arrow_array::{RecordBatch, StringArray, UInt8Array, UInt16Array, UInt32Array};
 use graspforge_pipeline::{
@@ -51,7 +52,7 @@ pub const NAME: &str = names::CANDIDATES;
 graspforge_pipeline::params! {
     pub struct CandidatesParams {
         /// `released` (3 random directions in an 8° cone) or `paper` (cone angles in π/6 steps).
-        pub preset: String = "released".into(), unit "choice";
+        pub preset: Preset = Preset::Released, unit "choice";
         /// Line-of-sight ray starts this far out along the normal (released: 0.015).
         pub los_offset: f64 = 0.015, unit "m";
         /// Line-of-sight ray length; any hit drops the centre (released: 1).
@@ -90,7 +91,7 @@ pub fn directions(p: &CandidatesParams, n: Vec3, rng: &mut ChaCha8Rng) -> Vec<Ve
         let (sa, ca) = (alpha.sin() as f32, alpha.cos() as f32);
         (u * ca + (e1 * phi.cos() as f32 + e2 * phi.sin() as f32) * sa).normalize()
     };
-    if p.preset == "paper" {
+    if p.preset == Preset::Paper {
         let mut out = Vec::new();
         let mut alpha = 0.0f64;
         while alpha <= p.cone_max_deg + 1e-9 {
@@ -138,7 +139,7 @@ pub fn sighted_directions(
     rng: &mut ChaCha8Rng,
 ) -> Option<Vec<Option<Vec3>>> {
     let los = |d: Vec3| line_of_sight(scene, pt, d, p.los_offset as f32, p.los_length as f32);
-    let along_v = p.preset == "paper";
+    let along_v = p.preset == Preset::Paper;
     if !along_v && !los(n) {
         return None;
     }
@@ -177,16 +178,10 @@ impl Stage for Candidates {
                 message,
             })
         };
-        if !["released", "paper"].contains(&p.preset.as_str()) {
-            return bad(
-                "preset",
-                format!("{:?}: expected `released` or `paper`", p.preset),
-            );
-        }
         if p.angles == 0 || p.depths == 0 || p.angles > 255 || p.depths > 255 {
             return bad("angles", "angles and depths must be in 1..=255".into());
         }
-        if p.preset == "paper" && (p.cone_step_deg <= 0.0 || p.azimuth_step_deg <= 0.0) {
+        if p.preset == Preset::Paper && (p.cone_step_deg <= 0.0 || p.azimuth_step_deg <= 0.0) {
             return bad(
                 "cone_step_deg",
                 "cone_step_deg and azimuth_step_deg must be positive".into(),
@@ -299,7 +294,7 @@ impl Stage for Candidates {
             }
         }
         out.metrics.insert("centres_kept".into(), kept as f64);
-        if p.preset == "paper" {
+        if p.preset == Preset::Paper {
             out.metrics.insert(
                 "directions_dropped_line_of_sight".into(),
                 dropped_directions as f64,
@@ -431,7 +426,7 @@ mod tests {
             assert!(angle <= 8.0 + 1e-3, "{angle}° outside the 8° cone");
         }
         let paper = CandidatesParams {
-            preset: "paper".into(),
+            preset: Preset::Paper,
             ..Default::default()
         };
         let d = directions(&paper, n, &mut r);
@@ -463,7 +458,7 @@ mod tests {
         let released = CandidatesParams::default();
         assert_eq!(sighted_directions(&released, &scene, pt, n, &mut r), None);
         let paper = CandidatesParams {
-            preset: "paper".into(),
+            preset: Preset::Paper,
             ..Default::default()
         };
         let d = sighted_directions(&paper, &scene, pt, n, &mut r).expect("kept");

@@ -7,6 +7,7 @@
 //! Intrinsics default to the released fx = fy = 1466, cx = 640, cy = 360 at 1280×720; a
 //! resolution scale keeps the field of view.
 
+use crate::common::choices::Preset;
 use crate::names;
 use std::sync::Arc;
 
@@ -42,7 +43,7 @@ pub const MV_CAMERAS: [[f64; 3]; 5] = [
 graspforge_pipeline::params! {
     pub struct CloudsParams {
         /// `released` (100 single views) or `paper` (200).
-        pub preset: String = "released".into(), unit "choice";
+        pub preset: Preset = Preset::Released, unit "choice";
         /// Single views per scene (negative: the preset's).
         pub sv_views: i64 = -1, unit "count";
         /// Render the multi-view rig and merge it into cloud 0.
@@ -82,7 +83,7 @@ impl CloudsParams {
     pub fn sv_count(&self) -> usize {
         if self.sv_views >= 0 {
             self.sv_views as usize
-        } else if self.preset == "paper" {
+        } else if self.preset == Preset::Paper {
             200
         } else {
             100
@@ -142,12 +143,6 @@ impl Stage for Clouds {
                 message,
             })
         };
-        if !["released", "paper"].contains(&p.preset.as_str()) {
-            return bad(
-                "preset",
-                format!("{:?}: expected `released` or `paper`", p.preset),
-            );
-        }
         if !(p.resolution_scale.is_finite()
             && p.resolution_scale > 0.0
             && p.resolution_scale <= 4.0)
@@ -557,7 +552,7 @@ mod tests {
         assert_eq!(CloudsParams::default().sv_count(), 100);
         assert_eq!(
             CloudsParams {
-                preset: "paper".into(),
+                preset: Preset::Paper,
                 ..Default::default()
             }
             .sv_count(),

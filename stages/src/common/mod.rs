@@ -5,6 +5,7 @@
 pub mod arrays;
 pub mod bodies;
 pub mod camera;
+pub mod choices;
 pub mod columns;
 pub mod geometry;
 pub mod gripper_frame;

@@ -7,6 +7,7 @@
 //! tilted up to ±5° about each axis, settle (dt 0.01, at most 10 s), then remove objects whose
 //! centre is above 0.3 m or outside ±0.4 m in x or y (the released code's values).
 
+use crate::common::choices::{Preset, Support};
 use crate::names;
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -40,7 +41,7 @@ const FELL_BELOW: f64 = -0.2;
 graspforge_pipeline::params! {
     pub struct ScenesParams {
         /// `released` or `paper`: the default object-count distribution.
-        pub preset: String = "released".into(), unit "choice";
+        pub preset: Preset = Preset::Released, unit "choice";
         /// Number of scenes.
         pub count: u32 = 4, unit "count";
         /// Override the preset's count range / distribution (0 = the preset's).
@@ -82,7 +83,7 @@ graspforge_pipeline::params! {
         /// Objects whose centre ends outside ± this in x or y are removed (released: 0.4).
         pub keep_max_xy: f64 = 0.4, unit "m";
         /// `table` or `bin`.
-        pub support: String = "table".into(), unit "choice";
+        pub support: Support = Support::Table, unit "choice";
         /// Half size of the square table top.
         pub table_half: f64 = 0.6, unit "m";
         /// Friction of the table and bin.
@@ -100,9 +101,9 @@ graspforge_pipeline::params! {
 impl ScenesParams {
     /// (min, max, mean, sd) after applying the preset.
     pub fn count_distribution(&self) -> (u32, u32, f64, f64) {
-        let (lo, hi, mean, sd) = match self.preset.as_str() {
-            "paper" => (1, 20, 10.5, 0.0),
-            _ => (1, 19, 10.5, 5.0),
+        let (lo, hi, mean, sd) = match self.preset {
+            Preset::Paper => (1, 20, 10.5, 0.0),
+            Preset::Released => (1, 19, 10.5, 5.0),
         };
         (
             if self.min_objects > 0 {
@@ -176,18 +177,6 @@ impl Stage for Scenes {
                     "{:?}: expected [min, max] with 0 < min ≤ max",
                     p.similar_scale
                 ),
-            );
-        }
-        if !["released", "paper"].contains(&p.preset.as_str()) {
-            return bad(
-                "preset",
-                format!("{:?}: expected `released` or `paper`", p.preset),
-            );
-        }
-        if !["table", "bin"].contains(&p.support.as_str()) {
-            return bad(
-                "support",
-                format!("{:?}: expected `table` or `bin`", p.support),
             );
         }
         let (lo, hi, _, _) = p.count_distribution();
@@ -470,7 +459,7 @@ pub fn assemble(
             .build(),
         None,
     );
-    if p.support == "bin" {
+    if p.support == Support::Bin {
         let (bx, by, h) = (
             p.bin_half[0] as f32,
             p.bin_half[1] as f32,
@@ -692,7 +681,7 @@ fn tables(
         vec![
             Arc::new(StringArray::from(vec![scene])),
             Arc::new(UInt64Array::from(vec![seed])),
-            Arc::new(StringArray::from(vec![p.support.as_str()])),
+            Arc::new(StringArray::from(vec![p.support.name()])),
             one_u(instances.len() as u32),
             one_u(a.kept() as u32),
             one_u(a.steps),

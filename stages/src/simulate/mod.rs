@@ -48,7 +48,7 @@ graspforge_pipeline::params! {
         /// The gripper `collision` checked (`fetch`, `franka_panda`, or a TOML path).
         pub gripper: String = "fetch".into(), unit "path";
         /// Procedures to label with: `tug`, `released`, or both.
-        pub procedures: Vec<String> = vec!["tug".into(), "released".into()], unit "list";
+        pub procedures: Vec<Procedure> = vec![Procedure::Tug, Procedure::Released], unit "list";
         /// At most this many trials per object (0 = every candidate that passed).
         pub max_trials_per_object: u32 = 0, unit "count";
         /// Physics time step.
@@ -138,13 +138,6 @@ graspforge_pipeline::params! {
         /// `released`: success if the target's height changes by at least this.
         pub released_threshold: f64 = -0.10, unit "m";
     }
-}
-
-fn procedures(p: &SimulateParams) -> Vec<Procedure> {
-    p.procedures
-        .iter()
-        .filter_map(|s| Procedure::parse(s))
-        .collect()
 }
 
 /// An object's physics (convex hull shapes built once), not yet placed.
@@ -283,12 +276,6 @@ impl Stage for Simulate {
                 "name at least one of tug, released".into(),
             ));
         }
-        if let Some(x) = p.procedures.iter().find(|s| Procedure::parse(s).is_none()) {
-            return Err(bad(
-                "procedures",
-                format!("unknown procedure {x:?} (tug, released)"),
-            ));
-        }
         Ok(())
     }
     fn plan(&self, _p: &SimulateParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
@@ -312,14 +299,14 @@ impl Stage for Simulate {
             p.max_trials_per_object,
             ctx.seed,
         );
-        let procedures = procedures(p);
+        let procedures = &p.procedures;
         ctx.progress.items(todo.len() as u64);
         let mut rows = Vec::with_capacity(todo.len());
         let mut out = ShardOutput::default();
         let mut steps = 0u64;
         for (key, pose) in &todo {
             let mut results: [Option<TrialResult>; 2] = [None, None];
-            for &proc_ in &procedures {
+            for &proc_ in procedures {
                 let r = super::trial::run(&scene, key.0, &model, pose, proc_, p, &mut NoObserver)
                     .ok_or_else(|| {
                     StageError::new(format!(

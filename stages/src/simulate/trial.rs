@@ -33,6 +33,7 @@
 //! A trial ends as soon as its outcome is decided.
 
 use super::SimulateParams;
+use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
 use graspforge_datasets::gripper::{Gripper, Role};
@@ -89,11 +90,16 @@ impl Outcome {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// A labelling procedure: `tug` (approach, close, lift, five tugs) or `released` (the
+/// authors' table-lowering test).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
 pub enum Procedure {
     Tug,
     Released,
 }
+
+impl graspforge_pipeline::params::Finite for Procedure {}
 
 impl Procedure {
     /// Every procedure, in the order of their result slots and `simulations` columns.
