@@ -60,6 +60,8 @@ def main(argv):
         pairs = [tuple(w.split("/", 1)) for w in wanted]
     elif "--all" in flags:
         pairs = sorted(set(fa) & set(fb))
+        for t in sorted(set(fa) ^ set(fb)):
+            print(f"{t[0]}/{t[1]}: only in store {'A' if t in fa else 'B'}")
     else:
         pairs = DEFAULT
     con = duckdb.connect()

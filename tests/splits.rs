@@ -42,9 +42,9 @@ fn run(dir: &std::path::Path, count: usize, store: &str) -> Split {
         }
     }
     let mut split = BTreeMap::new();
-    for b in read_batches(&s, "scenes", "splits") {
-        let c = |k: usize| b.column(k).as_string::<i32>().clone();
-        let (id, sp, tag) = (c(0), c(1), c(2));
+    for b in read_batches(&s, "scenes", "scenes") {
+        let c = |k: &str| b.column_by_name(k).unwrap().as_string::<i32>().clone();
+        let (id, sp, tag) = (c("scene_id"), c("split"), c("tag"));
         for i in 0..b.num_rows() {
             split.insert(
                 id.value(i).to_string(),
@@ -127,12 +127,12 @@ fn similar_test_instances_are_scaled_and_others_are_not() {
     assert_eq!(code(&o), 0, "{}", text(&o));
     let store = dir.path().join("s");
     let mut split = BTreeMap::new();
-    for b in read_batches(&store, "scenes", "splits") {
-        let c = |k: usize| b.column(k).as_string::<i32>().clone();
+    for b in read_batches(&store, "scenes", "scenes") {
+        let c = |k: &str| b.column_by_name(k).unwrap().as_string::<i32>().clone();
         for i in 0..b.num_rows() {
             split.insert(
-                c(0).value(i).to_string(),
-                format!("{}/{}", c(1).value(i), c(2).value(i)),
+                c("scene_id").value(i).to_string(),
+                format!("{}/{}", c("split").value(i), c("tag").value(i)),
             );
         }
     }

@@ -84,7 +84,7 @@ fn label_robustness(
 ) -> Result<Vec<graspforge_stages::study::Robustness>, PipelineError> {
     use graspforge_stages::simulate::{NAME as SIM, SimulateParams};
     use graspforge_stages::study::{robustness, stored_trials};
-    use graspforge_stages::trial::{GripperModel, Procedure};
+    use graspforge_stages::trial::Procedure;
     if check.samples == 0 {
         return Ok(Vec::new());
     }
@@ -93,9 +93,14 @@ fn label_robustness(
     };
     let p: SimulateParams = serde_json::from_value(stage.params_json.clone())
         .map_err(|e| PipelineError::Usage(format!("simulate parameters: {e}")))?;
-    let gripper = graspforge_datasets::gripper::Gripper::load(&p.gripper)
-        .map_err(|e| PipelineError::Usage(e.to_string()))?;
-    let model = GripperModel::from_gripper(&gripper).map_err(PipelineError::Usage)?;
+    let model = graspforge_stages::inputs::recipe_gripper(
+        recipe
+            .stages
+            .iter()
+            .map(|s| (s.name.as_str(), &s.params_json)),
+    )
+    .and_then(|g| graspforge_stages::simulate::gripper_model(&g))
+    .map_err(|e| PipelineError::Usage(e.to_string()))?;
     let procedure =
         Procedure::parse(label).ok_or_else(|| PipelineError::Usage(format!("label {label:?}")))?;
     let scenes: Vec<String> = engine

@@ -17,7 +17,7 @@ use arrow_array::{ArrayRef, RecordBatch, StringArray, UInt32Array};
 use graspforge_pipeline::parquet_io::{FileMeta, Layout, encode};
 use graspforge_pipeline::{Engine, InputReader, PipelineError, Recipe, StageError, derive_seed};
 use graspforge_schemas::{
-    centres as ce, clouds as cl, export as schema, scores as sc, splits as sp,
+    centres as ce, clouds as cl, export as schema, scenes as ss, scores as sc,
 };
 use graspforge_stages::arrays::lists;
 use graspforge_stages::columns::Rows;
@@ -238,30 +238,28 @@ pub fn export_training(
         .iter()
         .map(|s| s.plan.id.clone())
         .collect();
-    let has_splits = plans
-        .iter()
-        .any(|p| p.name() == graspforge_stages::names::SPLITS);
     let table = schema::training();
     let io = |p: &Path, e: std::io::Error| PipelineError::Usage(format!("{}: {e}", p.display()));
     let mut files = Vec::new();
     engine.with_inputs(recipe, |inputs| -> Result<(), PipelineError> {
         for scene in &scenes {
             let err = stage_err(scene);
-            let (split, tag) = if has_splits {
-                let b = inputs
-                    .read(graspforge_stages::names::SCENES, scene, sp::SPLITS)
-                    .map_err(&err)?;
-                let b = b
-                    .first()
-                    .ok_or_else(|| err(StageError::new("no splits row (was it rejected?)")))?;
-                let r = Rows::new(sp::SPLITS, b);
-                (
-                    r.str("split", 0).map_err(&err)?,
-                    r.str("tag", 0).map_err(&err)?,
-                )
-            } else {
-                ("all".to_string(), "similar".to_string())
-            };
+            // The scene's split and tag are columns of its `scenes` row (null without a
+            // `splits` stage: every scene is then `all`).
+            let b = inputs
+                .read(graspforge_stages::names::SCENES, scene, ss::SCENES)
+                .map_err(&err)?;
+            let b = b
+                .iter()
+                .find(|b| b.num_rows() > 0)
+                .ok_or_else(|| err(StageError::new("no scenes row (was it rejected?)")))?;
+            let r = Rows::new(ss::SCENES, b);
+            let split = r.opt_str("split", 0).map_err(&err)?;
+            let tag = r.opt_str("tag", 0).map_err(&err)?;
+            let (split, tag) = (
+                split.unwrap_or_else(|| "all".to_string()),
+                tag.unwrap_or_else(|| "similar".to_string()),
+            );
             let t = targets(inputs, scene).map_err(&err)?;
             let mut rows: Vec<CloudRow> = Vec::new();
             for b in inputs

@@ -65,7 +65,6 @@ pub fn catalog() -> Vec<TableSchema> {
         objects::object_meshes(),
         objects::object_hulls(),
         splits::object_splits(),
-        splits::splits(),
         scenes::scenes(),
         scenes::scene_objects(),
         clouds::views(),

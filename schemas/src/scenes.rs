@@ -9,8 +9,8 @@ pub fn scenes() -> TableSchema {
     // Built once: every call shares the first one.
     static TABLE: std::sync::LazyLock<TableSchema> = std::sync::LazyLock::new(|| TableSchema {
         name: SCENES,
-        version: 1,
-        doc: "One row per assembled scene. Key: scene_id. World frame: z up, the table's top at z = 0.",
+        version: 2,
+        doc: "One row per assembled scene. Key: scene_id. World frame: z up, the table's top at z = 0. The support (table size and friction) is decided here once, and every later stage reads it from this row.",
         schema: Arc::new(Schema::new(vec![
             field(
                 "scene_id",
@@ -27,6 +27,34 @@ pub fn scenes() -> TableSchema {
                 "the scene's own seed, derive_seed(recipe seed, scenes, scene_id)",
             ),
             field("support", DataType::Utf8, false, "", "`table` or `bin`"),
+            field(
+                "table_half",
+                DataType::Float64,
+                false,
+                "m",
+                "half size of the square table top",
+            ),
+            field(
+                "table_friction",
+                DataType::Float64,
+                false,
+                "",
+                "friction of the table (and bin)",
+            ),
+            field(
+                "split",
+                DataType::Utf8,
+                true,
+                "",
+                "`train`, `val` or `test`, from the `splits` rule (null without a splits stage)",
+            ),
+            field(
+                "tag",
+                DataType::Utf8,
+                true,
+                "",
+                "`similar` or `novel` (test scenes of novel objects); null without a splits stage",
+            ),
             field(
                 "objects_drawn",
                 DataType::UInt32,

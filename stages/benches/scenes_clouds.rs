@@ -211,6 +211,7 @@ fn simulate(c: &mut Criterion) {
     cube.pose = Pose::from_translation(Vec3::new(0.0, 0.0, 0.025));
     let single = TrialScene {
         bodies: vec![Arc::new(cube)],
+        support: graspforge_stages::inputs::SceneSupport::default(),
     };
     let one = run(
         &single,
@@ -226,7 +227,10 @@ fn simulate(c: &mut Criterion) {
 
     let inst = bodies(15);
     let a = assemble(&ScenesParams::default(), 2, &inst).unwrap();
-    let mut clutter = TrialScene { bodies: vec![] };
+    let mut clutter = TrialScene {
+        bodies: vec![],
+        support: graspforge_stages::inputs::SceneSupport::default(),
+    };
     for (i, ((_, b), pose)) in inst.iter().zip(&a.poses).enumerate() {
         let (Some(b), Some((t, q)), None) = (b, pose, a.removed[i]) else {
             continue;

@@ -21,7 +21,6 @@
 use std::error::Error;
 use std::time::Instant;
 
-use graspforge_datasets::gripper::Gripper;
 use graspforge_pipeline::{Engine, NoProgress, ShardContext, Store, derive_seed};
 use graspforge_stages::simulate::SimulateParams;
 use graspforge_stages::study::{
@@ -241,7 +240,10 @@ fn main() -> Result<(), Box<dyn Error>> {
         })
         .collect();
     let sample: Vec<&StoredTrial> = scaled.iter().collect();
-    let model = GripperModel::from_gripper(&Gripper::load(&base.gripper)?)?;
+    let model =
+        graspforge_stages::simulate::gripper_model(&graspforge_stages::inputs::recipe_gripper(
+            snap.recipe.stages.iter().map(|(n, p)| (n.as_str(), p)),
+        )?)?;
     let names: Vec<&str> = a
         .procedures
         .iter()

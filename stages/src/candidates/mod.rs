@@ -45,6 +45,7 @@ use crate::common::arrays::fixed_f32;
 use crate::common::columns::Rows;
 use crate::common::geometry::{SceneGeometry, scene_geometry};
 use crate::common::gripper_frame::gripper_rotation;
+use crate::common::inputs::scene_support;
 use crate::common::inputs::{MeshCache, plan_per_scene};
 
 pub const NAME: &str = names::CANDIDATES;
@@ -75,8 +76,6 @@ graspforge_pipeline::params! {
         pub depth_step: f64 = 0.01, unit "m";
         /// Standoffs (released: 7, so 0.01..0.07).
         pub depths: u32 = 7, unit "count";
-        /// Half size of the table the line of sight can hit.
-        pub table_half: f64 = 0.6, unit "m";
     }
 }
 
@@ -212,7 +211,11 @@ impl Stage for Candidates {
             .inputs
             .read(crate::names::CENTRES, &shard.id, kschema::CENTRES)?;
         let mut meshes = MeshCache::new(ctx, false);
-        let geometry = scene_geometry(&placed, p.table_half as f32, |object, scale| {
+        let Some(support) = scene_support(ctx, &shard.id)? else {
+            // `scenes` rejected the scene: it has no centres to sample at.
+            return Ok(out);
+        };
+        let geometry = scene_geometry(&placed, support.table_half as f32, |object, scale| {
             meshes.get_scaled(object, scale)
         })?;
         let mut cols = Columns::default();

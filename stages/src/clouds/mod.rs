@@ -28,6 +28,7 @@ use crate::common::camera::Camera;
 use crate::common::geometry::{Hit, scene_geometry};
 
 use crate::common::inputs::MeshCache;
+use crate::common::inputs::scene_support;
 
 pub const NAME: &str = names::CLOUDS;
 
@@ -74,8 +75,6 @@ graspforge_pipeline::params! {
         pub voxel_size: f64 = 0.0, unit "m";
         /// Random (seeded) subsample to at most this many points per cloud; 0 = all.
         pub max_points: u32 = 0, unit "count";
-        /// Half size of the rendered table top.
-        pub table_half: f64 = 0.6, unit "m";
     }
 }
 
@@ -214,7 +213,10 @@ impl Stage for Clouds {
             return Ok(out);
         }
         let mut meshes = MeshCache::new(ctx, false);
-        let geometry = scene_geometry(&placed, p.table_half as f32, |object, scale| {
+        let support = scene_support(ctx, &shard.id)?.ok_or_else(|| {
+            StageError::new(format!("scenes/{}: objects but no scene row", shard.id))
+        })?;
+        let geometry = scene_geometry(&placed, support.table_half as f32, |object, scale| {
             meshes.get_scaled(object, scale)
         })?;
         let cams = cameras(p, ctx.seed);

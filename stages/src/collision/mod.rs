@@ -49,6 +49,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::common::arrays::lists;
 use crate::common::columns::Rows;
+use crate::common::inputs::scene_support;
 use crate::common::inputs::{MeshCache, candidate_key, candidate_pose, plan_per_scene};
 use occupancy::Occupancy;
 
@@ -62,8 +63,6 @@ graspforge_pipeline::params! {
         pub object_cap: u32 = 500, unit "count";
         /// Samples per axis for the overlap fraction.
         pub overlap_samples: u32 = 4, unit "count";
-        /// Half size of the table top the boxes must stay above.
-        pub table_half: f64 = 0.6, unit "m";
     }
 }
 
@@ -255,6 +254,10 @@ pub const INFO: StageInfo = StageInfo {
     item_unit: None,
 };
 
+/// What `collision` hands on through its plan: the gripper it checked, which `simulate`
+/// executes, so the two can never disagree.
+pub use crate::common::inputs::GripperPlan;
+
 pub struct Collision;
 
 impl Stage for Collision {
@@ -279,8 +282,14 @@ impl Stage for Collision {
         }
         Ok(())
     }
-    fn plan(&self, _p: &CollisionParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
-        plan_per_scene(ctx, names::CANDIDATES)
+    fn plan(&self, p: &CollisionParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
+        let gripper = GripperPlan {
+            gripper: p.gripper.clone(),
+        };
+        Ok(plan_per_scene(ctx, names::CANDIDATES)?
+            .into_iter()
+            .map(|s| s.with_data(&gripper))
+            .collect())
     }
     fn run_shard(
         &self,
@@ -288,6 +297,11 @@ impl Stage for Collision {
         shard: &ShardPlan,
         ctx: &ShardContext,
     ) -> Result<ShardOutput, StageError> {
+        let mut out = ShardOutput::default();
+        let Some(support) = scene_support(ctx, &shard.id)? else {
+            // `scenes` rejected the scene: it has no candidates to check.
+            return Ok(out);
+        };
         let gripper = Gripper::load(&p.gripper).map_err(StageError::caused_by)?;
         let placed = ctx
             .inputs
@@ -305,9 +319,8 @@ impl Stage for Collision {
             .collect::<Result<Vec<_>, StageError>>()?;
         let scene = Scene {
             solids,
-            table_half: p.table_half as f32,
+            table_half: support.table_half as f32,
         };
-        let mut out = ShardOutput::default();
         let mut c = Cols::default();
         let mut by_reason: BTreeMap<String, f64> = BTreeMap::new();
         let mut poses = Vec::new();

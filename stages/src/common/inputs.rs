@@ -49,6 +49,60 @@ pub fn plan_per_scene(ctx: &PlanContext, stage: &str) -> Result<Vec<ShardPlan>, 
         .collect()
 }
 
+/// The gripper `collision` checked, as its plan data: `simulate` reads it from there.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct GripperPlan {
+    /// `fetch`, `franka_panda`, or a TOML path.
+    pub gripper: String,
+}
+
+/// The gripper of a recipe: its `collision` stage's, the one every trial executes.
+pub fn recipe_gripper<'a>(
+    mut stages: impl Iterator<Item = (&'a str, &'a serde_json::Value)>,
+) -> Result<String, StageError> {
+    stages
+        .find(|(name, _)| *name == crate::names::COLLISION)
+        .and_then(|(_, p)| p.get("gripper")?.as_str().map(str::to_string))
+        .ok_or_else(|| StageError::new("the recipe has no collision stage with a gripper"))
+}
+
+/// What a scene stands on, as `scenes` decided it (its `scenes` row): every later stage
+/// reads the table from here instead of a parameter of its own.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SceneSupport {
+    /// Half size of the square table top, m.
+    pub table_half: f64,
+    pub table_friction: f64,
+}
+
+impl Default for SceneSupport {
+    /// The released table: 1.2 m square, friction 0.5 (the `scenes` defaults).
+    fn default() -> Self {
+        SceneSupport {
+            table_half: 0.6,
+            table_friction: 0.5,
+        }
+    }
+}
+
+/// The support of `scene`, from its `scenes` row; None if `scenes` rejected the scene (it
+/// then has no objects, clouds, centres or candidates either).
+pub fn scene_support(ctx: &ShardContext, scene: &str) -> Result<Option<SceneSupport>, StageError> {
+    for b in ctx
+        .inputs
+        .read(crate::names::SCENES, scene, sschema::SCENES)?
+    {
+        let r = Rows::new(sschema::SCENES, &b);
+        if !r.is_empty() {
+            return Ok(Some(SceneSupport {
+                table_half: r.f64("table_half", 0)?,
+                table_friction: r.f64("table_friction", 0)?,
+            }));
+        }
+    }
+    Ok(None)
+}
+
 /// An object's render mesh from row `i` of `object_meshes`; `oriented` adds the pseudo-normals
 /// point containment needs.
 pub fn mesh_from_rows(r: &Rows, i: usize, oriented: bool) -> Result<TriMesh, StageError> {

@@ -12,14 +12,12 @@ use crate::names;
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use arrow_array::{
-    ArrayRef, BooleanArray, Float64Array, RecordBatch, StringArray, UInt32Array, UInt64Array,
-};
+use arrow_array::{BooleanArray, Float64Array, RecordBatch, StringArray, UInt32Array, UInt64Array};
 use graspforge_pipeline::{
     ParamProblem, PlanContext, Reject, ShardContext, ShardOutput, ShardPlan, Stage, StageError,
     StageInfo,
 };
-use graspforge_schemas::scenes as schema;
+use graspforge_schemas::{BatchBuilder, scenes as schema};
 use parry3d::mass_properties::MassProperties;
 use parry3d::math::{Pose, Vector as Vec3};
 use rand::{Rng, SeedableRng};
@@ -30,7 +28,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::common::arrays::fixed_f64;
 use crate::common::bodies::{Body, load_body};
+use crate::common::inputs::SceneSupport;
 use crate::common::split_rule::{Rule, SplitsPlan};
+use graspforge_pipeline::params::POSITIVE;
 
 pub const NAME: &str = names::SCENES;
 
@@ -85,9 +85,9 @@ graspforge_pipeline::params! {
         /// `table` or `bin`.
         pub support: Support = Support::Table, unit "choice";
         /// Half size of the square table top.
-        pub table_half: f64 = 0.6, unit "m";
+        pub table_half: f64 = SceneSupport::default().table_half, unit "m", range POSITIVE;
         /// Friction of the table and bin.
-        pub table_friction: f64 = 0.5, unit "1";
+        pub table_friction: f64 = SceneSupport::default().table_friction, unit "1", range 0.0..;
         /// Inner half size of the bin in x, y.
         pub bin_half: [f64; 2] = [0.25, 0.2], unit "m";
         /// Height of the bin walls.
@@ -145,11 +145,7 @@ pub const INFO: StageInfo = StageInfo {
     description: "Assemble cluttered scenes: drop objects one by one onto a table (rapier3d), settle, keep those at rest in the workspace.",
     inputs: &[names::OBJECTS],
     optional_inputs: &[names::SPLITS],
-    tables: &[
-        schema::scenes,
-        schema::scene_objects,
-        graspforge_schemas::splits::splits,
-    ],
+    tables: &[schema::scenes, schema::scene_objects],
     item_unit: None,
 };
 
@@ -339,23 +335,17 @@ impl Stage for Scenes {
             Ok(a) => {
                 out.metrics.insert("steps".into(), a.steps as f64);
                 out.metrics.insert("kept".into(), a.kept() as f64);
-                let (s, o) = tables(&shard.id, ctx.seed, p, &instances, &scales, &a)
-                    .map_err(StageError::caused_by)?;
+                let (s, o) = tables(
+                    &shard.id,
+                    ctx.seed,
+                    p,
+                    split.as_ref(),
+                    &instances,
+                    &scales,
+                    &a,
+                )?;
                 out.tables.insert(schema::SCENES.into(), vec![s]);
                 out.tables.insert(schema::SCENE_OBJECTS.into(), vec![o]);
-                if let Some([split, tag]) = &split {
-                    let b = RecordBatch::try_new(
-                        graspforge_schemas::splits::splits().schema,
-                        vec![
-                            Arc::new(StringArray::from(vec![shard.id.as_str()])),
-                            Arc::new(StringArray::from(vec![split.as_str()])),
-                            Arc::new(StringArray::from(vec![tag.as_str()])),
-                        ],
-                    )
-                    .map_err(StageError::caused_by)?;
-                    out.tables
-                        .insert(graspforge_schemas::splits::SPLITS.into(), vec![b]);
-                }
             }
             Err(f) => out.rejects.push(Reject {
                 item: shard.id.clone(),
@@ -670,45 +660,58 @@ fn tables(
     scene: &str,
     seed: u64,
     p: &ScenesParams,
+    split: Option<&[String; 2]>,
     instances: &[(String, Option<Arc<Body>>)],
     scales: &[f64],
     a: &Assembly,
-) -> Result<(RecordBatch, RecordBatch), arrow_schema::ArrowError> {
-    let one_u = |v: u32| Arc::new(UInt32Array::from(vec![v])) as ArrayRef;
-    let one_f = |v: f64| Arc::new(Float64Array::from(vec![v])) as ArrayRef;
-    let scenes = RecordBatch::try_new(
-        schema::scenes().schema,
-        vec![
-            Arc::new(StringArray::from(vec![scene])),
-            Arc::new(UInt64Array::from(vec![seed])),
-            Arc::new(StringArray::from(vec![p.support.name()])),
-            one_u(instances.len() as u32),
-            one_u(a.kept() as u32),
-            one_u(a.steps),
-            Arc::new(BooleanArray::from(vec![a.settled])),
-            one_f(a.max_linvel),
-            one_f(a.max_angvel),
-            one_f(a.kinetic_energy),
-        ],
-    )?;
+) -> Result<(RecordBatch, RecordBatch), StageError> {
+    let one_u = |v: u32| UInt32Array::from(vec![v]);
+    let one_f = |v: f64| Float64Array::from(vec![v]);
+    let scenes = BatchBuilder::new(&schema::scenes())
+        .col("scene_id", StringArray::from(vec![scene]))?
+        .col("seed", UInt64Array::from(vec![seed]))?
+        .col("support", StringArray::from(vec![p.support.name()]))?
+        .col("table_half", one_f(p.table_half))?
+        .col("table_friction", one_f(p.table_friction))?
+        .col(
+            "split",
+            StringArray::from(vec![split.map(|s| s[0].as_str())]),
+        )?
+        .col("tag", StringArray::from(vec![split.map(|s| s[1].as_str())]))?
+        .col("objects_drawn", one_u(instances.len() as u32))?
+        .col("objects_kept", one_u(a.kept() as u32))?
+        .col("steps", one_u(a.steps))?
+        .col("settled", BooleanArray::from(vec![a.settled]))?
+        .col("max_linvel", one_f(a.max_linvel))?
+        .col("max_angvel", one_f(a.max_angvel))?
+        .col("kinetic_energy", one_f(a.kinetic_energy))?
+        .finish()?;
     let n = instances.len();
-    let objects = RecordBatch::try_new(
-        schema::scene_objects().schema,
-        vec![
-            Arc::new(StringArray::from(vec![scene; n])),
-            Arc::new(UInt32Array::from_iter_values(1..=n as u32)),
-            Arc::new(StringArray::from_iter_values(
-                instances.iter().map(|i| i.0.as_str()),
-            )),
+    let objects = BatchBuilder::new(&schema::scene_objects())
+        .col("scene_id", StringArray::from(vec![scene; n]))?
+        .col("instance_id", UInt32Array::from_iter_values(1..=n as u32))?
+        .col(
+            "object_id",
+            StringArray::from_iter_values(instances.iter().map(|i| i.0.as_str())),
+        )?
+        .array(
+            "position",
             fixed_f64(a.poses.iter().map(|p| p.as_ref().map(|(t, _)| &t[..])), 3),
+        )?
+        .array(
+            "orientation",
             fixed_f64(a.poses.iter().map(|p| p.as_ref().map(|(_, q)| &q[..])), 4),
-            Arc::new(Float64Array::from(scales.to_vec())),
-            Arc::new(BooleanArray::from_iter(
-                a.removed.iter().map(|r| Some(r.is_some())),
-            )),
-            Arc::new(StringArray::from_iter(a.removed.iter().copied())),
-        ],
-    )?;
+        )?
+        .col("scale", Float64Array::from(scales.to_vec()))?
+        .col(
+            "removed",
+            BooleanArray::from_iter(a.removed.iter().map(|r| Some(r.is_some()))),
+        )?
+        .col(
+            "removed_reason",
+            StringArray::from_iter(a.removed.iter().copied()),
+        )?
+        .finish()?;
     Ok((scenes, objects))
 }
 

@@ -38,6 +38,7 @@ use super::trial::{
 use crate::common::bodies::{Body, load_body};
 use crate::common::columns::Rows;
 use crate::common::inputs::{CandidateKey, candidate_key, candidate_pose, plan_per_scene};
+use crate::common::inputs::{GripperPlan, scene_support};
 
 pub const NAME: &str = names::SIMULATE;
 
@@ -45,8 +46,6 @@ graspforge_pipeline::params! {
     /// The `simulate` stage's parameters: which trials to run (the first three) and the physics
     /// of each trial (the rest, all that `run` reads).
     pub struct SimulateParams {
-        /// The gripper `collision` checked (`fetch`, `franka_panda`, or a TOML path).
-        pub gripper: String = "fetch".into(), unit "path";
         /// Procedures to label with: `tug`, `released`, or both.
         pub procedures: Vec<Procedure> = vec![Procedure::Tug, Procedure::Released], unit "list";
         /// At most this many trials per object (0 = every candidate that passed).
@@ -122,10 +121,6 @@ graspforge_pipeline::params! {
         pub rise_tolerance: f64 = 0.03, unit "m";
         /// Friction of every object; negative = each object's own (from `objects`).
         pub object_friction: f64 = -1.0, unit "1";
-        /// Friction of the table.
-        pub table_friction: f64 = 0.5, unit "1";
-        /// Half size of the table top.
-        pub table_half: f64 = 0.6, unit "m", range POSITIVE;
         /// Objects farther than this (m, AABB to grasp point) from the grasp point are fixed; 0 =
         /// every object is dynamic.
         pub dynamic_radius: f64 = 0.0, unit "m";
@@ -157,6 +152,12 @@ pub fn trial_body(b: &Body) -> TrialBody {
     }
 }
 
+/// A gripper (`fetch`, `franka_panda` or a TOML path) for physics: it needs a [dynamics] table.
+pub fn gripper_model(name: &str) -> Result<GripperModel, StageError> {
+    let g = Gripper::load(name).map_err(StageError::caused_by)?;
+    GripperModel::from_gripper(&g).map_err(StageError::new)
+}
+
 /// The scene's objects for physics, read from `scenes` and `objects`.
 pub fn trial_scene(ctx: &ShardContext, scene: &str) -> Result<TrialScene, StageError> {
     let mut shapes: BTreeMap<(String, u32), Option<Arc<TrialBody>>> = BTreeMap::new();
@@ -179,7 +180,11 @@ pub fn trial_scene(ctx: &ShardContext, scene: &str) -> Result<TrialScene, StageE
         body.pose = o.pose;
         bodies.push(Arc::new(body));
     }
-    Ok(TrialScene { bodies })
+    Ok(TrialScene {
+        bodies,
+        support: scene_support(ctx, scene)?
+            .ok_or_else(|| StageError::new(format!("scene {scene} was rejected by `scenes`")))?,
+    })
 }
 
 /// The candidates of `scene` that passed `collision`, in candidate order, with their poses.
@@ -268,8 +273,6 @@ impl Stage for Simulate {
             path: path.into(),
             message,
         };
-        let g = Gripper::load(&p.gripper).map_err(|e| bad("gripper", e.to_string()))?;
-        GripperModel::from_gripper(&g).map_err(|e| bad("gripper", e))?;
         if p.procedures.is_empty() {
             return Err(bad(
                 "procedures",
@@ -279,9 +282,15 @@ impl Stage for Simulate {
         Ok(())
     }
     fn plan(&self, _p: &SimulateParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
+        // The gripper is the one `collision` checked (its plan data), loaded here once so that
+        // a gripper without a [dynamics] table fails the plan, not every shard.
+        let collision = ctx.upstream(names::COLLISION)?;
         let mut plans = plan_per_scene(ctx, names::COLLISION)?;
-        for p in &mut plans {
+        for (p, c) in plans.iter_mut().zip(collision) {
+            let g: GripperPlan = c.data()?;
+            gripper_model(&g.gripper)?;
             p.reads.push((names::CANDIDATES.into(), p.id.clone()));
+            p.data = serde_json::to_value(&g).expect("plan data serialises");
         }
         Ok(plans)
     }
@@ -291,14 +300,17 @@ impl Stage for Simulate {
         shard: &ShardPlan,
         ctx: &ShardContext,
     ) -> Result<ShardOutput, StageError> {
-        let gripper = Gripper::load(&p.gripper).map_err(StageError::caused_by)?;
-        let model = GripperModel::from_gripper(&gripper).map_err(StageError::new)?;
-        let scene = trial_scene(ctx, &shard.id)?;
+        let model = gripper_model(&shard.data::<GripperPlan>()?.gripper)?;
         let todo = choose(
             passed_candidates(ctx, &shard.id)?,
             p.max_trials_per_object,
             ctx.seed,
         );
+        if todo.is_empty() {
+            // Nothing passed (or `scenes` rejected the scene): no world to build.
+            return Ok(ShardOutput::default());
+        }
+        let scene = trial_scene(ctx, &shard.id)?;
         let procedures = &p.procedures;
         ctx.progress.items(todo.len() as u64);
         let mut rows = Vec::with_capacity(todo.len());

@@ -114,14 +114,12 @@ impl Observer for Recorder {
 pub fn replay(
     ctx: &ShardContext,
     p: &SimulateParams,
+    model: &GripperModel,
     scene: &str,
     key: CandidateKey,
     procedure: Procedure,
     rec: &mut dyn FnMut(&Pose) -> Recorder,
 ) -> Result<(TrialResult, Recorder), StageError> {
-    let gripper =
-        graspforge_datasets::gripper::Gripper::load(&p.gripper).map_err(StageError::caused_by)?;
-    let model = GripperModel::from_gripper(&gripper).map_err(StageError::new)?;
     let world = trial_scene(ctx, scene)?;
     let (_, pose) = passed_candidates(ctx, scene)?
         .into_iter()
@@ -197,6 +195,14 @@ pub fn replay_from_store(
         .ok_or_else(|| PipelineError::Usage("the recipe has no simulate stage".into()))?;
     let p: SimulateParams = serde_json::from_value(stage.params_json.clone())
         .map_err(|e| PipelineError::Usage(format!("simulate parameters: {e}")))?;
+    let gripper = crate::common::inputs::recipe_gripper(
+        recipe
+            .stages
+            .iter()
+            .map(|s| (s.name.as_str(), &s.params_json)),
+    )
+    .and_then(|g| super::gripper_model(&g))
+    .map_err(|e| PipelineError::Usage(e.to_string()))?;
     let out = engine.with_inputs(recipe, |inputs| {
         let ctx = ShardContext {
             recipe_seed: recipe.seed,
@@ -204,7 +210,7 @@ pub fn replay_from_store(
             inputs,
             progress: &graspforge_pipeline::NoProgress,
         };
-        replay(&ctx, &p, scene, key, procedure, &mut |pose| {
+        replay(&ctx, &p, &gripper, scene, key, procedure, &mut |pose| {
             Recorder::new(*pose * Vec3::new(0.0, 0.0, 0.03), width, height, every)
         })
     })?;

@@ -68,6 +68,7 @@ impl StoredTrial {
                         Arc::new(b)
                     })
                     .collect(),
+                support: self.scene.support,
             };
             &scaled
         };

@@ -33,6 +33,7 @@
 //! A trial ends as soon as its outcome is decided.
 
 use super::SimulateParams;
+use crate::common::inputs::SceneSupport;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
@@ -145,6 +146,8 @@ pub struct TrialBody {
 #[derive(Clone)]
 pub struct TrialScene {
     pub bodies: Vec<Arc<TrialBody>>,
+    /// The table the scene stands on, as `scenes` decided it.
+    pub support: SceneSupport,
 }
 
 /// The gripper's dynamic description, from its TOML.
@@ -298,7 +301,7 @@ fn build(
     // rapier's default (0.02 m) makes speculative contacts push bodies centimetres apart.
     ip.normalized_prediction_distance = p.contact_prediction as f32;
     let groups = |m: Group, f: Group| InteractionGroups::new(m, f, InteractionTestMode::And);
-    let th = p.table_half as f32;
+    let th = scene.support.table_half as f32;
     let table = w.insert_body(if table_kinematic {
         RigidBodyBuilder::kinematic_position_based().translation(Vec3::new(0.0, 0.0, -0.05))
     } else {
@@ -306,7 +309,7 @@ fn build(
     });
     w.insert_collider(
         ColliderBuilder::cuboid(th, th, 0.05)
-            .friction(p.table_friction as f32)
+            .friction(scene.support.table_friction as f32)
             .collision_groups(groups(TABLE, OBJECTS | GRIPPER)),
         Some(table),
     );
@@ -875,6 +878,7 @@ pub mod cases {
     fn sized_cube(half: f32, mass: f32) -> TrialScene {
         TrialScene {
             bodies: vec![block(1, [half; 3], mass, 1.0, Vec3::new(0.0, 0.0, half))],
+            support: SceneSupport::default(),
         }
     }
 
@@ -889,6 +893,7 @@ pub mod cases {
                 friction,
                 pose: Pose::from_translation(at),
             })],
+            support: SceneSupport::default(),
         }
     }
 
@@ -946,6 +951,7 @@ pub mod cases {
                 friction: 1.0,
                 pose: Pose::from_translation(Vec3::new(0.0, 0.0, 0.05)),
             })],
+            support: SceneSupport::default(),
         }
     }
 
@@ -956,6 +962,7 @@ pub mod cases {
                 block(1, [0.03, 0.03, 0.05], 0.2, 0.8, Vec3::new(0.0, 0.0, 0.05)),
                 block(2, [0.025; 3], 0.1, 0.8, Vec3::new(0.0, 0.0, 0.125)),
             ],
+            support: SceneSupport::default(),
         };
         // Approach along −y (V = +y, the +y face's outward normal), fingers closing along
         // world x (in-plane angle π/2), fingertips 3 cm past the face.
@@ -1002,6 +1009,7 @@ pub mod cases {
                         1.0,
                         Vec3::new(0.0, 0.0, 0.025),
                     )],
+                    support: SceneSupport::default(),
                 },
                 pose: from_above(0.05, 0.03),
                 procedure,
@@ -1138,6 +1146,7 @@ mod tests {
         let p = SimulateParams::default();
         let s = TrialScene {
             bodies: vec![block(1, [0.025; 3], 0.1, 1.0, Vec3::new(0.0, 0.0, 0.025))],
+            support: SceneSupport::default(),
         };
         let r = run(
             &s,
@@ -1167,6 +1176,7 @@ mod tests {
         let p = SimulateParams::default();
         let s = TrialScene {
             bodies: vec![block(1, [0.025; 3], 0.1, 1.0, Vec3::new(0.0, 0.0, 0.025))],
+            support: SceneSupport::default(),
         };
         // 20 cm from the box, only the table is in the way. `released` starts at the grasp
         // pose, fingertips 1 cm below the table top; `tug` starts 5 cm back, so its pose is
@@ -1192,6 +1202,7 @@ mod tests {
         for mass in [0.001, 0.1, 2.0] {
             let s = TrialScene {
                 bodies: vec![block(1, [0.025; 3], mass, 1.0, Vec3::new(0.0, 0.0, 0.025))],
+                support: SceneSupport::default(),
             };
             // Shifted 4.6 cm in x: the left finger comes down on the box's top face, the
             // target is the box (the collision check would have refused this pose).
