@@ -6,10 +6,11 @@
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::sync::Arc;
 
-use arrow_array::{RecordBatch, StringArray, UInt8Array, UInt32Array};
+use arrow_array::{StringArray, UInt8Array, UInt32Array};
 use graspforge_pipeline::engine::Snapshot;
 use graspforge_pipeline::parquet_io::{FileMeta, Layout, encode};
 use graspforge_pipeline::{Engine, PipelineError};
+use graspforge_schemas::BatchBuilder;
 use graspforge_schemas::{diff as schema, scenes as sschema, simulations as simschema};
 use graspforge_stages::columns::Rows;
 use graspforge_stages::inputs::{CandidateKey, candidate_key};
@@ -277,25 +278,43 @@ pub fn changes_parquet(r: &DiffReport) -> Result<Vec<u8>, PipelineError> {
         Arc::new(StringArray::from_iter(c.iter().map(f))) as arrow_array::ArrayRef
     };
     let t = schema::trial_changes();
-    let b = RecordBatch::try_new(
-        t.schema.clone(),
-        vec![
+    let b = BatchBuilder::new(&t)
+        .array(
+            "scene_id",
             Arc::new(StringArray::from_iter_values(
                 c.iter().map(|x| x.scene.as_str()),
             )),
+        )?
+        .array(
+            "instance_id",
             Arc::new(UInt32Array::from_iter_values(c.iter().map(|x| x.key.0))),
+        )?
+        .array(
+            "centre_id",
             Arc::new(UInt32Array::from_iter_values(c.iter().map(|x| x.key.1))),
+        )?
+        .array(
+            "direction_index",
             Arc::new(UInt8Array::from_iter_values(c.iter().map(|x| x.key.2))),
+        )?
+        .array(
+            "angle_index",
             Arc::new(UInt8Array::from_iter_values(c.iter().map(|x| x.key.3))),
+        )?
+        .array(
+            "depth_index",
             Arc::new(UInt8Array::from_iter_values(c.iter().map(|x| x.key.4))),
+        )?
+        .array(
+            "change",
             Arc::new(StringArray::from_iter_values(c.iter().map(|x| x.change))),
-            opt(|x| x.tug.0.as_deref()),
-            opt(|x| x.tug.1.as_deref()),
-            opt(|x| x.released.0.as_deref()),
-            opt(|x| x.released.1.as_deref()),
-        ],
-    )
-    .map_err(|e| PipelineError::Usage(e.to_string()))?;
+        )?
+        .array("tug_before", opt(|x| x.tug.0.as_deref()))?
+        .array("tug_after", opt(|x| x.tug.1.as_deref()))?
+        .array("released_before", opt(|x| x.released.0.as_deref()))?
+        .array("released_after", opt(|x| x.released.1.as_deref()))?
+        .finish()
+        .map_err(|e| PipelineError::Usage(e.to_string()))?;
     Ok(encode(
         &t,
         &[b],

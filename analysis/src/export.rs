@@ -13,9 +13,10 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use arrow_array::types::{Float32Type, UInt8Type, UInt16Type, UInt32Type};
-use arrow_array::{ArrayRef, RecordBatch, StringArray, UInt32Array};
+use arrow_array::{ArrayRef, StringArray, UInt32Array};
 use graspforge_pipeline::parquet_io::{FileMeta, Layout, encode};
 use graspforge_pipeline::{Engine, InputReader, PipelineError, Recipe, StageError, derive_seed};
+use graspforge_schemas::BatchBuilder;
 use graspforge_schemas::{
     centres as ce, clouds as cl, export as schema, scenes as ss, scores as sc,
 };
@@ -294,42 +295,114 @@ pub fn export_training(
             let n = rows.len();
             let flat_c: Vec<f32> = t.centres.iter().flatten().copied().collect();
             let rep = |f: &dyn Fn() -> ArrayRef| f();
-            let batch = RecordBatch::try_new(
-                table.schema.clone(),
-                vec![
+            let batch = BatchBuilder::new(&table)
+                .array(
+                    "scene_id",
                     Arc::new(StringArray::from(vec![scene.as_str(); n])),
+                )?
+                .array(
+                    "cloud_id",
                     Arc::new(UInt32Array::from_iter_values(rows.iter().map(|r| r.0))),
+                )?
+                .array(
+                    "kind",
                     Arc::new(StringArray::from_iter_values(
                         rows.iter().map(|r| r.1.as_str()),
                     )),
+                )?
+                .array(
+                    "split",
                     Arc::new(StringArray::from(vec![split.as_str(); n])),
-                    Arc::new(StringArray::from(vec![tag.as_str(); n])),
+                )?
+                .array("tag", Arc::new(StringArray::from(vec![tag.as_str(); n])))?
+                .array(
+                    "num_points",
                     Arc::new(UInt32Array::from_iter_values(
                         rows.iter().map(|r| r.4.len() as u32),
                     )),
+                )?
+                .array(
+                    "points",
                     lists::<Float32Type>(rows.iter().map(|r| r.2.as_slice())),
+                )?
+                .array(
+                    "normals",
                     lists::<Float32Type>(rows.iter().map(|r| r.3.as_slice())),
+                )?
+                .array(
+                    "instance_ids",
                     lists::<UInt32Type>(rows.iter().map(|r| r.4.as_slice())),
+                )?
+                .array(
+                    "gcs",
                     lists::<Float32Type>(rows.iter().map(|r| r.5.0.as_slice())),
+                )?
+                .array(
+                    "gcs_known",
                     lists::<UInt8Type>(rows.iter().map(|r| r.5.1.as_slice())),
+                )?
+                .array(
+                    "centre_positions",
                     rep(&|| lists::<Float32Type>((0..n).map(|_| flat_c.as_slice()))),
+                )?
+                .array(
+                    "centre_instances",
                     rep(&|| lists::<UInt32Type>((0..n).map(|_| t.instances.as_slice()))),
+                )?
+                .array(
+                    "centre_gcs",
                     rep(&|| lists::<Float32Type>((0..n).map(|_| t.gcs.as_slice()))),
+                )?
+                .array(
+                    "centre_gcs_known",
                     rep(&|| lists::<UInt8Type>((0..n).map(|_| t.gcs_known.as_slice()))),
+                )?
+                .array(
+                    "approach_centre",
                     rep(&|| lists::<UInt32Type>((0..n).map(|_| t.approach.0.as_slice()))),
+                )?
+                .array(
+                    "approach_class",
                     rep(&|| lists::<UInt16Type>((0..n).map(|_| t.approach.1.as_slice()))),
+                )?
+                .array(
+                    "approach_score",
                     rep(&|| lists::<Float32Type>((0..n).map(|_| t.approach.2.as_slice()))),
+                )?
+                .array(
+                    "approach_binary",
                     rep(&|| lists::<UInt8Type>((0..n).map(|_| t.approach.3.as_slice()))),
+                )?
+                .array(
+                    "approach_known",
                     rep(&|| lists::<UInt8Type>((0..n).map(|_| t.approach.4.as_slice()))),
+                )?
+                .array(
+                    "grasp_centre",
                     rep(&|| lists::<UInt32Type>((0..n).map(|_| t.grasp.0.as_slice()))),
+                )?
+                .array(
+                    "grasp_class",
                     rep(&|| lists::<UInt16Type>((0..n).map(|_| t.grasp.1.as_slice()))),
+                )?
+                .array(
+                    "grasp_angle",
                     rep(&|| lists::<UInt8Type>((0..n).map(|_| t.grasp.2.as_slice()))),
+                )?
+                .array(
+                    "grasp_depth",
                     rep(&|| lists::<UInt8Type>((0..n).map(|_| t.grasp.3.as_slice()))),
+                )?
+                .array(
+                    "grasp_igs",
                     rep(&|| lists::<UInt8Type>((0..n).map(|_| t.grasp.4.as_slice()))),
+                )?
+                .array(
+                    "grasp_known",
                     rep(&|| lists::<UInt8Type>((0..n).map(|_| t.grasp.5.as_slice()))),
-                ],
-            )
-            .map_err(|e| err(StageError::caused_by(e)))?;
+                )?
+                .finish()
+                .map_err(|e| err(StageError::caused_by(e)))?;
             let bytes = encode(
                 &table,
                 &[batch],

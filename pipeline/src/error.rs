@@ -13,6 +13,10 @@ pub enum PipelineError {
         message: String,
     },
 
+    /// A batch did not match its table's declaration (a bug in the code that built it).
+    #[error(transparent)]
+    Batch(#[from] graspforge_schemas::BatchError),
+
     /// The stage graph is invalid (cycle, missing input, unknown stage in `--until`).
     #[error("invalid stage graph: {0}")]
     Dag(String),

@@ -239,6 +239,36 @@ pub struct RecipeRecord {
 }
 
 impl Recipe {
+    /// The same recipe with `--set` overrides applied and validated again (e.g. a store's
+    /// recorded recipe, which has no file to edit).
+    pub fn with_sets(&self, sets: &[String], registry: &Registry) -> Result<Recipe> {
+        if sets.is_empty() {
+            return Ok(self.clone());
+        }
+        let mut file = RecipeFile {
+            origin: self.origin.clone(),
+            path: None,
+            seed: self.seed,
+            store: None,
+            description: self.description.clone(),
+            stages: self
+                .stages
+                .iter()
+                .map(|s| {
+                    (
+                        s.name.clone(),
+                        toml::Table::try_from(&s.params_json).expect("params are tables"),
+                    )
+                })
+                .collect(),
+            overrides: vec![],
+        };
+        for s in sets {
+            file.apply_set(s)?;
+        }
+        Recipe::resolve(&file, registry)
+    }
+
     /// Validate stage names, parameters and the graph.
     pub fn resolve(file: &RecipeFile, registry: &Registry) -> Result<Self> {
         let mut parsed: BTreeMap<String, ResolvedStage> = BTreeMap::new();

@@ -4,7 +4,7 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::Args;
 use graspforge_pipeline::engine::Engine;
-use graspforge_pipeline::{PipelineError, RecipeFile, Registry};
+use graspforge_pipeline::{PipelineError, Registry};
 
 use super::*;
 
@@ -39,38 +39,13 @@ pub fn status(a: StatusArgs, registry: Registry) -> Result<ExitCode> {
     let r = match r {
         Some(r) => r,
         None => {
-            let Some(mut rec) = engine.recorded_recipe()? else {
+            let Some(rec) = engine.recorded_recipe()? else {
                 anyhow::bail!(PipelineError::Usage(format!(
                     "store {} has no recorded run: name a recipe (graspforge status RECIPE)",
                     engine.store.description()
                 )));
             };
-            if !sets.is_empty() {
-                // Re-resolve the recorded recipe with the overrides.
-                let mut file = RecipeFile {
-                    origin: rec.origin.clone(),
-                    path: None,
-                    seed: rec.seed,
-                    store: None,
-                    description: rec.description.clone(),
-                    stages: rec
-                        .stages
-                        .iter()
-                        .map(|s| {
-                            (
-                                s.name.clone(),
-                                toml::Table::try_from(&s.params_json).expect("params are tables"),
-                            )
-                        })
-                        .collect(),
-                    overrides: vec![],
-                };
-                for s in &sets {
-                    file.apply_set(s)?;
-                }
-                rec = Recipe::resolve(&file, &engine.registry)?;
-            }
-            rec
+            rec.with_sets(&sets, &engine.registry)?
         }
     };
     let st = engine.status(&r)?;

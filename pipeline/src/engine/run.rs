@@ -7,6 +7,7 @@ use std::time::Instant;
 
 use arrow_array::{RecordBatch, StringArray};
 use bytes::Bytes;
+use graspforge_schemas::BatchBuilder;
 use graspforge_schemas::engine::rejects as rejects_schema;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -107,33 +108,44 @@ pub(super) fn rejects_batch(
     rejects: &[crate::stage::Reject],
 ) -> Result<RecordBatch> {
     let n = rejects.len();
-    let schema = rejects_schema().schema;
-    RecordBatch::try_new(
-        schema,
-        vec![
-            Arc::new(StringArray::from(vec![stage; n])),
-            Arc::new(StringArray::from(vec![shard; n])),
+    BatchBuilder::new(&rejects_schema())
+        .array("stage", Arc::new(StringArray::from(vec![stage; n])))?
+        .array("shard_id", Arc::new(StringArray::from(vec![shard; n])))?
+        .array(
+            "item",
             Arc::new(StringArray::from_iter_values(
                 rejects.iter().map(|r| r.item.as_str()),
             )),
+        )?
+        .array(
+            "file",
             Arc::new(StringArray::from_iter(
                 rejects.iter().map(|r| r.file.as_deref()),
             )),
+        )?
+        .array(
+            "field",
             Arc::new(StringArray::from_iter(
                 rejects.iter().map(|r| r.field.as_deref()),
             )),
+        )?
+        .array(
+            "reason",
             Arc::new(StringArray::from_iter_values(
                 rejects.iter().map(|r| r.reason.as_str()),
             )),
+        )?
+        .array(
+            "detail",
             Arc::new(StringArray::from_iter_values(
                 rejects.iter().map(|r| r.detail.as_str()),
             )),
-        ],
-    )
-    .map_err(|e| PipelineError::Encode {
-        table: "rejects".into(),
-        message: e.to_string(),
-    })
+        )?
+        .finish()
+        .map_err(|e| PipelineError::Encode {
+            table: "rejects".into(),
+            message: e.to_string(),
+        })
 }
 
 impl Engine {

@@ -17,6 +17,7 @@ use graspforge_pipeline::{
     ParamProblem, PlanContext, Reject, ShardContext, ShardOutput, ShardPlan, Stage, StageError,
     StageInfo,
 };
+use graspforge_schemas::BatchBuilder;
 use graspforge_schemas::{clouds as schema, scenes as sschema};
 use parry3d::math::Vector as Vec3;
 use rand::{Rng, SeedableRng};
@@ -328,7 +329,7 @@ fn subsample(hits: Vec<Hit>, n: usize, r: &mut ChaCha8Rng) -> Vec<Hit> {
 fn views_batch(
     scene: &str,
     views: &[(u32, &str, Camera)],
-) -> Result<RecordBatch, arrow_schema::ArrowError> {
+) -> Result<RecordBatch, graspforge_schemas::BatchError> {
     let n = views.len();
     let f = |g: &dyn Fn(&Camera) -> f32| {
         Arc::new(Float64Array::from_iter_values(
@@ -343,26 +344,38 @@ fn views_batch(
         .iter()
         .map(|v| v.2.rotation.to_array().map(|x| x as f64))
         .collect();
-    RecordBatch::try_new(
-        schema::views().schema,
-        vec![
-            Arc::new(StringArray::from(vec![scene; n])),
+    BatchBuilder::new(&schema::views())
+        .array("scene_id", Arc::new(StringArray::from(vec![scene; n])))?
+        .array(
+            "view_id",
             Arc::new(UInt32Array::from_iter_values(views.iter().map(|v| v.0))),
+        )?
+        .array(
+            "kind",
             Arc::new(StringArray::from_iter_values(views.iter().map(|v| v.1))),
-            fixed_f64(pos.iter().map(|p| Some(&p[..])), 3),
+        )?
+        .array("position", fixed_f64(pos.iter().map(|p| Some(&p[..])), 3))?
+        .array(
+            "orientation",
             fixed_f64(rot.iter().map(|q| Some(&q[..])), 4),
+        )?
+        .array(
+            "width",
             Arc::new(UInt32Array::from_iter_values(
                 views.iter().map(|v| v.2.width),
             )),
+        )?
+        .array(
+            "height",
             Arc::new(UInt32Array::from_iter_values(
                 views.iter().map(|v| v.2.height),
             )),
-            f(&|c| c.fx),
-            f(&|c| c.fy),
-            f(&|c| c.cx),
-            f(&|c| c.cy),
-        ],
-    )
+        )?
+        .array("fx", f(&|c| c.fx))?
+        .array("fy", f(&|c| c.fy))?
+        .array("cx", f(&|c| c.cx))?
+        .array("cy", f(&|c| c.cy))?
+        .finish()
 }
 
 /// One row of `clouds`.
@@ -372,23 +385,32 @@ fn cloud_batch(
     kind: &str,
     view_ids: &[u32],
     hits: &[Hit],
-) -> Result<RecordBatch, arrow_schema::ArrowError> {
+) -> Result<RecordBatch, graspforge_schemas::BatchError> {
     let pts: Vec<f32> = hits.iter().flat_map(|h| h.point.to_array()).collect();
     let nrm: Vec<f32> = hits.iter().flat_map(|h| h.normal.to_array()).collect();
     let ins: Vec<u32> = hits.iter().map(|h| h.instance).collect();
-    RecordBatch::try_new(
-        schema::clouds().schema,
-        vec![
-            Arc::new(StringArray::from(vec![scene])),
-            Arc::new(UInt32Array::from(vec![cloud_id])),
-            Arc::new(StringArray::from(vec![kind])),
-            lists::<UInt32Type>(std::iter::once(view_ids)),
+    BatchBuilder::new(&schema::clouds())
+        .array("scene_id", Arc::new(StringArray::from(vec![scene])))?
+        .array("cloud_id", Arc::new(UInt32Array::from(vec![cloud_id])))?
+        .array("kind", Arc::new(StringArray::from(vec![kind])))?
+        .array("view_ids", lists::<UInt32Type>(std::iter::once(view_ids)))?
+        .array(
+            "num_points",
             Arc::new(UInt32Array::from(vec![hits.len() as u32])),
+        )?
+        .array(
+            "points",
             lists::<Float32Type>(std::iter::once(pts.as_slice())),
+        )?
+        .array(
+            "normals",
             lists::<Float32Type>(std::iter::once(nrm.as_slice())),
+        )?
+        .array(
+            "instance_ids",
             lists::<UInt32Type>(std::iter::once(ins.as_slice())),
-        ],
-    )
+        )?
+        .finish()
 }
 
 /// A standard normal draw (Box–Muller), so no distribution crate is needed for one function.

@@ -21,6 +21,7 @@ use graspforge_pipeline::{
     ParamProblem, PlanContext, Reject, ShardContext, ShardOutput, ShardPlan, Stage, StageError,
     StageInfo,
 };
+use graspforge_schemas::BatchBuilder;
 use graspforge_schemas::objects as schema;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -440,68 +441,86 @@ fn tables(
     id: &str,
     i: &Info,
     p: &Processed,
-) -> Result<(RecordBatch, RecordBatch, RecordBatch), arrow_schema::ArrowError> {
+) -> Result<(RecordBatch, RecordBatch, RecordBatch), graspforge_schemas::BatchError> {
     let u = |v: usize| Arc::new(UInt32Array::from(vec![v as u32])) as ArrayRef;
     let f = |v: f64| Arc::new(Float64Array::from(vec![v])) as ArrayRef;
     let s = |v: &str| Arc::new(StringArray::from(vec![v])) as ArrayRef;
     let b = |v: bool| Arc::new(BooleanArray::from(vec![v])) as ArrayRef;
     let hull_volume: f64 = p.hulls.iter().map(|h| h.volume).sum();
-    let objects = RecordBatch::try_new(
-        schema::objects().schema,
-        vec![
-            s(id),
-            s(&i.name),
-            s(i.source),
-            Arc::new(StringArray::from(vec![i.file.as_deref()])),
-            s(&i.kind),
-            Arc::new(UInt8Array::from(vec![i.level])),
-            s(&i.units),
-            f(i.scale),
-            s(&i.mesh_blake3),
-            u(p.input_vertices),
-            u(p.input_triangles),
-            u(p.vertices.len()),
-            u(p.triangles.len()),
-            u(p.merged_vertices),
-            u(p.dropped_triangles),
-            b(p.watertight),
-            u(p.boundary_edges),
-            u(p.non_manifold_edges),
-            b(p.flipped),
-            b(p.convex),
-            f(p.volume),
-            s(p.mass_source),
-            f(i.density),
-            f(p.mass),
-            f(i.friction),
+    let objects = BatchBuilder::new(&schema::objects())
+        .array("object_id", s(id))?
+        .array("name", s(&i.name))?
+        .array("source", s(i.source))?
+        .array("file", Arc::new(StringArray::from(vec![i.file.as_deref()])))?
+        .array("kind", s(&i.kind))?
+        .array("level", Arc::new(UInt8Array::from(vec![i.level])))?
+        .array("units", s(&i.units))?
+        .array("scale", f(i.scale))?
+        .array("mesh_blake3", s(&i.mesh_blake3))?
+        .array("input_vertices", u(p.input_vertices))?
+        .array("input_triangles", u(p.input_triangles))?
+        .array("vertices", u(p.vertices.len()))?
+        .array("triangles", u(p.triangles.len()))?
+        .array("merged_vertices", u(p.merged_vertices))?
+        .array("dropped_triangles", u(p.dropped_triangles))?
+        .array("watertight", b(p.watertight))?
+        .array("boundary_edges", u(p.boundary_edges))?
+        .array("non_manifold_edges", u(p.non_manifold_edges))?
+        .array("flipped", b(p.flipped))?
+        .array("convex", b(p.convex))?
+        .array("volume", f(p.volume))?
+        .array("mass_source", s(p.mass_source))?
+        .array("density", f(i.density))?
+        .array("mass", f(p.mass))?
+        .array("friction", f(i.friction))?
+        .array(
+            "com_in_source",
             fixed_f64(std::iter::once(Some(&p.com_in_source[..])), 3),
+        )?
+        .array(
+            "extents",
             fixed_f64(std::iter::once(Some(&p.extents[..])), 3),
+        )?
+        .array(
+            "aabb_min",
             fixed_f64(std::iter::once(Some(&p.aabb_min[..])), 3),
+        )?
+        .array(
+            "inertia",
             fixed_f64(std::iter::once(Some(&p.inertia[..])), 9),
-            u(p.hulls.len()),
-            f(hull_volume),
-        ],
-    )?;
-    let meshes = RecordBatch::try_new(
-        schema::object_meshes().schema,
-        vec![
-            s(id),
+        )?
+        .array("hull_count", u(p.hulls.len()))?
+        .array("hull_volume", f(hull_volume))?
+        .finish()?;
+    let meshes = BatchBuilder::new(&schema::object_meshes())
+        .array("object_id", s(id))?
+        .array(
+            "vertices",
             triple_lists::<Float32Type>(std::iter::once(p.vertices.as_slice())),
+        )?
+        .array(
+            "triangles",
             triple_lists::<UInt32Type>(std::iter::once(p.triangles.as_slice())),
-        ],
-    )?;
+        )?
+        .finish()?;
     let n = p.hulls.len();
-    let hulls = RecordBatch::try_new(
-        schema::object_hulls().schema,
-        vec![
-            Arc::new(StringArray::from(vec![id; n])),
-            Arc::new(UInt32Array::from_iter_values(0..n as u32)),
+    let hulls = BatchBuilder::new(&schema::object_hulls())
+        .array("object_id", Arc::new(StringArray::from(vec![id; n])))?
+        .array("part", Arc::new(UInt32Array::from_iter_values(0..n as u32)))?
+        .array(
+            "vertices",
             triple_lists::<Float32Type>(p.hulls.iter().map(|h| h.vertices.as_slice())),
+        )?
+        .array(
+            "triangles",
             triple_lists::<UInt32Type>(p.hulls.iter().map(|h| h.triangles.as_slice())),
+        )?
+        .array(
+            "volume",
             Arc::new(Float64Array::from_iter_values(
                 p.hulls.iter().map(|h| h.volume),
             )),
-        ],
-    )?;
+        )?
+        .finish()?;
     Ok((objects, meshes, hulls))
 }

@@ -16,10 +16,11 @@
 use crate::names;
 use std::sync::Arc;
 
-use arrow_array::{BooleanArray, RecordBatch, StringArray};
+use arrow_array::{BooleanArray, StringArray};
 use graspforge_pipeline::{
     ParamProblem, PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError, StageInfo,
 };
+use graspforge_schemas::BatchBuilder;
 use graspforge_schemas::splits as schema;
 
 pub const NAME: &str = names::SPLITS;
@@ -127,16 +128,19 @@ impl Stage for Splits {
             .insert("novel_objects".into(), rule.novel.len() as f64);
         out.metrics
             .insert("seen_objects".into(), (ids.len() - rule.novel.len()) as f64);
-        let b = RecordBatch::try_new(
-            schema::object_splits().schema,
-            vec![
+        let b = BatchBuilder::new(&schema::object_splits())
+            .array(
+                "object_id",
                 Arc::new(StringArray::from_iter_values(ids.iter())),
+            )?
+            .array(
+                "novel",
                 Arc::new(BooleanArray::from_iter(
                     ids.iter().map(|o| Some(rule.is_novel(o))),
                 )),
-            ],
-        )
-        .map_err(StageError::caused_by)?;
+            )?
+            .finish()
+            .map_err(StageError::caused_by)?;
         out.tables.insert(schema::OBJECT_SPLITS.into(), vec![b]);
         Ok(out)
     }
