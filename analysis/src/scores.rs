@@ -425,35 +425,31 @@ fn graded(ctx: &ShardContext, scene: &str, label: Procedure) -> Result<Vec<Grade
     Ok(out)
 }
 
-/// The stage's static facts, in one place.
-pub const INFO: StageInfo = StageInfo {
-    name: NAME,
-    version: 2,
-    description: "Sim-Grasp training targets: GCS per centre, ADS per centre and approach class (paper) and per centre and direction (released loader), IGS per candidate; unknown candidates are estimated or null, never failures",
-    inputs: &[
-        names::CENTRES,
-        names::CANDIDATES,
-        names::COLLISION,
-        names::SIMULATE,
-    ],
-    optional_inputs: &[],
-    tables: &[
-        schema::centre_scores,
-        schema::approach_scores,
-        schema::direction_scores,
-        schema::grasp_scores,
-    ],
-    item_unit: None,
-};
-
 pub struct Scores;
 
 impl Stage for Scores {
     type Params = ScoresParams;
 
-    fn info(&self) -> StageInfo {
-        INFO
-    }
+    /// The stage's static facts, in one place.
+    const INFO: StageInfo = StageInfo {
+        name: NAME,
+        version: 2,
+        description: "Sim-Grasp training targets: GCS per centre, ADS per centre and approach class (paper) and per centre and direction (released loader), IGS per candidate; unknown candidates are estimated or null, never failures",
+        inputs: &[
+            names::CENTRES,
+            names::CANDIDATES,
+            names::COLLISION,
+            names::SIMULATE,
+        ],
+        optional_inputs: &[],
+        tables: &[
+            schema::centre_scores,
+            schema::approach_scores,
+            schema::direction_scores,
+            schema::grasp_scores,
+        ],
+        item_unit: None,
+    };
 
     fn plan(&self, _p: &ScoresParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
         Ok(ctx

@@ -153,6 +153,19 @@ pub struct ParamProblem {
     pub message: String,
 }
 
+impl ParamProblem {
+    pub fn new(path: &str, message: impl Into<String>) -> Self {
+        ParamProblem {
+            path: path.to_string(),
+            message: message.into(),
+        }
+    }
+    /// `Err` of a problem at `path`, for `check`'s early returns.
+    pub fn err<T>(path: &str, message: impl Into<String>) -> Result<T, ParamProblem> {
+        Err(ParamProblem::new(path, message))
+    }
+}
+
 /// A stage's static facts: what the engine, `stages --json` and the docs know of it without
 /// running it. A stage declares them once, as `pub const INFO: StageInfo` beside its impl.
 #[derive(Debug, Clone, Copy)]
@@ -177,8 +190,13 @@ pub trait Stage: Send + Sync + 'static {
     /// Declared with `params!`: docs, defaults, units and ranges in one place.
     type Params: Serialize + DeserializeOwned + Default + Params + Send + Sync + 'static;
 
-    /// The stage's static facts (its `INFO`).
-    fn info(&self) -> StageInfo;
+    /// The stage's static facts, declared once.
+    const INFO: StageInfo;
+    /// The facts the engine sees: `INFO` (a stage whose facts depend on how it was built,
+    /// as the engine's test stages do, overrides this).
+    fn info(&self) -> StageInfo {
+        Self::INFO
+    }
     /// Semantic checks beyond types, declared ranges and finiteness (ranges, existence of a folder...).
     fn check(&self, _params: &Self::Params) -> Result<(), ParamProblem> {
         Ok(())

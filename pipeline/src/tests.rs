@@ -28,7 +28,7 @@ fn sums_table() -> TableSchema {
 }
 
 /// A test stage's facts: only the name, inputs and tables differ.
-fn info(
+const fn info(
     name: &'static str,
     inputs: &'static [&'static str],
     tables: &'static [fn() -> TableSchema],
@@ -61,9 +61,7 @@ crate::params! {
 struct Numbers;
 impl Stage for Numbers {
     type Params = NumParams;
-    fn info(&self) -> StageInfo {
-        info("numbers", &[], &[numbers_table])
-    }
+    const INFO: StageInfo = info("numbers", &[], &[numbers_table]);
     /// `count` only decides how many shards exist, so it stays out of the key.
     fn key_params(&self, p: &NumParams) -> serde_json::Value {
         serde_json::json!({ "scale": p.scale })
@@ -111,6 +109,8 @@ crate::params! {
 struct Sums(&'static [&'static str]);
 impl Stage for Sums {
     type Params = NoParams;
+    const INFO: StageInfo = info("sums", &["numbers"], &[sums_table]);
+    /// Which stages it reads is the test's choice.
     fn info(&self) -> StageInfo {
         info("sums", self.0, &[sums_table])
     }
@@ -233,9 +233,7 @@ fn the_dag_is_validated_before_anything_runs() {
         ($t:ident, $name:literal, $input:literal) => {
             impl Stage for $t {
                 type Params = NoParams;
-                fn info(&self) -> StageInfo {
-                    info($name, &[$input], &[])
-                }
+                const INFO: StageInfo = info($name, &[$input], &[]);
                 fn plan(
                     &self,
                     _: &NoParams,
@@ -271,9 +269,7 @@ fn a_failing_shard_fails_alone_and_blocks_only_its_readers() {
     struct Flaky;
     impl Stage for Flaky {
         type Params = NumParams;
-        fn info(&self) -> StageInfo {
-            info("numbers", &[], &[numbers_table])
-        }
+        const INFO: StageInfo = info("numbers", &[], &[numbers_table]);
         fn plan(&self, p: &NumParams, c: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
             Numbers.plan(p, c)
         }

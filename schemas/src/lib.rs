@@ -10,6 +10,36 @@ use std::sync::Arc;
 
 use arrow_schema::{DataType, Field, Schema, SchemaRef};
 
+/// Declare a table once: its name, version, doc and fields, one line per field
+/// (`field(name, type, nullable, unit, doc)`), built on first use and shared by every later
+/// call. `let` lines before `fields` name helpers the field lines use.
+macro_rules! table {
+    (
+        $(#[$m:meta])*
+        pub fn $f:ident() {
+            name: $name:expr,
+            version: $v:literal,
+            doc: $doc:literal,
+            $(let $p:ident = $e:expr;)*
+            fields: $fields:expr,
+        }
+    ) => {
+        $(#[$m])*
+        pub fn $f() -> TableSchema {
+            static TABLE: std::sync::LazyLock<TableSchema> = std::sync::LazyLock::new(|| {
+                $(let $p = $e;)*
+                TableSchema {
+                    name: $name,
+                    version: $v,
+                    doc: $doc,
+                    schema: Arc::new(Schema::new($fields)),
+                }
+            });
+            TABLE.clone()
+        }
+    };
+}
+
 // One module per table family; each declares its tables once.
 pub mod batch;
 pub mod candidates;

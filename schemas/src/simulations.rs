@@ -15,105 +15,33 @@ pub const OUTCOMES: [&str; 7] = [
     "unstable",
 ];
 
-pub fn simulations() -> TableSchema {
-    // Built once: every call shares the first one.
-    static TABLE: std::sync::LazyLock<TableSchema> = std::sync::LazyLock::new(|| {
-        let key = |n: &'static str, t: DataType| {
-            field(n, t, false, "", "joins candidates and collisions")
-        };
-        let f32n = |n: &'static str, unit: &'static str, doc: &'static str| {
-            field(n, DataType::Float32, true, unit, doc)
-        };
-        TableSchema {
-            name: SIMULATIONS,
-            version: 1,
-            doc: "One row per simulated candidate (those that passed `collision`, up to simulate.max_trials_per_object per object): the trial outcome and metrics for each procedure computed. Key: (scene_id, instance_id, centre_id, direction_index, angle_index, depth_index), as candidates. Columns of a procedure not computed are null.",
-            schema: Arc::new(Schema::new(vec![
-                key("scene_id", DataType::Utf8),
-                key("instance_id", DataType::UInt32),
-                key("centre_id", DataType::UInt32),
-                key("direction_index", DataType::UInt8),
-                key("angle_index", DataType::UInt8),
-                key("depth_index", DataType::UInt8),
-                field(
-                    "tug_score",
-                    DataType::UInt8,
-                    true,
-                    "",
-                    "`tug` procedure: 1 success, 0 otherwise",
-                ),
-                field(
-                    "tug_outcome",
-                    DataType::Utf8,
-                    true,
-                    "",
-                    "`tug`: success, empty, slipped, dropped, collided, other_object or unstable",
-                ),
-                field(
-                    "tug_steps",
-                    DataType::UInt32,
-                    true,
-                    "",
-                    "`tug`: physics steps until the outcome was decided",
-                ),
-                f32n(
-                    "tug_decide_time",
-                    "s",
-                    "`tug`: simulated time until the outcome was decided",
-                ),
-                f32n(
-                    "tug_closing_displacement",
-                    "m",
-                    "`tug`: how far the target moved while the fingers closed",
-                ),
-                f32n(
-                    "tug_slip_distance",
-                    "m",
-                    "`tug`: how far the target lagged behind the palm at the end of the lift (null if no lift)",
-                ),
-                f32n(
-                    "tug_height_change",
-                    "m",
-                    "`tug`: target height at the end minus at the start",
-                ),
-                f32n(
-                    "tug_max_other_displacement",
-                    "m",
-                    "`tug`: largest displacement of any other object",
-                ),
-                field(
-                    "released_score",
-                    DataType::UInt8,
-                    true,
-                    "",
-                    "`released` procedure (table lowered under a static closed gripper): 1 if the target's height changed by ≥ released_threshold",
-                ),
-                field(
-                    "released_outcome",
-                    DataType::Utf8,
-                    true,
-                    "",
-                    "`released`: success, empty, dropped, other_object or unstable",
-                ),
-                field(
-                    "released_steps",
-                    DataType::UInt32,
-                    true,
-                    "",
-                    "`released`: physics steps",
-                ),
-                f32n(
-                    "released_height_change",
-                    "m",
-                    "`released`: target height change while the table went down",
-                ),
-                f32n(
-                    "released_max_other_displacement",
-                    "m",
-                    "`released`: largest displacement of any other object",
-                ),
-            ])),
-        }
-    });
-    TABLE.clone()
+table! {
+    pub fn simulations() {
+        name: SIMULATIONS,
+        version: 1,
+        doc: "One row per simulated candidate (those that passed `collision`, up to simulate.max_trials_per_object per object): the trial outcome and metrics for each procedure computed. Key: (scene_id, instance_id, centre_id, direction_index, angle_index, depth_index), as candidates. Columns of a procedure not computed are null.",
+        let key = |n: &'static str, t: DataType| { field(n, t, false, "", "joins candidates and collisions") };
+        let f32n = |n: &'static str, unit: &'static str, doc: &'static str| { field(n, DataType::Float32, true, unit, doc) };
+        fields: vec![
+            key("scene_id", DataType::Utf8),
+            key("instance_id", DataType::UInt32),
+            key("centre_id", DataType::UInt32),
+            key("direction_index", DataType::UInt8),
+            key("angle_index", DataType::UInt8),
+            key("depth_index", DataType::UInt8),
+            field("tug_score", DataType::UInt8, true, "", "`tug` procedure: 1 success, 0 otherwise"),
+            field("tug_outcome", DataType::Utf8, true, "", "`tug`: success, empty, slipped, dropped, collided, other_object or unstable"),
+            field("tug_steps", DataType::UInt32, true, "", "`tug`: physics steps until the outcome was decided"),
+            f32n("tug_decide_time", "s", "`tug`: simulated time until the outcome was decided"),
+            f32n("tug_closing_displacement", "m", "`tug`: how far the target moved while the fingers closed"),
+            f32n("tug_slip_distance", "m", "`tug`: how far the target lagged behind the palm at the end of the lift (null if no lift)"),
+            f32n("tug_height_change", "m", "`tug`: target height at the end minus at the start"),
+            f32n("tug_max_other_displacement", "m", "`tug`: largest displacement of any other object"),
+            field("released_score", DataType::UInt8, true, "", "`released` procedure (table lowered under a static closed gripper): 1 if the target's height changed by ≥ released_threshold"),
+            field("released_outcome", DataType::Utf8, true, "", "`released`: success, empty, dropped, other_object or unstable"),
+            field("released_steps", DataType::UInt32, true, "", "`released`: physics steps"),
+            f32n("released_height_change", "m", "`released`: target height change while the table went down"),
+            f32n("released_max_other_displacement", "m", "`released`: largest displacement of any other object"),
+        ],
+    }
 }

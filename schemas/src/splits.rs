@@ -5,28 +5,14 @@ use super::*;
 
 pub const OBJECT_SPLITS: &str = "object_splits";
 
-pub fn object_splits() -> TableSchema {
-    // Built once: every call shares the first one.
-    static TABLE: std::sync::LazyLock<TableSchema> = std::sync::LazyLock::new(|| TableSchema {
+table! {
+    pub fn object_splits() {
         name: OBJECT_SPLITS,
         version: 1,
         doc: "One row per object: whether it is held out as novel (never in a train or val scene). Key: object_id, joins objects.",
-        schema: Arc::new(Schema::new(vec![
-            field(
-                "object_id",
-                DataType::Utf8,
-                false,
-                "",
-                "joins objects.object_id",
-            ),
-            field(
-                "novel",
-                DataType::Boolean,
-                false,
-                "",
-                "held out: appears only in test scenes tagged `novel`",
-            ),
-        ])),
-    });
-    TABLE.clone()
+        fields: vec![
+            field("object_id", DataType::Utf8, false, "", "joins objects.object_id"),
+            field("novel", DataType::Boolean, false, "", "held out: appears only in test scenes tagged `novel`"),
+        ],
+    }
 }

@@ -150,47 +150,34 @@ pub fn sighted_directions(
     )
 }
 
-/// The stage's static facts, in one place.
-pub const INFO: StageInfo = StageInfo {
-    name: NAME,
-    version: 2,
-    description: "Approach-based grasp sampling: line of sight (along the normal, or along each approach for `paper`), approach vectors around the normal, in-plane angles × standoffs.",
-    inputs: &[names::CENTRES, names::SCENES, names::OBJECTS],
-    optional_inputs: &[],
-    tables: &[schema::candidates],
-    item_unit: None,
-};
-
 pub struct Candidates;
 
 impl Stage for Candidates {
     type Params = CandidatesParams;
 
-    fn info(&self) -> StageInfo {
-        INFO
-    }
+    /// The stage's static facts, in one place.
+    const INFO: StageInfo = StageInfo {
+        name: NAME,
+        version: 2,
+        description: "Approach-based grasp sampling: line of sight (along the normal, or along each approach for `paper`), approach vectors around the normal, in-plane angles × standoffs.",
+        inputs: &[names::CENTRES, names::SCENES, names::OBJECTS],
+        optional_inputs: &[],
+        tables: &[schema::candidates],
+        item_unit: None,
+    };
 
     fn check(&self, p: &CandidatesParams) -> Result<(), ParamProblem> {
-        let bad = |path: &str, message: String| {
-            Err(ParamProblem {
-                path: path.into(),
-                message,
-            })
-        };
         if p.angles == 0 || p.depths == 0 || p.angles > 255 || p.depths > 255 {
-            return bad("angles", "angles and depths must be in 1..=255".into());
+            return ParamProblem::err("angles", "angles and depths must be in 1..=255");
         }
         if p.preset == Preset::Paper && (p.cone_step_deg <= 0.0 || p.azimuth_step_deg <= 0.0) {
-            return bad(
+            return ParamProblem::err(
                 "cone_step_deg",
-                "cone_step_deg and azimuth_step_deg must be positive".into(),
+                "cone_step_deg and azimuth_step_deg must be positive",
             );
         }
         if !(0.0..90.0).contains(&p.random_cone_deg) || !(0.0..90.0).contains(&p.cone_max_deg) {
-            return bad(
-                "random_cone_deg",
-                "cone angles must be in [0, 90) degrees".into(),
-            );
+            return ParamProblem::err("random_cone_deg", "cone angles must be in [0, 90) degrees");
         }
         Ok(())
     }

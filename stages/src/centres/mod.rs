@@ -119,25 +119,21 @@ pub fn fps_reference(p: &[[f32; 3]], k: usize, start: usize) -> Vec<u32> {
     picks
 }
 
-/// The stage's static facts, in one place.
-pub const INFO: StageInfo = StageInfo {
-    name: NAME,
-    version: 1,
-    description: "Pick grasp centres per object instance by exact farthest point sampling on the merged multi-view cloud.",
-    inputs: &[names::CLOUDS],
-    optional_inputs: &[],
-    tables: &[schema::centres],
-    item_unit: None,
-};
-
 pub struct Centres;
 
 impl Stage for Centres {
     type Params = CentresParams;
 
-    fn info(&self) -> StageInfo {
-        INFO
-    }
+    /// The stage's static facts, in one place.
+    const INFO: StageInfo = StageInfo {
+        name: NAME,
+        version: 1,
+        description: "Pick grasp centres per object instance by exact farthest point sampling on the merged multi-view cloud.",
+        inputs: &[names::CLOUDS],
+        optional_inputs: &[],
+        tables: &[schema::centres],
+        item_unit: None,
+    };
 
     fn check(&self, p: &CentresParams) -> Result<(), ParamProblem> {
         if p.per_object == 0 {

@@ -116,56 +116,46 @@ pub fn voxel_downsample(hits: Vec<Hit>, size: f32) -> Vec<Hit> {
         .collect()
 }
 
-/// The stage's static facts, in one place.
-pub const INFO: StageInfo = StageInfo {
-    name: NAME,
-    version: 1,
-    description: "Render each scene with virtual depth cameras (ray casting): a merged multi-view cloud and random single views, with normals and instance ids.",
-    inputs: &[names::SCENES, names::OBJECTS],
-    optional_inputs: &[],
-    tables: &[schema::views, schema::clouds],
-    item_unit: None,
-};
-
 pub struct Clouds;
 
 impl Stage for Clouds {
     type Params = CloudsParams;
 
-    fn info(&self) -> StageInfo {
-        INFO
-    }
+    /// The stage's static facts, in one place.
+    const INFO: StageInfo = StageInfo {
+        name: NAME,
+        version: 1,
+        description: "Render each scene with virtual depth cameras (ray casting): a merged multi-view cloud and random single views, with normals and instance ids.",
+        inputs: &[names::SCENES, names::OBJECTS],
+        optional_inputs: &[],
+        tables: &[schema::views, schema::clouds],
+        item_unit: None,
+    };
 
     fn check(&self, p: &CloudsParams) -> Result<(), ParamProblem> {
-        let bad = |path: &str, message: String| {
-            Err(ParamProblem {
-                path: path.into(),
-                message,
-            })
-        };
         if !(p.resolution_scale.is_finite()
             && p.resolution_scale > 0.0
             && p.resolution_scale <= 4.0)
         {
-            return bad(
+            return ParamProblem::err(
                 "resolution_scale",
                 format!("{} must be in (0, 4]", p.resolution_scale),
             );
         }
         if p.fx <= 0.0 || p.fy <= 0.0 || p.width == 0 || p.height == 0 {
-            return bad("fx", "intrinsics and image size must be positive".into());
+            return ParamProblem::err("fx", "intrinsics and image size must be positive");
         }
         if !(p.sv_radius[0] > 0.0 && p.sv_radius[0] <= p.sv_radius[1]) {
-            return bad(
+            return ParamProblem::err(
                 "sv_radius",
                 format!("{:?} is not a positive range", p.sv_radius),
             );
         }
         if p.sv_min_height >= p.sv_radius[1] {
-            return bad("sv_min_height", "must be below the largest radius".into());
+            return ParamProblem::err("sv_min_height", "must be below the largest radius");
         }
         if p.noise_k < 0.0 || p.voxel_size < 0.0 {
-            return bad("noise_k", "noise_k and voxel_size must be ≥ 0".into());
+            return ParamProblem::err("noise_k", "noise_k and voxel_size must be ≥ 0");
         }
         Ok(())
     }

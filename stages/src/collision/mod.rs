@@ -243,17 +243,6 @@ fn fraction_inside(t: &Solid, pose: &Pose, half: Vec3, n: u32) -> f32 {
     inside as f32 / (n * n * n) as f32
 }
 
-/// The stage's static facts, in one place.
-pub const INFO: StageInfo = StageInfo {
-    name: NAME,
-    version: 3,
-    description: "Four-box gripper check per candidate: fingers and base free of the scene and table, closing region on the target; overlap fractions and collision quality.",
-    inputs: &[names::CANDIDATES, names::SCENES, names::OBJECTS],
-    optional_inputs: &[],
-    tables: &[schema::collisions],
-    item_unit: None,
-};
-
 /// What `collision` hands on through its plan: the gripper it checked, which `simulate`
 /// executes, so the two can never disagree.
 pub use crate::common::inputs::GripperPlan;
@@ -263,9 +252,16 @@ pub struct Collision;
 impl Stage for Collision {
     type Params = CollisionParams;
 
-    fn info(&self) -> StageInfo {
-        INFO
-    }
+    /// The stage's static facts, in one place.
+    const INFO: StageInfo = StageInfo {
+        name: NAME,
+        version: 3,
+        description: "Four-box gripper check per candidate: fingers and base free of the scene and table, closing region on the target; overlap fractions and collision quality.",
+        inputs: &[names::CANDIDATES, names::SCENES, names::OBJECTS],
+        optional_inputs: &[],
+        tables: &[schema::collisions],
+        item_unit: None,
+    };
 
     fn check(&self, p: &CollisionParams) -> Result<(), ParamProblem> {
         Gripper::load(&p.gripper)

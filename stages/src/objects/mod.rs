@@ -83,17 +83,6 @@ impl ObjectsParams {
     }
 }
 
-/// The stage's static facts, in one place.
-pub const INFO: StageInfo = StageInfo {
-    name: NAME,
-    version: 1,
-    description: "Ingest an object set (folder of OBJ/STL/PLY meshes, or the built-in procedural set): clean, measure, recentre at the centre of mass, decompose into convex parts.",
-    inputs: &[],
-    optional_inputs: &[],
-    tables: &[schema::objects, schema::object_meshes, schema::object_hulls],
-    item_unit: None,
-};
-
 pub struct Objects;
 
 /// Parameters whose effect is carried by each shard's fingerprint (which file, which spec) or by
@@ -103,42 +92,43 @@ const NOT_IN_KEY: &[&str] = &["source", "builtin_count", "builtin_kinds", "metad
 impl Stage for Objects {
     type Params = ObjectsParams;
 
-    fn info(&self) -> StageInfo {
-        INFO
-    }
+    /// The stage's static facts, in one place.
+    const INFO: StageInfo = StageInfo {
+        name: NAME,
+        version: 1,
+        description: "Ingest an object set (folder of OBJ/STL/PLY meshes, or the built-in procedural set): clean, measure, recentre at the centre of mass, decompose into convex parts.",
+        inputs: &[],
+        optional_inputs: &[],
+        tables: &[schema::objects, schema::object_meshes, schema::object_hulls],
+        item_unit: None,
+    };
 
     fn check(&self, p: &ObjectsParams) -> Result<(), ParamProblem> {
-        let bad = |path: &str, message: String| {
-            Err(ParamProblem {
-                path: path.into(),
-                message,
-            })
-        };
         if !p.is_builtin() && !std::path::Path::new(&p.source).is_dir() {
-            return bad(
+            return ParamProblem::err(
                 "source",
                 format!("{:?} is neither `builtin` nor an existing folder", p.source),
             );
         }
         for k in &p.builtin_kinds {
             if !builtin::KINDS.contains(&k.as_str()) {
-                return bad(
+                return ParamProblem::err(
                     "builtin_kinds",
                     format!("unknown kind {k:?} (known: {})", builtin::KINDS.join(", ")),
                 );
             }
         }
         if p.is_builtin() && p.builtin_kinds.is_empty() {
-            return bad("builtin_kinds", "empty".into());
+            return ParamProblem::err("builtin_kinds", "empty");
         }
         if unit_scale(&p.units).is_none() {
-            return bad(
+            return ParamProblem::err(
                 "units",
                 format!("unknown unit {:?} (m, cm, mm, in)", p.units),
             );
         }
         if !(1..=4).contains(&p.level) {
-            return bad("level", format!("{} is not a level 1-4", p.level));
+            return ParamProblem::err("level", format!("{} is not a level 1-4", p.level));
         }
         for (name, v, strict) in [
             ("density", p.density, true),
@@ -151,7 +141,7 @@ impl Stage for Objects {
             ("hull_concavity", p.hull_concavity, false),
         ] {
             if !v.is_finite() || v < 0.0 || (strict && v == 0.0) {
-                return bad(
+                return ParamProblem::err(
                     name,
                     format!(
                         "{v} must be a finite {} number",
@@ -161,15 +151,15 @@ impl Stage for Objects {
             }
         }
         if p.min_extent >= p.max_extent {
-            return bad(
+            return ParamProblem::err(
                 "min_extent",
                 format!("{} must be below max_extent {}", p.min_extent, p.max_extent),
             );
         }
         if p.hull_resolution < 8 || p.hull_max_parts == 0 {
-            return bad(
+            return ParamProblem::err(
                 "hull_resolution",
-                "hull_resolution must be ≥ 8 and hull_max_parts ≥ 1".into(),
+                "hull_resolution must be ≥ 8 and hull_max_parts ≥ 1",
             );
         }
         Ok(())

@@ -138,36 +138,26 @@ pub struct ScenePlan {
     pub split: Option<[String; 2]>,
 }
 
-/// The stage's static facts, in one place.
-pub const INFO: StageInfo = StageInfo {
-    name: NAME,
-    version: 2,
-    description: "Assemble cluttered scenes: drop objects one by one onto a table (rapier3d), settle, keep those at rest in the workspace.",
-    inputs: &[names::OBJECTS],
-    optional_inputs: &[names::SPLITS],
-    tables: &[schema::scenes, schema::scene_objects],
-    item_unit: None,
-};
-
 pub struct Scenes;
 
 impl Stage for Scenes {
     type Params = ScenesParams;
 
-    fn info(&self) -> StageInfo {
-        INFO
-    }
+    /// The stage's static facts, in one place.
+    const INFO: StageInfo = StageInfo {
+        name: NAME,
+        version: 2,
+        description: "Assemble cluttered scenes: drop objects one by one onto a table (rapier3d), settle, keep those at rest in the workspace.",
+        inputs: &[names::OBJECTS],
+        optional_inputs: &[names::SPLITS],
+        tables: &[schema::scenes, schema::scene_objects],
+        item_unit: None,
+    };
 
     fn check(&self, p: &ScenesParams) -> Result<(), ParamProblem> {
-        let bad = |path: &str, message: String| {
-            Err(ParamProblem {
-                path: path.into(),
-                message,
-            })
-        };
         let [lo, hi] = p.similar_scale;
         if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo <= hi) {
-            return bad(
+            return ParamProblem::err(
                 "similar_scale",
                 format!(
                     "{:?}: expected [min, max] with 0 < min ≤ max",
@@ -177,15 +167,15 @@ impl Stage for Scenes {
         }
         let (lo, hi, _, _) = p.count_distribution();
         if lo == 0 || lo > hi {
-            return bad("min_objects", format!("object range {lo}..{hi} is empty"));
+            return ParamProblem::err("min_objects", format!("object range {lo}..{hi} is empty"));
         }
         if !(p.dt.is_finite() && p.dt > 0.0 && p.dt <= 0.1) {
-            return bad("dt", format!("{} must be in (0, 0.1] s", p.dt));
+            return ParamProblem::err("dt", format!("{} must be in (0, 0.1] s", p.dt));
         }
         if p.solver_iterations == 0 || p.drop_interval_steps == 0 {
-            return bad(
+            return ParamProblem::err(
                 "solver_iterations",
-                "solver_iterations and drop_interval_steps must be ≥ 1".into(),
+                "solver_iterations and drop_interval_steps must be ≥ 1",
             );
         }
         for (name, r) in [
@@ -194,12 +184,15 @@ impl Stage for Scenes {
             ("drop_z", p.drop_z),
         ] {
             if !(r[0].is_finite() && r[1].is_finite() && r[0] <= r[1]) {
-                return bad(name, format!("{r:?} is not a range"));
+                return ParamProblem::err(name, format!("{r:?} is not a range"));
             }
         }
         for (k, w) in &p.source_weights {
             if !(w.is_finite() && *w >= 0.0) {
-                return bad(&format!("source_weights.{k}"), format!("{w} must be ≥ 0"));
+                return ParamProblem::err(
+                    &format!("source_weights.{k}"),
+                    format!("{w} must be ≥ 0"),
+                );
             }
         }
         Ok(())

@@ -243,40 +243,32 @@ fn choose(all: Vec<(CandidateKey, Pose)>, cap: u32, seed: u64) -> Vec<(Candidate
         .collect()
 }
 
-/// The stage's static facts, in one place.
-pub const INFO: StageInfo = StageInfo {
-    name: NAME,
-    version: 2,
-    description: "dynamic grasp trials (rapier3d) of the candidates that passed collision: tug and released procedures",
-    inputs: &[
-        names::OBJECTS,
-        names::SCENES,
-        names::CANDIDATES,
-        names::COLLISION,
-    ],
-    optional_inputs: &[],
-    tables: &[schema::simulations],
-    item_unit: Some("trials"),
-};
-
 pub struct Simulate;
 
 impl Stage for Simulate {
     type Params = SimulateParams;
 
-    fn info(&self) -> StageInfo {
-        INFO
-    }
+    /// The stage's static facts, in one place.
+    const INFO: StageInfo = StageInfo {
+        name: NAME,
+        version: 2,
+        description: "dynamic grasp trials (rapier3d) of the candidates that passed collision: tug and released procedures",
+        inputs: &[
+            names::OBJECTS,
+            names::SCENES,
+            names::CANDIDATES,
+            names::COLLISION,
+        ],
+        optional_inputs: &[],
+        tables: &[schema::simulations],
+        item_unit: Some("trials"),
+    };
 
     fn check(&self, p: &SimulateParams) -> Result<(), ParamProblem> {
-        let bad = |path: &str, message: String| ParamProblem {
-            path: path.into(),
-            message,
-        };
         if p.procedures.is_empty() {
-            return Err(bad(
+            return Err(ParamProblem::new(
                 "procedures",
-                "name at least one of tug, released".into(),
+                "name at least one of tug, released",
             ));
         }
         Ok(())

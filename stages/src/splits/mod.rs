@@ -40,25 +40,21 @@ graspforge_pipeline::params! {
 
 pub use crate::common::split_rule::{Rule, SplitsPlan, unit};
 
-/// The stage's static facts, in one place.
-pub const INFO: StageInfo = StageInfo {
-    name: NAME,
-    version: 1,
-    description: "held-out novel objects and the train/val/test rule for scenes (runs before scenes)",
-    inputs: &[names::OBJECTS],
-    optional_inputs: &[],
-    tables: &[schema::object_splits],
-    item_unit: None,
-};
-
 pub struct Splits;
 
 impl Stage for Splits {
     type Params = SplitsParams;
 
-    fn info(&self) -> StageInfo {
-        INFO
-    }
+    /// The stage's static facts, in one place.
+    const INFO: StageInfo = StageInfo {
+        name: NAME,
+        version: 1,
+        description: "held-out novel objects and the train/val/test rule for scenes (runs before scenes)",
+        inputs: &[names::OBJECTS],
+        optional_inputs: &[],
+        tables: &[schema::object_splits],
+        item_unit: None,
+    };
 
     fn check(&self, p: &SplitsParams) -> Result<(), ParamProblem> {
         for (name, v) in [
