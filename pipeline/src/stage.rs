@@ -243,7 +243,8 @@ pub trait DynStage: Send + Sync {
     fn tables(&self) -> Vec<TableSchema> {
         self.info().tables.iter().map(|t| t()).collect()
     }
-    fn param_docs(&self) -> Vec<ParamDoc>;
+    /// Every parameter, as its `params!` declaration documents it.
+    fn parameters(&self) -> Vec<ParamDoc>;
     /// Defaults as JSON.
     fn default_params(&self) -> Value;
     /// Parse a stage table from a recipe; errors name `origin` and the key path.
@@ -276,7 +277,7 @@ impl<S: Stage> DynStage for Typed<S> {
     fn info(&self) -> StageInfo {
         self.0.info()
     }
-    fn param_docs(&self) -> Vec<ParamDoc> {
+    fn parameters(&self) -> Vec<ParamDoc> {
         S::Params::docs()
     }
     fn default_params(&self) -> Value {

@@ -143,7 +143,7 @@ pub fn stages(a: StagesArgs, registry: Registry) -> Result<ExitCode> {
     for s in registry.all() {
         let defaults = s.default_params();
         let params: Vec<serde_json::Value> = s
-            .param_docs()
+            .parameters()
             .iter()
             .map(|d| {
                 serde_json::json!({

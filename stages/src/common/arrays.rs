@@ -64,16 +64,5 @@ pub fn triple_lists<'a, T: ArrowPrimitiveType>(
 where
     T::Native: 'a,
 {
-    let mut b = ListBuilder::new(PrimitiveBuilder::<T>::new()).with_field(Arc::new(Field::new(
-        "item",
-        T::DATA_TYPE,
-        false,
-    )));
-    for r in rows {
-        for t in r {
-            b.values().append_slice(t);
-        }
-        b.append(true);
-    }
-    Arc::new(b.finish())
+    lists::<T>(rows.map(|r| r.as_flattened()))
 }
