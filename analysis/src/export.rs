@@ -231,7 +231,7 @@ pub fn export_training(
     let plans = engine.planned(recipe)?;
     let scenes: Vec<String> = plans
         .iter()
-        .find(|p| p.name() == crate::scores::NAME)
+        .find(|p| p.name() == graspforge_stages::scores::NAME)
         .ok_or_else(|| {
             PipelineError::Usage("the recipe has no scores stage: nothing to export".into())
         })?

@@ -1,18 +1,15 @@
-//! graspforge's label analysis: the `scores` stage (plain Rust), and `audit` (polars), `diff`,
-//! `export` and the HTML report. A crate of its own so that the engine's and the physics' tests
-//! never compile polars.
+//! graspforge's label analysis: `audit` (polars), `diff`, `export` and the HTML report. A
+//! crate of its own so that the engine's and the physics' tests never compile polars; the
+//! `scores` stage is plain Rust and lives with the other stages.
 
-use graspforge_pipeline::{Registry, boxed};
+use graspforge_pipeline::Registry;
 
 pub mod audit;
 pub mod diff;
 pub mod export;
 pub mod report;
-pub mod scores;
 
-/// Every stage this build knows: the core stages plus those of this crate.
+/// Every stage this build knows (this crate adds none).
 pub fn registry() -> Registry {
-    let mut r = graspforge_stages::registry();
-    r.register(boxed(scores::Scores));
-    r
+    graspforge_stages::registry()
 }

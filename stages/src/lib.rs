@@ -13,6 +13,7 @@ pub mod common;
 pub mod names;
 pub mod objects;
 pub mod scenes;
+pub mod scores;
 pub mod simulate;
 pub mod splits;
 
@@ -119,6 +120,7 @@ pub fn registry() -> Registry {
     r.register(boxed(candidates::Candidates));
     r.register(boxed(collision::Collision));
     r.register(boxed(simulate::Simulate));
+    r.register(boxed(scores::Scores));
     r.numerics = numerics();
     r
 }

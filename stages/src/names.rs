@@ -9,5 +9,4 @@ pub const CENTRES: &str = "centres";
 pub const CANDIDATES: &str = "candidates";
 pub const COLLISION: &str = "collision";
 pub const SIMULATE: &str = "simulate";
-/// In `graspforge-analysis`, which registers it after the core stages.
 pub const SCORES: &str = "scores";

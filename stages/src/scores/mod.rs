@@ -43,10 +43,13 @@
 //! Every normalisation with a zero range is null (but the paper ADS's all-zero class), never a
 //! division by zero.
 
-use graspforge_stages::names;
+use crate::names;
 use std::collections::{BTreeMap, HashMap};
 use std::sync::Arc;
 
+use crate::columns::Rows;
+use crate::inputs::{CandidateKey, candidate_key};
+use crate::trial::Procedure;
 use arrow_array::{
     ArrayRef, BooleanArray, Float32Array, Float64Array, StringArray, UInt8Array, UInt16Array,
     UInt32Array,
@@ -58,9 +61,6 @@ use graspforge_schemas::{
     BatchBuilder, BatchError, candidates as cschema, centres as kschema, collisions as colschema,
     scores as schema, simulations as sschema,
 };
-use graspforge_stages::columns::Rows;
-use graspforge_stages::inputs::{CandidateKey, candidate_key};
-use graspforge_stages::trial::Procedure;
 
 pub const NAME: &str = names::SCORES;
 
@@ -369,11 +369,10 @@ pub fn score_scene(
 fn graded(ctx: &ShardContext, scene: &str, label: Procedure) -> Result<Vec<Graded>, StageError> {
     let label = label.name();
     let mut verdict: HashMap<CandidateKey, (Option<bool>, Option<f32>)> = HashMap::new();
-    for b in ctx.inputs.read(
-        graspforge_stages::names::COLLISION,
-        scene,
-        colschema::COLLISIONS,
-    )? {
+    for b in ctx
+        .inputs
+        .read(crate::names::COLLISION, scene, colschema::COLLISIONS)?
+    {
         let r = Rows::new(colschema::COLLISIONS, &b);
         for i in 0..r.len() {
             verdict.insert(
@@ -384,11 +383,10 @@ fn graded(ctx: &ShardContext, scene: &str, label: Procedure) -> Result<Vec<Grade
     }
     let mut sim: HashMap<CandidateKey, u8> = HashMap::new();
     let column = format!("{label}_score");
-    for b in ctx.inputs.read(
-        graspforge_stages::names::SIMULATE,
-        scene,
-        sschema::SIMULATIONS,
-    )? {
+    for b in ctx
+        .inputs
+        .read(crate::names::SIMULATE, scene, sschema::SIMULATIONS)?
+    {
         let r = Rows::new(sschema::SIMULATIONS, &b);
         for i in 0..r.len() {
             let s = r.opt_u8(&column, i)?.ok_or_else(|| {
@@ -400,11 +398,10 @@ fn graded(ctx: &ShardContext, scene: &str, label: Procedure) -> Result<Vec<Grade
         }
     }
     let mut out = Vec::new();
-    for b in ctx.inputs.read(
-        graspforge_stages::names::CANDIDATES,
-        scene,
-        cschema::CANDIDATES,
-    )? {
+    for b in ctx
+        .inputs
+        .read(crate::names::CANDIDATES, scene, cschema::CANDIDATES)?
+    {
         let r = Rows::new(cschema::CANDIDATES, &b);
         for i in 0..r.len() {
             let key = candidate_key(&r, i)?;
@@ -453,7 +450,7 @@ impl Stage for Scores {
 
     fn plan(&self, _p: &ScoresParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
         Ok(ctx
-            .upstream(graspforge_stages::names::SIMULATE)?
+            .upstream(crate::names::SIMULATE)?
             .iter()
             .map(|s| ShardPlan {
                 id: s.id.clone(),
@@ -479,11 +476,10 @@ impl Stage for Scores {
     ) -> Result<ShardOutput, StageError> {
         let g = graded(ctx, &shard.id, p.label)?;
         let mut scene = Vec::new();
-        for b in ctx.inputs.read(
-            graspforge_stages::names::CENTRES,
-            &shard.id,
-            kschema::CENTRES,
-        )? {
+        for b in ctx
+            .inputs
+            .read(crate::names::CENTRES, &shard.id, kschema::CENTRES)?
+        {
             let r = Rows::new(kschema::CENTRES, &b);
             for i in 0..r.len() {
                 scene.push((r.u32("instance_id", i)?, r.u32("centre_id", i)?));
