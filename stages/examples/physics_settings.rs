@@ -1,4 +1,4 @@
-//! How the physics settings change the known-answer labels: every case of `trial::cases`
+//! How the physics settings change the known-answer labels: every case of `simulate::cases`
 //! under a list of settings, with the steps and wall time per trial. Each argument is one
 //! setting, a comma-separated list of `simulate` parameter overrides (none: the defaults and
 //! the settings the defaults were chosen against).
@@ -9,8 +9,8 @@
 use std::time::Instant;
 
 use graspforge_stages::simulate::SimulateParams;
+use graspforge_stages::simulate::cases::{all, run_case};
 use graspforge_stages::study::with_overrides;
-use graspforge_stages::trial::cases::{all, run_case};
 
 fn main() {
     let mut settings: Vec<String> = std::env::args().skip(1).collect();

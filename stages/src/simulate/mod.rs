@@ -7,6 +7,9 @@
 //! subset spans the object's centres, directions, angles and depths). Trials run in candidate
 //! order; each builds its own world, so a label never depends on which trials ran before it.
 
+#[cfg(any(test, feature = "cases"))]
+pub mod cases;
+pub mod outcome;
 pub mod replay;
 pub mod study;
 pub mod trial;
