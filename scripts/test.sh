@@ -12,5 +12,7 @@ export GRASPFORGE_PYTHON GRASPFORGE_YCB="$PWD/data/ycb" GRASPFORGE_CHROMIUM
 export GRASPFORGE_REQUIRE_PYTHON=1 GRASPFORGE_REQUIRE_YCB=1 GRASPFORGE_REQUIRE_CHROMIUM=1
 cargo fmt --all -- --check
 cargo test --workspace --locked
-# Benchmarks are not run in tests, but they must keep compiling.
-cargo check --workspace --benches --locked
+# Benchmarks are not run in tests, but they must keep compiling: built (not run) in the test
+# profile, on top of the tests' dependencies, where a separate `cargo check` would type-check
+# every dependency a second time.
+cargo test --workspace --benches --no-run --locked

@@ -41,7 +41,7 @@ enum Command {
     /// Re-run one simulated trial and write PNG frames of it from a fixed camera (and a
     /// filmstrip of a dozen of them), to see why a grasp failed.
     Replay(cmd::look::ReplayArgs),
-    /// Every stage with its parameters, defaults and units.
+    /// Every stage with its parameters: defaults, units, ranges and docs (text, JSON or Markdown).
     Stages(cmd::look::StagesArgs),
     /// Every table's schema, as Markdown (docs/schemas.md) or JSON.
     Schemas(cmd::look::SchemasArgs),

@@ -140,6 +140,20 @@ fn stages_lists_every_parameter_of_every_stage_with_doc_default_and_unit() {
 }
 
 #[test]
+fn docs_parameters_md_is_generated_from_the_code() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = gf(dir.path(), &["stages", "--markdown"]);
+    let want = String::from_utf8(o.stdout).unwrap();
+    assert!(want.contains("| `solver_iterations` | `8` | count | [1, ∞) |"));
+    let have = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/parameters.md"))
+        .unwrap();
+    assert!(
+        have == want,
+        "docs/parameters.md is out of date: run `cargo run -- stages --markdown > docs/parameters.md`"
+    );
+}
+
+#[test]
 fn docs_schemas_md_is_generated_from_the_code() {
     let dir = tempfile::tempdir().unwrap();
     let o = gf(dir.path(), &["schemas"]);
