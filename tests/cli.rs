@@ -17,6 +17,34 @@ fn recipe_error(body: &str, extra: &[&str]) -> String {
     text(&o)
 }
 
+/// nan, inf and -inf would all serialise to JSON null and share one shard key, and the recorded
+/// recipe could not be read back: every float parameter rejects them at parse time, in a
+/// recipe or a `--set`, scalar or inside an array, naming the key path.
+#[test]
+fn non_finite_parameters_exit_2_with_the_key_path() {
+    let body = "seed = 1\n[stages.objects]\n[stages.scenes]\n[stages.simulate]\n";
+    for (set, path) in [
+        (
+            "scenes.bin_wall_height=nan",
+            "stages.scenes.bin_wall_height",
+        ),
+        (
+            "simulate.explode_speed=inf",
+            "stages.simulate.explode_speed",
+        ),
+        ("simulate.dt=-inf", "stages.simulate.dt"),
+        ("scenes.drop_x=[0.0, -inf]", "stages.scenes.drop_x"),
+    ] {
+        let e = recipe_error(body, &["--set", set]);
+        assert!(e.contains(path) && e.contains("finite"), "--set {set}: {e}");
+    }
+    let e = recipe_error("seed = 1\n[stages.objects]\ndensity = nan\n", &[]);
+    assert!(
+        e.contains("bad.toml") && e.contains("stages.objects.density"),
+        "{e}"
+    );
+}
+
 #[test]
 fn bad_recipes_name_the_file_and_key_path() {
     let e = recipe_error("seed = 1\n[stages.objcts]\n", &[]);

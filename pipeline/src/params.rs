@@ -150,7 +150,7 @@ pub fn check_finite<T: Finite>(field: &str, value: &T) -> Result<(), ParamProble
     } else {
         Err(ParamProblem {
             path: field.to_string(),
-            message: "every number must be finite (not nan or inf)".into(),
+            message: "must be finite (not nan or inf), every number of it".into(),
         })
     }
 }
