@@ -304,3 +304,162 @@ fn pyarrow_and_duckdb_read_every_table_as_documented() {
         assert!(t.contains(&format!("table {table}:")), "{t}");
     }
 }
+
+/// Run graspforge, killing it if it has not finished within `secs` (a hang fails the test
+/// instead of the suite).
+fn gf_within(dir: &Path, args: &[&str], secs: u64) -> std::process::Output {
+    use std::time::{Duration, Instant};
+    let mut child = bin()
+        .current_dir(dir)
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("graspforge runs");
+    let t0 = Instant::now();
+    while child.try_wait().expect("waits").is_none() {
+        if t0.elapsed() > Duration::from_secs(secs) {
+            child.kill().ok();
+            panic!("graspforge {args:?} did not finish within {secs} s");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    child.wait_with_output().expect("output")
+}
+
+#[cfg(unix)]
+#[test]
+fn link_loops_and_linked_duplicates_ingest_each_real_mesh_once() {
+    use std::os::unix::fs::symlink;
+    let dir = tempfile::tempdir().unwrap();
+    let m = dir.path().join("meshes");
+    std::fs::create_dir_all(m.join("sub")).unwrap();
+    std::fs::write(m.join("box.stl"), box_stl([0.02, 0.03, 0.04], [0.0; 3])).unwrap();
+    std::fs::write(m.join("sub/cube.stl"), box_stl([0.03; 3], [0.0; 3])).unwrap();
+    // Two links back to the folder itself (a walk that follows them never ends), a link to a
+    // sibling folder, and a link to a file.
+    symlink(".", m.join("a")).unwrap();
+    symlink(".", m.join("b")).unwrap();
+    symlink("sub", m.join("again")).unwrap();
+    symlink("box.stl", m.join("same.stl")).unwrap();
+    let r = folder_recipe(dir.path(), &m);
+    let args = [
+        "run",
+        r.to_str().unwrap(),
+        "--store",
+        "s",
+        "--quiet",
+        "--until",
+        "objects",
+    ];
+    let o = gf_within(dir.path(), &args, 60);
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let s = dir.path().join("s");
+    let mut ids: Vec<String> = strings(&read_table(&s, "objects"), "object_id")
+        .into_iter()
+        .flatten()
+        .collect();
+    ids.sort();
+    assert_eq!(ids, ["box", "sub/cube"], "each real mesh once");
+    let rejects = read_table(&s, "rejects");
+    let got: Vec<(Option<String>, Option<String>)> = strings(&rejects, "item")
+        .into_iter()
+        .zip(strings(&rejects, "reason"))
+        .collect();
+    assert_eq!(
+        got,
+        [(Some("same".to_string()), Some("duplicate_file".to_string()))],
+        "the linked file is named as a duplicate of box"
+    );
+    // Without following links, the linked file is not seen at all.
+    let off = format!(
+        "{}\nfollow_links = false\n",
+        std::fs::read_to_string(&r).unwrap()
+    );
+    let r2 = write(dir.path(), "nolinks.toml", &off);
+    let o = gf_within(
+        dir.path(),
+        &[
+            "run",
+            r2.to_str().unwrap(),
+            "--store",
+            "s2",
+            "--quiet",
+            "--until",
+            "objects",
+        ],
+        60,
+    );
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    assert!(
+        read_table(&dir.path().join("s2"), "rejects")
+            .iter()
+            .all(|b| b.num_rows() == 0)
+    );
+}
+
+#[test]
+fn a_binary_stl_whose_size_disagrees_with_its_header_is_truncated_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = dir.path().join("meshes");
+    std::fs::create_dir_all(&m).unwrap();
+    std::fs::write(m.join("good.stl"), box_stl([0.02; 3], [0.0; 3])).unwrap();
+    // A closed box (12 triangles) whose header says 3: read as 3 triangles it would be an
+    // open surface with a wrong mass.
+    let mut lying = box_stl([0.02; 3], [0.0; 3]);
+    lying[80..84].copy_from_slice(&3u32.to_le_bytes());
+    std::fs::write(m.join("lying.stl"), &lying).unwrap();
+    // And one cut short in its last triangle.
+    let full = box_stl([0.02; 3], [0.0; 3]);
+    std::fs::write(m.join("short.stl"), &full[..full.len() - 20]).unwrap();
+    let r = folder_recipe(dir.path(), &m);
+    let o = gf(
+        dir.path(),
+        &[
+            "run",
+            r.to_str().unwrap(),
+            "--store",
+            "s",
+            "--quiet",
+            "--until",
+            "objects",
+        ],
+    );
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let rejects = read_table(&dir.path().join("s"), "rejects");
+    let mut got: Vec<(Option<String>, Option<String>)> = strings(&rejects, "item")
+        .into_iter()
+        .zip(strings(&rejects, "reason"))
+        .collect();
+    got.sort();
+    let r = |i: &str| (Some(i.to_string()), Some("truncated_file".to_string()));
+    assert_eq!(got, [r("lying"), r("short")]);
+}
+
+#[test]
+fn a_set_with_no_accepted_object_fails_the_run_with_the_reasons() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = dir.path().join("meshes");
+    std::fs::create_dir_all(&m).unwrap();
+    std::fs::write(m.join("flat.stl"), box_stl([0.03, 0.03, 0.0], [0.0; 3])).unwrap();
+    std::fs::write(m.join("garbage.stl"), b"not a mesh at all").unwrap();
+    let r = folder_recipe(dir.path(), &m);
+    let o = gf(
+        dir.path(),
+        &[
+            "run",
+            r.to_str().unwrap(),
+            "--store",
+            "s",
+            "--quiet",
+            "--until",
+            "objects",
+        ],
+    );
+    assert_eq!(code(&o), 1, "an empty dataset is a failure: {}", text(&o));
+    let t = text(&o);
+    assert!(
+        t.contains("none of the 2 objects was accepted") && t.contains("rejects"),
+        "{t}"
+    );
+}

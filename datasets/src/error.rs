@@ -4,6 +4,20 @@
 pub enum MeshError {
     #[error("{file}: unreadable: {message}")]
     Unreadable { file: String, message: String },
+    /// A binary STL whose size disagrees with the triangle count in its header.
+    #[error(
+        "{file}: truncated or padded binary STL: the header says {triangles} triangles ({expected} bytes), the file has {actual} bytes"
+    )]
+    Truncated {
+        file: String,
+        triangles: u32,
+        expected: u64,
+        actual: u64,
+    },
+    /// The same file (by device and inode) reached again through a link: ingested once, as
+    /// `original`.
+    #[error("{file}: the same file as {original}, which is ingested instead")]
+    Duplicate { file: String, original: String },
     #[error("{file}: unsupported mesh format (extension {extension:?}; expected obj, stl or ply)")]
     UnsupportedFormat { file: String, extension: String },
     #[error("{file}: empty mesh ({what})")]
@@ -53,6 +67,8 @@ impl MeshError {
     pub fn reason(&self) -> &'static str {
         match self {
             MeshError::Unreadable { .. } => "unreadable_file",
+            MeshError::Truncated { .. } => "truncated_file",
+            MeshError::Duplicate { .. } => "duplicate_file",
             MeshError::UnsupportedFormat { .. } => "unsupported_format",
             MeshError::Empty { .. } => "empty_mesh",
             MeshError::NonFinite { .. } => "non_finite_coordinate",
@@ -66,6 +82,8 @@ impl MeshError {
     pub fn file(&self) -> &str {
         match self {
             MeshError::Unreadable { file, .. }
+            | MeshError::Truncated { file, .. }
+            | MeshError::Duplicate { file, .. }
             | MeshError::UnsupportedFormat { file, .. }
             | MeshError::Empty { file, .. }
             | MeshError::NonFinite { file, .. }

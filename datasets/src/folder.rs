@@ -66,10 +66,37 @@ pub struct FolderObject {
     pub path: PathBuf,
     /// `[defaults]` merged under this object's own entry.
     pub meta: MetaEntry,
+    /// The same real file (device and inode) as this earlier object's, reached again through
+    /// a link: it is kept in the list so that the objects stage can say so, and ingested once.
+    pub duplicate_of: Option<String>,
 }
 
-/// Scan `root` (sorted, hidden files skipped) and resolve metadata.
-pub fn scan(root: &Path, metadata_file: &str) -> Result<Vec<FolderObject>, SetError> {
+/// A file's or folder's identity across links: (device, inode) on Unix, the canonical path
+/// elsewhere.
+fn real_id(p: &Path) -> std::io::Result<(u64, u64, PathBuf)> {
+    let m = std::fs::metadata(p)?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        let _ = &m;
+        Ok((m.dev(), m.ino(), PathBuf::new()))
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = m;
+        Ok((0, 0, std::fs::canonicalize(p)?))
+    }
+}
+
+/// Scan `root` (sorted, hidden files skipped) and resolve metadata. Folders are walked in name
+/// order, each real folder once (a link back to a folder already walked, `loop -> .`, is not
+/// walked again), and symbolic links are followed only with `follow_links`. A real file reached
+/// twice is listed twice, the later path with `duplicate_of` the first.
+pub fn scan(
+    root: &Path,
+    metadata_file: &str,
+    follow_links: bool,
+) -> Result<Vec<FolderObject>, SetError> {
     let folder_err = |p: &Path, m: String| SetError::Folder {
         path: p.display().to_string(),
         message: m,
@@ -81,28 +108,62 @@ pub fn scan(root: &Path, metadata_file: &str) -> Result<Vec<FolderObject>, SetEr
         ));
     }
     let mut files = Vec::new();
-    let mut dirs = vec![root.to_path_buf()];
-    while let Some(d) = dirs.pop() {
+    let mut seen_dirs = std::collections::HashSet::new();
+    seen_dirs.insert(real_id(root).map_err(|e| folder_err(root, e.to_string()))?);
+    // Depth first, in name order, real entries before links, so that a real path claims a
+    // folder or a file before any link to it, the same way on every run.
+    let mut dirs = vec![(root.to_path_buf(), false)];
+    while let Some((d, via_link)) = dirs.pop() {
         let rd = std::fs::read_dir(&d).map_err(|e| folder_err(&d, e.to_string()))?;
+        let mut entries = Vec::new();
         for ent in rd {
             let ent = ent.map_err(|e| folder_err(&d, e.to_string()))?;
-            let p = ent.path();
-            let name = ent.file_name().to_string_lossy().to_string();
-            if name.starts_with('.') {
+            let link = ent.file_type().map(|t| t.is_symlink()).unwrap_or(false);
+            entries.push((link, ent.file_name(), ent.path()));
+        }
+        entries.sort();
+        let mut subdirs = Vec::new();
+        for (link, name, p) in entries {
+            let name = name.to_string_lossy().to_string();
+            if name.starts_with('.') || (link && !follow_links) {
                 continue;
             }
             if p.is_dir() {
-                dirs.push(p);
+                // A folder already walked (through another path or a link) is not walked again.
+                let id = real_id(&p).map_err(|e| folder_err(&p, e.to_string()))?;
+                if seen_dirs.insert(id) {
+                    subdirs.push((p, via_link || link));
+                }
             } else if format_of(&name).is_some() {
                 let rel = p
                     .strip_prefix(root)
                     .expect("below root")
                     .to_string_lossy()
                     .replace('\\', "/");
-                files.push((rel, p));
+                files.push((via_link || link, rel, p));
+            }
+        }
+        dirs.extend(subdirs.into_iter().rev());
+    }
+    // Which path of a real file is the one ingested: a path without links first, then in name
+    // order; the rest are duplicates of it.
+    files.sort();
+    let mut first_of: BTreeMap<(u64, u64, PathBuf), String> = BTreeMap::new();
+    let mut duplicate: BTreeMap<String, PathBuf> = BTreeMap::new();
+    for (_, rel, path) in &files {
+        // An unreadable file has no identity; ingestion will say why it cannot be read.
+        if let Ok(real) = real_id(path) {
+            match first_of.get(&real) {
+                Some(first) => {
+                    duplicate.insert(rel.clone(), PathBuf::from(first));
+                }
+                None => {
+                    first_of.insert(real, rel.clone());
+                }
             }
         }
     }
+    let mut files: Vec<(String, PathBuf)> = files.into_iter().map(|(_, r, p)| (r, p)).collect();
     files.sort();
     // Ids are paths without extension; where two files share one, both keep their extension.
     let stem = |rel: &str| {
@@ -127,16 +188,23 @@ pub fn scan(root: &Path, metadata_file: &str) -> Result<Vec<FolderObject>, SetEr
     } else {
         MetaFile::default()
     };
+    let id_of = |rel: &str| {
+        let s = stem(rel);
+        if count[&s] > 1 { rel.to_string() } else { s }
+    };
     let mut out = Vec::new();
     for (rel, path) in files {
-        let s = stem(&rel);
-        let id = if count[&s] > 1 { rel.clone() } else { s };
+        let id = id_of(&rel);
         let own = meta.objects.get(&id).cloned().unwrap_or_default();
+        let duplicate_of = duplicate
+            .get(&rel)
+            .map(|first| id_of(&first.to_string_lossy()));
         out.push(FolderObject {
             meta: own.over(&meta.defaults),
             id,
             rel_path: rel,
             path,
+            duplicate_of,
         });
     }
     for key in meta.objects.keys() {
@@ -183,7 +251,7 @@ mod tests {
             "[defaults]\nlevel = 3\n[objects.a]\nname = \"A\"\nunits = \"mm\"\n",
         )
         .unwrap();
-        let objs = scan(d.path(), "objects.toml").unwrap();
+        let objs = scan(d.path(), "objects.toml", true).unwrap();
         let ids: Vec<&str> = objs.iter().map(|o| o.id.as_str()).collect();
         assert_eq!(ids, ["a", "b", "sub/c", "x.obj", "x.stl"]);
         assert_eq!(objs[0].meta.name.as_deref(), Some("A"));
@@ -192,10 +260,14 @@ mod tests {
         assert_eq!(objs[1].meta.level, Some(3));
 
         std::fs::write(d.path().join("objects.toml"), "[objects.a]\ncolour = 1\n").unwrap();
-        let e = scan(d.path(), "objects.toml").unwrap_err().to_string();
+        let e = scan(d.path(), "objects.toml", true)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("objects.toml") && e.contains("colour"), "{e}");
         std::fs::write(d.path().join("objects.toml"), "[objects.zzz]\nlevel = 1\n").unwrap();
-        let e = scan(d.path(), "objects.toml").unwrap_err().to_string();
+        let e = scan(d.path(), "objects.toml", true)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("objects.zzz"), "{e}");
     }
 }

@@ -23,6 +23,36 @@ pub fn format_of(file: &str) -> Option<&'static str> {
     }
 }
 
+/// A binary STL is an 80-byte header, a u32 triangle count and 50 bytes per triangle; a file
+/// of another size is cut short or carries extra data, and reading only what the header says
+/// would give a wrong surface and a wrong mass. ASCII STL (starting `solid`, of a size that is
+/// not the binary one) is left to the reader.
+fn check_stl_size(file: &str, bytes: &[u8]) -> Result<(), MeshError> {
+    if bytes.len() < 84 {
+        if bytes.starts_with(b"solid") {
+            return Ok(());
+        }
+        return Err(MeshError::Truncated {
+            file: file.to_string(),
+            triangles: 0,
+            expected: 84,
+            actual: bytes.len() as u64,
+        });
+    }
+    let n = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]);
+    let expected = 84 + 50 * n as u64;
+    let actual = bytes.len() as u64;
+    if actual == expected || bytes.starts_with(b"solid") {
+        return Ok(());
+    }
+    Err(MeshError::Truncated {
+        file: file.to_string(),
+        triangles: n,
+        expected,
+        actual,
+    })
+}
+
 /// Parse `bytes` as the format its name says. `file` names it in errors.
 pub fn read_mesh(file: &str, bytes: &[u8]) -> Result<RawMesh, MeshError> {
     let unreadable = |m: String| MeshError::Unreadable {
@@ -32,6 +62,7 @@ pub fn read_mesh(file: &str, bytes: &[u8]) -> Result<RawMesh, MeshError> {
     match format_of(file) {
         Some("obj") => read_obj(file, bytes),
         Some("stl") => {
+            check_stl_size(file, bytes)?;
             let m =
                 stl_io::read_stl(&mut Cursor::new(bytes)).map_err(|e| unreadable(e.to_string()))?;
             Ok(RawMesh {

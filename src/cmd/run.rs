@@ -106,9 +106,42 @@ pub fn run(a: RunArgs, registry: Registry) -> Result<ExitCode> {
             }
         }
     }
-    Ok(if report.failed() {
-        ExitCode::from(1)
-    } else {
-        ExitCode::SUCCESS
-    })
+    if report.failed() {
+        return Ok(ExitCode::from(1));
+    }
+    // An object set of which nothing was accepted is not a dataset: fail with the reasons.
+    let objects = graspforge_stages::names::OBJECTS;
+    if let Some(st) = engine
+        .status(&r)?
+        .stages
+        .iter()
+        .find(|s| s.stage == objects)
+        && st.planned > 0
+        && st.committed == st.planned
+        && st.rows.get(objects).copied().unwrap_or(0) == 0
+    {
+        let why = report
+            .stages
+            .iter()
+            .find(|s| s.stage == objects)
+            .map(|s| {
+                s.rejects_by_reason
+                    .iter()
+                    .map(|(k, v)| format!("{k}: {v}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            })
+            .unwrap_or_default();
+        eprintln!(
+            "error: none of the {} objects was accepted ({}); see table `rejects` of stage objects",
+            st.planned,
+            if why.is_empty() {
+                "rejected earlier".to_string()
+            } else {
+                why
+            }
+        );
+        return Ok(ExitCode::from(1));
+    }
+    Ok(ExitCode::SUCCESS)
 }

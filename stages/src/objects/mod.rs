@@ -38,6 +38,9 @@ graspforge_pipeline::params! {
         pub builtin_kinds: Vec<String> = builtin::KINDS.iter().map(|s| s.to_string()).collect(), unit "list";
         /// Metadata file at the folder's root (name, level, units, scale, density, friction per object).
         pub metadata_file: String = "objects.toml".into(), unit "choice";
+        /// Follow symbolic links in the folder (each real folder is walked once, each real file
+        /// ingested once: a link cycle cannot repeat or hang the walk).
+        pub follow_links: bool = true, unit "flag";
         /// Length unit of folder meshes without metadata: m, cm, mm, in.
         pub units: String = "m".into(), unit "choice";
         /// Difficulty level (1-4) of folder meshes without metadata.
@@ -87,7 +90,13 @@ pub struct Objects;
 
 /// Parameters whose effect is carried by each shard's fingerprint (which file, which spec) or by
 /// the plan (how many objects), not by every shard's content.
-const NOT_IN_KEY: &[&str] = &["source", "builtin_count", "builtin_kinds", "metadata_file"];
+const NOT_IN_KEY: &[&str] = &[
+    "source",
+    "builtin_count",
+    "builtin_kinds",
+    "metadata_file",
+    "follow_links",
+];
 
 impl Stage for Objects {
     type Params = ObjectsParams;
@@ -196,13 +205,16 @@ impl Stage for Objects {
                 .collect());
         }
         let root = std::path::Path::new(&p.source);
-        let objs = folder::scan(root, &p.metadata_file).map_err(StageError::caused_by)?;
+        let objs =
+            folder::scan(root, &p.metadata_file, p.follow_links).map_err(StageError::caused_by)?;
         Ok(objs
             .into_iter()
             .map(|o| {
                 let meta = serde_json::to_value(&o.meta).expect("metadata serialises");
-                let (bytes_hash, fp) = match std::fs::read(&o.path) {
-                    Ok(b) => {
+                let (bytes_hash, fp) = match (&o.duplicate_of, std::fs::read(&o.path)) {
+                    // Ingested once, as the first path: this one becomes a reject.
+                    (Some(first), _) => (None, format!("duplicate of {first}")),
+                    (None, Ok(b)) => {
                         let h = blake3::hash(&b).to_hex().to_string();
                         let fp = KeyEncoder::new("graspforge/objects/file/v1")
                             .str(&h)
@@ -211,7 +223,7 @@ impl Stage for Objects {
                         (Some(h), blake3::Hash::from_bytes(fp).to_hex().to_string())
                     }
                     // Keep the object in the plan; run_shard turns this into a reject.
-                    Err(e) => (None, format!("unreadable: {e}")),
+                    (None, Err(e)) => (None, format!("unreadable: {e}")),
                 };
                 ShardPlan {
                     id: o.id,
@@ -224,6 +236,7 @@ impl Stage for Objects {
                     file: o.rel_path.clone(),
                     meta: o.meta.clone(),
                     bytes_blake3: bytes_hash,
+                    duplicate_of: o.duplicate_of.clone(),
                 })
             })
             .collect())
@@ -309,6 +322,8 @@ enum ObjectPlan {
         file: String,
         meta: MetaEntry,
         bytes_blake3: Option<String>,
+        /// The id of the object that is the same real file (reached through a link).
+        duplicate_of: Option<String>,
     },
 }
 
@@ -333,6 +348,7 @@ fn ingest_file(p: &ObjectsParams, shard: &ShardPlan) -> Result<Ingested, StageEr
         file,
         meta,
         bytes_blake3,
+        duplicate_of,
     } = shard.data()?
     else {
         return Err(StageError::new(format!(
@@ -340,6 +356,12 @@ fn ingest_file(p: &ObjectsParams, shard: &ShardPlan) -> Result<Ingested, StageEr
             shard.id
         )));
     };
+    if let Some(first) = duplicate_of {
+        return Ok(Err(MeshError::Duplicate {
+            file,
+            original: first,
+        }));
+    }
     let path = path.as_path();
     let bad_meta = |field: &str, message: String| MeshError::BadMetadata {
         file: format!("{}/{}", p.source, p.metadata_file),
