@@ -58,6 +58,13 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    // `graspforge status | head`: a closed pipe ends the process quietly, as it does any Unix
+    // tool, instead of a panic in println! (Rust ignores SIGPIPE by default).
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of one signal before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let done = match Cli::parse().command {
         Command::Run(a) => cmd::run::run(a, registry()),
         Command::Status(a) => cmd::store::status(a, registry()),

@@ -197,7 +197,66 @@ fn docs_schemas_md_is_generated_from_the_code() {
 #[test]
 fn status_without_a_run_is_a_usage_error() {
     let dir = tempfile::tempdir().unwrap();
+    // A store with an (empty) log, but no run recorded.
+    std::fs::create_dir_all(dir.path().join("empty/_log")).unwrap();
     let o = gf(dir.path(), &["status", "--store", "empty"]);
     assert_eq!(code(&o), 2, "{}", text(&o));
-    assert!(text(&o).contains("no recorded run"));
+    assert!(text(&o).contains("no recorded run"), "{}", text(&o));
+}
+
+/// Commands that read or maintain a store refuse a path that is not one (a typo would
+/// otherwise create an empty store and report it "ok"), and create nothing there.
+#[test]
+fn reading_a_path_that_is_not_a_store_exits_2_and_creates_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    for args in [
+        &["verify", "--store", "nostore"][..],
+        &["gc", "--store", "nostore"],
+        &["status", "--store", "nostore"],
+        &["tag", "--list", "--store", "nostore"],
+        &["audit", "--store", "nostore"],
+        &["export", "--training", "out", "--store", "nostore"],
+    ] {
+        let o = gf(dir.path(), args);
+        assert_eq!(code(&o), 2, "{args:?}: {}", text(&o));
+        assert!(
+            text(&o).contains("not a graspforge store"),
+            "{args:?}: {}",
+            text(&o)
+        );
+        assert!(
+            !dir.path().join("nostore").exists(),
+            "{args:?} created the store"
+        );
+    }
+}
+
+/// `graspforge stages | head`: the reader goes away, and the process ends quietly (killed by
+/// SIGPIPE like any Unix tool), not with a panic about a broken pipe.
+#[cfg(unix)]
+#[test]
+fn a_closed_pipe_ends_quietly() {
+    use std::os::unix::process::ExitStatusExt;
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = bin()
+        .current_dir(dir.path())
+        .args(["stages", "--json"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(
+        o.status.success() || o.status.signal() == Some(libc_sigpipe()),
+        "{:?}: {err}",
+        o.status
+    );
+}
+
+#[cfg(unix)]
+fn libc_sigpipe() -> i32 {
+    13
 }

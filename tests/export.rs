@@ -70,4 +70,37 @@ fn export_writes_every_cloud_once_by_split_and_independent_readers_agree() {
         "{}",
         text(&o)
     );
+    // A second export into the same folder is refused unless --force, which replaces the
+    // previous export's split folders so that no stale file stays mixed in.
+    let stale = dir.path().join("out/split=old/scene-9999.parquet");
+    std::fs::create_dir_all(stale.parent().unwrap()).unwrap();
+    std::fs::write(&stale, b"stale").unwrap();
+    let again = |extra: &[&str]| {
+        let mut a = vec![
+            "export",
+            "--training",
+            "out",
+            "--store",
+            "s",
+            "--points",
+            "500",
+        ];
+        a.extend_from_slice(extra);
+        gf(dir.path(), &a)
+    };
+    let o = again(&[]);
+    assert_eq!(code(&o), 2, "{}", text(&o));
+    assert!(
+        text(&o).contains("not empty") && text(&o).contains("--force"),
+        "{}",
+        text(&o)
+    );
+    let o = again(&["--force"]);
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    assert!(!stale.exists(), "a stale file survived --force");
+    // Something that is not an export's is never removed.
+    std::fs::write(dir.path().join("out/notes.txt"), b"mine").unwrap();
+    let o = again(&["--force"]);
+    assert_eq!(code(&o), 2, "{}", text(&o));
+    assert!(dir.path().join("out/notes.txt").exists());
 }

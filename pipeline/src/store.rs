@@ -78,6 +78,21 @@ impl Store {
         }
     }
 
+    /// Open a store that must already exist (for commands that only read or maintain one):
+    /// a local path without a `_log` or `_meta` folder is a usage error, and nothing is
+    /// created there.
+    pub fn open_existing(location: &str) -> Result<Self> {
+        if location != "memory://" {
+            let dir = FsPath::new(location);
+            if !dir.join("_log").is_dir() && !dir.join("_meta").is_dir() {
+                return Err(PipelineError::Usage(format!(
+                    "{location}: not a graspforge store (no _log or _meta folder); a store is made by `graspforge run`"
+                )));
+            }
+        }
+        Self::open(location)
+    }
+
     pub fn description(&self) -> &str {
         &self.description
     }

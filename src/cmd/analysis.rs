@@ -90,7 +90,7 @@ pub fn diff(a: DiffArgs, registry: Registry) -> Result<ExitCode> {
         json,
     } = a;
     use graspforge_analysis::diff;
-    let home = Engine::new(open_store(store, None)?, registry.clone());
+    let home = Engine::new(open_existing_store(store, None)?, registry.clone());
     let tags: Vec<String> = home.tags()?.into_iter().map(|t| t.name).collect();
     // A tag of the store, or another store's current state.
     let open = |x: &str| -> Result<(Engine, bool)> {
@@ -99,7 +99,7 @@ pub fn diff(a: DiffArgs, registry: Registry) -> Result<ExitCode> {
         }
         if std::path::Path::new(x).join("_log").is_dir() {
             return Ok((
-                Engine::new(open_store(Some(x.into()), None)?, registry.clone()),
+                Engine::new(open_existing_store(Some(x.into()), None)?, registry.clone()),
                 false,
             ));
         }
@@ -166,8 +166,47 @@ pub struct ExportArgs {
     /// Recipe (default: the last run's).
     #[arg(long)]
     pub recipe: Option<PathBuf>,
+    /// Replace a previous export in the folder (its `split=*` folders); without it, a folder
+    /// that is not empty is refused, so stale files never mix with new ones.
+    #[arg(long)]
+    pub force: bool,
     #[arg(long)]
     pub json: bool,
+}
+
+/// Make `out` ready for an export: refuse a non-empty folder unless `force`, which removes
+/// only a previous export's `split=*` folders (anything else there is left alone and refused).
+fn prepare_export_folder(out: &std::path::Path, force: bool) -> Result<()> {
+    let Ok(entries) = std::fs::read_dir(out) else {
+        return Ok(()); // not there yet: export creates it
+    };
+    let names: Vec<std::path::PathBuf> = entries.flatten().map(|e| e.path()).collect();
+    if names.is_empty() {
+        return Ok(());
+    }
+    let is_split = |p: &std::path::Path| {
+        p.is_dir()
+            && p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("split="))
+    };
+    if !force {
+        anyhow::bail!(PipelineError::Usage(format!(
+            "{}: not empty; pass --force to replace a previous export there",
+            out.display()
+        )));
+    }
+    if let Some(other) = names.iter().find(|p| !is_split(p)) {
+        anyhow::bail!(PipelineError::Usage(format!(
+            "{}: holds {}, which is not an export's; not touching it",
+            out.display(),
+            other.display()
+        )));
+    }
+    for p in names {
+        std::fs::remove_dir_all(&p).with_context(|| format!("removing {}", p.display()))?;
+    }
+    Ok(())
 }
 
 pub fn export(a: ExportArgs, registry: Registry) -> Result<ExitCode> {
@@ -176,9 +215,11 @@ pub fn export(a: ExportArgs, registry: Registry) -> Result<ExitCode> {
         points,
         store,
         recipe,
+        force,
         json,
     } = a;
     let (engine, r) = engine_and_recipe(store, recipe.as_deref(), registry)?;
+    prepare_export_folder(&training, force)?;
     let rep = graspforge_analysis::export::export_training(&engine, &r, &training, points)?;
     if json {
         print_json(&rep);

@@ -39,6 +39,14 @@ pub fn open_store(flag: Option<String>, recipe_store: Option<String>) -> Result<
     Store::open(&loc).with_context(|| format!("opening store {loc}"))
 }
 
+/// The store a reading or maintenance command works on: it must exist already.
+pub fn open_existing_store(flag: Option<String>, recipe_store: Option<String>) -> Result<Store> {
+    let loc = flag
+        .or(recipe_store)
+        .unwrap_or_else(|| DEFAULT_STORE.to_string());
+    Ok(Store::open_existing(&loc)?)
+}
+
 pub fn print_json<T: serde::Serialize>(v: &T) {
     println!(
         "{}",
@@ -59,7 +67,7 @@ pub fn engine_and_recipe(
         }
         None => (None, None),
     };
-    let engine = Engine::new(open_store(store, rs)?, registry);
+    let engine = Engine::new(open_existing_store(store, rs)?, registry);
     let r = recipe_or_recorded(&engine, r)?;
     Ok((engine, r))
 }

@@ -31,9 +31,10 @@ pub fn status(a: StatusArgs, registry: Registry) -> Result<ExitCode> {
     let (r, store) = match &recipe {
         Some(path) => {
             let (r, rs) = load_recipe(path, &sets, &registry)?;
+            // With a recipe, status of a store not made yet says what a run would build.
             (Some(r), open_store(store, rs)?)
         }
-        None => (None, open_store(store, None)?),
+        None => (None, open_existing_store(store, None)?),
     };
     let engine = Engine::new(store, registry);
     let r = match r {
@@ -68,7 +69,7 @@ pub struct VerifyArgs {
 
 pub fn verify(a: VerifyArgs, registry: Registry) -> Result<ExitCode> {
     let VerifyArgs { store, json } = a;
-    let engine = Engine::new(open_store(store, None)?, registry);
+    let engine = Engine::new(open_existing_store(store, None)?, registry);
     let v = engine.verify()?;
     if json {
         print_json(&v);
@@ -113,7 +114,7 @@ pub fn gc(a: GcArgs, registry: Registry) -> Result<ExitCode> {
         dry_run,
         json,
     } = a;
-    let engine = Engine::new(open_store(store, None)?, registry);
+    let engine = Engine::new(open_existing_store(store, None)?, registry);
     let g = engine.gc(grace, dry_run)?;
     if json {
         print_json(&g);
@@ -167,7 +168,7 @@ pub fn tag(a: TagArgs, registry: Registry) -> Result<ExitCode> {
         }
         None => (None, None),
     };
-    let engine = Engine::new(open_store(store, rs)?, registry);
+    let engine = Engine::new(open_existing_store(store, rs)?, registry);
     if list {
         let tags = engine.tags()?;
         if json {
