@@ -46,7 +46,7 @@ fn killed_runs_resume_to_identical_bytes() {
                 &["run", r, "--store", &store, "--quiet", "--threads", threads],
             );
             assert_eq!(code(&o), 0, "{point}: {}", text(&o));
-            let o = gf(dir.path(), &["gc", "--store", &store]);
+            let o = gf(dir.path(), &["gc", "--store", &store, "--grace", "0"]);
             assert_eq!(code(&o), 0, "{}", text(&o));
             assert_eq!(
                 commits(&s),
@@ -85,7 +85,11 @@ fn uncommitted_files_are_collected_and_reruns_skip_committed_shards() {
     let files = stage_files(&s).len();
     // 4 tables per shard; the third shard's files exist but are not committed.
     assert_eq!(files, 3 * 4);
-    let o = gf(dir.path(), &["gc", "--store", "s", "--json"]);
+    // Nothing else writes to this store, so no grace period is needed.
+    let o = gf(
+        dir.path(),
+        &["gc", "--store", "s", "--json", "--grace", "0"],
+    );
     let g = json(&o);
     assert_eq!(g["removed"].as_array().unwrap().len(), 4, "{g}");
     assert_eq!(stage_files(&s).len(), 2 * 4);
@@ -181,5 +185,83 @@ fn thread_count_does_not_change_bytes() {
     assert_eq!(
         commits(&dir.path().join("t1")),
         commits(&dir.path().join("t2"))
+    );
+}
+
+/// gc beside a running writer: at its default grace period, the files a paused run has
+/// written but not yet committed are kept, and the run then commits them; nothing is lost.
+#[test]
+fn gc_beside_a_running_writer_loses_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let recipe = builtin_recipe(dir.path(), 4);
+    let r = recipe.to_str().unwrap();
+    let o = gf(
+        dir.path(),
+        &["run", r, "--store", "clean", "--quiet", "--threads", "1"],
+    );
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let resume = dir.path().join("resume");
+    let mut child = run_until_paused_resumable(
+        dir.path(),
+        &["run", r, "--store", "s", "--quiet", "--threads", "1"],
+        "after-files:2",
+        Some(&resume),
+    );
+    let s = dir.path().join("s");
+    let before = stage_files(&s);
+    let o = gf(dir.path(), &["gc", "--store", "s", "--json"]);
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let g = json(&o);
+    assert_eq!(g["removed"].as_array().unwrap().len(), 0, "{g}");
+    assert_eq!(
+        stage_files(&s),
+        before,
+        "gc removed a running writer's files"
+    );
+    // Let the writer go on.
+    std::fs::write(&resume, b"").unwrap();
+    assert!(child.wait().unwrap().success());
+    assert_eq!(commits(&s), commits(&dir.path().join("clean")));
+    assert!(stage_files(&s) == stage_files(&dir.path().join("clean")));
+    let o = gf(dir.path(), &["verify", "--store", "s"]);
+    assert_eq!(code(&o), 0, "{}", text(&o));
+}
+
+/// A gap in the log (an entry deleted by accident): gc refuses and deletes nothing, status
+/// names the missing entry, and a rerun reads past the gap, so it commits no key twice.
+#[test]
+fn a_gap_in_the_log_makes_gc_refuse_and_no_key_is_committed_twice() {
+    let dir = tempfile::tempdir().unwrap();
+    let recipe = builtin_recipe(dir.path(), 6);
+    let r = recipe.to_str().unwrap();
+    let o = gf(dir.path(), &["run", r, "--store", "s", "--quiet"]);
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let s = dir.path().join("s");
+    let before = stage_files(&s);
+    let n = commits(&s).len();
+    assert!(n >= 6, "{n} commits");
+    std::fs::remove_file(s.join(format!("_log/{:020}.json", 2))).unwrap();
+    let o = gf(dir.path(), &["gc", "--store", "s", "--grace", "0"]);
+    assert_ne!(code(&o), 0, "gc must refuse on a gap: {}", text(&o));
+    assert!(
+        text(&o).contains("missing") && text(&o).contains('2'),
+        "{}",
+        text(&o)
+    );
+    assert_eq!(stage_files(&s), before, "gc deleted files past a gap");
+    let o = gf(dir.path(), &["status", "--store", "s"]);
+    assert!(text(&o).contains("entries 2 are missing"), "{}", text(&o));
+    // The rerun rebuilds the one shard whose entry is gone and commits it after the highest
+    // entry; every other key is read past the gap and stays committed once.
+    let o = gf(dir.path(), &["run", r, "--store", "s", "--quiet", "--json"]);
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let rep = json(&o);
+    assert_eq!(rep["stages"][0]["built"], 1, "{rep}");
+    let keys: Vec<String> = commits(&s).into_iter().map(|c| c.2).collect();
+    let unique: std::collections::BTreeSet<&String> = keys.iter().collect();
+    assert_eq!(unique.len(), keys.len(), "a key was committed twice");
+    assert!(
+        s.join(format!("_log/{:020}.json", n)).exists(),
+        "appended after the highest entry"
     );
 }

@@ -78,13 +78,36 @@ pub struct Log {
     pub entries: Vec<(u64, CommitEntry)>,
     by_key: HashMap<ShardKey, usize>,
     next: u64,
+    /// Entry numbers below the highest present that are missing (damage: entries are only
+    /// ever appended, never removed). Nothing past a gap is skipped.
+    pub gaps: Vec<u64>,
 }
 
 impl Log {
-    /// Read every entry. Entries are numbered from 0 without gaps; a gap or an undecodable
-    /// entry is an error naming the file.
+    /// Read every entry up to the highest number present. Writers number entries from 0
+    /// without gaps, so a missing number below the highest is damage: it is recorded in
+    /// `gaps` (and the entries past it are read, never skipped). An undecodable entry is an
+    /// error naming the file.
     pub fn load(store: &Store) -> Result<Self> {
         let mut log = Log::default();
+        let mut present: Vec<u64> = store
+            .list(LOG_PREFIX)?
+            .iter()
+            .filter_map(|e| {
+                let name = e.path.rsplit('/').next()?;
+                name.strip_suffix(".json")?.parse().ok()
+            })
+            .collect();
+        present.sort_unstable();
+        let mut expect = 0;
+        for n in present {
+            log.gaps.extend(expect..n);
+            let p = entry_path(n);
+            if let Some(b) = store.get_opt(&p)? {
+                log.push(n, decode_entry(&p, &b)?);
+            }
+            expect = n + 1;
+        }
         log.refresh(store)?;
         Ok(log)
     }

@@ -99,6 +99,16 @@ pub fn print_status(st: &StatusReport) {
         "store {} ({} commits), recipe {}",
         st.store, st.log_entries, st.recipe
     );
+    if !st.log_gaps.is_empty() {
+        println!(
+            "log damaged: entries {} are missing; the entries past them are read, gc refuses to delete anything",
+            st.log_gaps
+                .iter()
+                .map(|n| n.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
     println!(
         "{:>12} {:>9} {:>9} {:>7} {:>8} {:>9}",
         "stage", "committed", "planned", "stale", "missing", "orphaned"

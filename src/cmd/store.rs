@@ -97,9 +97,10 @@ pub fn verify(a: VerifyArgs, registry: Registry) -> Result<ExitCode> {
 pub struct GcArgs {
     #[arg(long)]
     pub store: Option<String>,
-    /// Keep unreferenced files younger than this many seconds (a run in progress may still
-    /// commit them). Use a grace period whenever another process may be running.
-    #[arg(long, default_value_t = 0)]
+    /// Keep unreferenced files younger than this many seconds: a run in progress writes its
+    /// files before it commits them. The default (6 hours) is longer than any shard takes;
+    /// `--grace 0` is only safe when no other process is writing to the store.
+    #[arg(long, default_value_t = 6 * 3600)]
     pub grace: u64,
     #[arg(long)]
     pub dry_run: bool,

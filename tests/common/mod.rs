@@ -127,7 +127,21 @@ pub fn box_stl(h: [f64; 3], c: [f64; 3]) -> Vec<u8> {
 
 /// Start a run that pauses at `point:n`; wait until it says so. Returns the child.
 pub fn run_until_paused(dir: &Path, args: &[&str], point: &str) -> std::process::Child {
-    let mut child = bin()
+    run_until_paused_resumable(dir, args, point, None)
+}
+
+/// As `run_until_paused`; with `resume`, the process goes on once that file exists.
+pub fn run_until_paused_resumable(
+    dir: &Path,
+    args: &[&str],
+    point: &str,
+    resume: Option<&Path>,
+) -> std::process::Child {
+    let mut cmd = bin();
+    if let Some(f) = resume {
+        cmd.env("GRASPFORGE_RESUME_FILE", f);
+    }
+    let mut child = cmd
         .current_dir(dir)
         .args(args)
         .env("GRASPFORGE_PAUSE_AT", point)

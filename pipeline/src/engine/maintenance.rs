@@ -171,6 +171,21 @@ impl Engine {
     /// local store), if older than `grace_seconds`. Never touches committed files.
     pub fn gc(&self, grace_seconds: u64, dry_run: bool) -> Result<GcReport> {
         let log = Log::load(&self.store)?;
+        // A missing entry may have listed any file: with a gap nothing can be proven
+        // unreferenced, so gc deletes nothing.
+        if !log.gaps.is_empty() {
+            return Err(PipelineError::Corrupt {
+                path: format!("{}/_log", self.store.description()),
+                message: format!(
+                    "entries {} are missing (a gap in the log): gc deletes nothing until the log is repaired",
+                    log.gaps
+                        .iter()
+                        .map(|n| n.to_string())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            });
+        }
         let referenced: BTreeSet<&str> = log.referenced_files().map(|f| f.path.as_str()).collect();
         let cutoff = now_unix() as i64 - grace_seconds as i64;
         let mut removed = Vec::new();

@@ -44,6 +44,8 @@ pub struct StatusReport {
     pub store: String,
     pub recipe: String,
     pub log_entries: usize,
+    /// Missing entry numbers below the highest (damage; see docs/storage.md).
+    pub log_gaps: Vec<u64>,
     pub stages: Vec<StageStatus>,
 }
 
@@ -211,6 +213,7 @@ impl Engine {
             store: self.store.description().to_string(),
             recipe: recipe.origin.clone(),
             log_entries: log.entries.len(),
+            log_gaps: log.gaps.clone(),
             stages,
         })
     }
