@@ -108,4 +108,24 @@ fn the_chain_runs_and_renders_a_view_to_png() {
         ],
     );
     assert_eq!(code(&o), 2, "{}", text(&o));
+    // A --scale typo is refused with the size it would make, not an abort allocating
+    // gigabytes.
+    for scale in ["1000", "0", "nan"] {
+        let o = gf(
+            dir.path(),
+            &[
+                "render-scene",
+                "--store",
+                "s",
+                "--scene",
+                "0000",
+                "--scale",
+                scale,
+                "--out",
+                png.to_str().unwrap(),
+            ],
+        );
+        assert_eq!(code(&o), 2, "--scale {scale}: {}", text(&o));
+        assert!(text(&o).contains("--scale"), "{}", text(&o));
+    }
 }

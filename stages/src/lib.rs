@@ -20,6 +20,10 @@ pub mod splits;
 pub use common::{arrays, columns, inputs, render};
 pub use simulate::{replay, study, trial};
 
+/// The largest view `render_scene_png` renders: 50 megapixels (the released 1280×720 view at
+/// `--scale` 7.4).
+pub const MAX_RENDER_PIXELS: u64 = 50_000_000;
+
 /// Render one view of a committed scene to a PNG (depth | instances): the scene's placed
 /// objects, their meshes and the view's camera are read from the store. `scale` rescales the
 /// view's resolution (and intrinsics).
@@ -83,6 +87,21 @@ pub fn render_scene_png(
             "no committed view {view} of scene {scene} (see table `views`)"
         ))
     })?;
+    // Two images side by side, 3 bytes a pixel, plus a hit record per pixel while rendering:
+    // beyond this a --scale typo would try to allocate gigabytes.
+    if !(scale.is_finite() && scale > 0.0) {
+        return Err(usage(format!("--scale {scale}: must be a positive number")));
+    }
+    let pixels = cam.width as u64 * cam.height as u64;
+    if pixels > MAX_RENDER_PIXELS {
+        return Err(usage(format!(
+            "--scale {scale} makes a {}×{} view ({:.0} megapixels); the most is {} megapixels (about 2 GB while rendering)",
+            cam.width,
+            cam.height,
+            pixels as f64 / 1e6,
+            MAX_RENDER_PIXELS / 1_000_000
+        )));
+    }
     let placed: Vec<_> = engine
         .read_table(recipe, crate::names::SCENES, ss::SCENE_OBJECTS)?
         .into_iter()
