@@ -251,6 +251,20 @@ fn a_gap_in_the_log_makes_gc_refuse_and_no_key_is_committed_twice() {
     assert_eq!(stage_files(&s), before, "gc deleted files past a gap");
     let o = gf(dir.path(), &["status", "--store", "s"]);
     assert!(text(&o).contains("entries 2 are missing"), "{}", text(&o));
+    // verify names the missing entry and still checks every file of the others.
+    let o = gf(dir.path(), &["verify", "--store", "s", "--json"]);
+    assert_eq!(code(&o), 1, "{}", text(&o));
+    let v = json(&o);
+    let problems = v["problems"].as_array().unwrap();
+    assert_eq!(problems.len(), 1, "{v}");
+    assert!(
+        problems[0]["path"]
+            .as_str()
+            .unwrap()
+            .ends_with(&format!("{:020}.json", 2))
+    );
+    assert_eq!(v["log_entries"], n - 1, "{v}");
+    assert_eq!(v["files_checked"], before.len() - 4, "{v}");
     // The rerun rebuilds the one shard whose entry is gone and commits it after the highest
     // entry; every other key is read past the gap and stays committed once.
     let o = gf(dir.path(), &["run", r, "--store", "s", "--quiet", "--json"]);

@@ -94,19 +94,18 @@ impl Engine {
                 .and_then(|f| f.strip_suffix(".json"))
                 .and_then(|f| f.parse::<u64>().ok());
             match n {
-                Some(n) if (n as usize) < log.entries.len() => {}
-                Some(_) => problems.push(Problem {
-                    path: e.path.clone(),
-                    problem: format!(
-                        "unreachable: the log has a gap (entries are read up to {})",
-                        log.entries.len()
-                    ),
-                }),
+                Some(_) => {}
                 None => problems.push(Problem {
                     path: e.path.clone(),
                     problem: "not a commit entry name".into(),
                 }),
             }
+        }
+        for n in &log.gaps {
+            problems.push(Problem {
+                path: crate::log::entry_path(*n),
+                problem: "missing: a gap in the log (the entries past it are read; gc refuses until it is repaired)".into(),
+            });
         }
         for k in log.duplicate_keys() {
             problems.push(Problem {
