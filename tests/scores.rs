@@ -39,6 +39,7 @@ fn demo_targets_have_no_unfounded_zero_and_duckdb_recomputes_them_exactly() {
     );
     assert_eq!(code(&o), 0, "{}", text(&o));
     let store = dir.path().join("s");
+    readme_replay_example_holds(dir.path());
     let st = json(&gf(
         dir.path(),
         &[
@@ -124,4 +125,35 @@ fn demo_targets_have_no_unfounded_zero_and_duckdb_recomputes_them_exactly() {
         .unwrap();
     assert!(o.status.success(), "{}", text(&o));
     eprintln!("{}", text(&o));
+}
+
+/// The README's replay example names a trial of the demo store (scenes are seeded per scene
+/// id, so the 3-scene run holds the demo's scene 0002) with the outcome the README says.
+fn readme_replay_example_holds(dir: &std::path::Path) {
+    let readme =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+    let at = readme
+        .find("(`graspforge replay ")
+        .expect("the README has a replay example");
+    let rest = &readme[at + "(`graspforge replay ".len()..];
+    let example: Vec<&str> = rest[..rest.find('`').unwrap()].split_whitespace().collect();
+    let (scene, key) = (example[0], example[1]);
+    // "… on the demo: <outcome>;"
+    let after = &rest[rest
+        .find("on the demo: ")
+        .expect("the example says its outcome")
+        + 13..];
+    let said = after[..after.find(';').unwrap()].trim().to_string();
+    let o = gf(
+        dir,
+        &[
+            "replay", scene, key, "--store", "s", "--out", "replay", "--every", "40",
+        ],
+    );
+    assert_eq!(code(&o), 0, "README replay example: {}", text(&o));
+    assert!(
+        text(&o).contains(&format!("tug: {said}")),
+        "README says {said}: {}",
+        text(&o)
+    );
 }
