@@ -305,6 +305,23 @@ fn pyarrow_and_duckdb_read_every_table_as_documented() {
     }
 }
 
+/// `objects` alone over the folder `m`, into store `s`.
+fn ingest(dir: &Path, m: &Path) -> std::process::Output {
+    let r = folder_recipe(dir, m);
+    gf(
+        dir,
+        &[
+            "run",
+            r.to_str().unwrap(),
+            "--store",
+            "s",
+            "--quiet",
+            "--until",
+            "objects",
+        ],
+    )
+}
+
 /// Run graspforge, killing it if it has not finished within `secs` (a hang fails the test
 /// instead of the suite).
 fn gf_within(dir: &Path, args: &[&str], secs: u64) -> std::process::Output {
@@ -412,19 +429,7 @@ fn a_binary_stl_whose_size_disagrees_with_its_header_is_truncated_file() {
     // And one cut short in its last triangle.
     let full = box_stl([0.02; 3], [0.0; 3]);
     std::fs::write(m.join("short.stl"), &full[..full.len() - 20]).unwrap();
-    let r = folder_recipe(dir.path(), &m);
-    let o = gf(
-        dir.path(),
-        &[
-            "run",
-            r.to_str().unwrap(),
-            "--store",
-            "s",
-            "--quiet",
-            "--until",
-            "objects",
-        ],
-    );
+    let o = ingest(dir.path(), &m);
     assert_eq!(code(&o), 0, "{}", text(&o));
     let rejects = read_table(&dir.path().join("s"), "rejects");
     let mut got: Vec<(Option<String>, Option<String>)> = strings(&rejects, "item")
@@ -443,19 +448,7 @@ fn a_set_with_no_accepted_object_fails_the_run_with_the_reasons() {
     std::fs::create_dir_all(&m).unwrap();
     std::fs::write(m.join("flat.stl"), box_stl([0.03, 0.03, 0.0], [0.0; 3])).unwrap();
     std::fs::write(m.join("garbage.stl"), b"not a mesh at all").unwrap();
-    let r = folder_recipe(dir.path(), &m);
-    let o = gf(
-        dir.path(),
-        &[
-            "run",
-            r.to_str().unwrap(),
-            "--store",
-            "s",
-            "--quiet",
-            "--until",
-            "objects",
-        ],
-    );
+    let o = ingest(dir.path(), &m);
     assert_eq!(code(&o), 1, "an empty dataset is a failure: {}", text(&o));
     let t = text(&o);
     assert!(
