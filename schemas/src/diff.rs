@@ -9,20 +9,13 @@ table! {
         name: TRIAL_CHANGES,
         version: 1,
         doc: "One row per trial whose labels differ between two dataset versions A and B. Key: the candidate key.",
-        let k = |n: &'static str, t: DataType| field(n, t, false, "", "joins candidates");
         let o = |n: &'static str, doc: &'static str| field(n, DataType::Utf8, true, "", doc);
-        fields: vec![
-            k("scene_id", DataType::Utf8),
-            k("instance_id", DataType::UInt32),
-            k("centre_id", DataType::UInt32),
-            k("direction_index", DataType::UInt8),
-            k("angle_index", DataType::UInt8),
-            k("depth_index", DataType::UInt8),
+        fields: [candidate_key("joins candidates"), vec![
             field("change", DataType::Utf8, false, "", "`added` (only in B), `removed` (only in A) or `changed` (an outcome differs)"),
             o("tug_before", "tug outcome in A"),
             o("tug_after", "tug outcome in B"),
             o("released_before", "released outcome in A"),
             o("released_after", "released outcome in B"),
-        ],
+        ]].concat(),
     }
 }

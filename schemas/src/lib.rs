@@ -78,6 +78,22 @@ fn field(name: &str, dt: DataType, nullable: bool, unit: &str, doc: &str) -> Fie
     Field::new(name, dt, nullable).with_metadata(md)
 }
 
+/// The six columns of a candidate's key, (scene_id, instance_id, centre_id, direction_index,
+/// angle_index, depth_index), each described by `doc`.
+fn candidate_key(doc: &str) -> Vec<Field> {
+    [
+        ("scene_id", DataType::Utf8),
+        ("instance_id", DataType::UInt32),
+        ("centre_id", DataType::UInt32),
+        ("direction_index", DataType::UInt8),
+        ("angle_index", DataType::UInt8),
+        ("depth_index", DataType::UInt8),
+    ]
+    .into_iter()
+    .map(|(n, t)| field(n, t, false, "", doc))
+    .collect()
+}
+
 /// `List<item: T>` with a non-null item, the layout every list column here uses.
 pub fn list_of(dt: DataType) -> DataType {
     DataType::List(Arc::new(Field::new("item", dt, false)))

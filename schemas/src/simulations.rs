@@ -20,15 +20,8 @@ table! {
         name: SIMULATIONS,
         version: 1,
         doc: "One row per simulated candidate (those that passed `collision`, up to simulate.max_trials_per_object per object): the trial outcome and metrics for each procedure computed. Key: (scene_id, instance_id, centre_id, direction_index, angle_index, depth_index), as candidates. Columns of a procedure not computed are null.",
-        let key = |n: &'static str, t: DataType| { field(n, t, false, "", "joins candidates and collisions") };
         let f32n = |n: &'static str, unit: &'static str, doc: &'static str| { field(n, DataType::Float32, true, unit, doc) };
-        fields: vec![
-            key("scene_id", DataType::Utf8),
-            key("instance_id", DataType::UInt32),
-            key("centre_id", DataType::UInt32),
-            key("direction_index", DataType::UInt8),
-            key("angle_index", DataType::UInt8),
-            key("depth_index", DataType::UInt8),
+        fields: [candidate_key("joins candidates and collisions"), vec![
             field("tug_score", DataType::UInt8, true, "", "`tug` procedure: 1 success, 0 otherwise"),
             field("tug_outcome", DataType::Utf8, true, "", "`tug`: success, empty, slipped, dropped, collided, other_object or unstable"),
             field("tug_steps", DataType::UInt32, true, "", "`tug`: physics steps until the outcome was decided"),
@@ -42,6 +35,6 @@ table! {
             field("released_steps", DataType::UInt32, true, "", "`released`: physics steps"),
             f32n("released_height_change", "m", "`released`: target height change while the table went down"),
             f32n("released_max_other_displacement", "m", "`released`: largest displacement of any other object"),
-        ],
+        ]].concat(),
     }
 }
