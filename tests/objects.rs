@@ -456,3 +456,62 @@ fn a_set_with_no_accepted_object_fails_the_run_with_the_reasons() {
         "{t}"
     );
 }
+
+/// A mesh that is not a closed manifold is accepted with a flag and a reason: two boxes that
+/// share only an edge are `non_manifold` (that edge has four triangles), a box missing one
+/// face is `open`, and a whole box is `closed`.
+#[test]
+fn non_manifold_and_open_meshes_are_flagged_with_a_reason() {
+    use graspforge_datasets::builtin::cuboid;
+    use graspforge_datasets::mesh::write_stl;
+    let dir = tempfile::tempdir().unwrap();
+    let m = dir.path().join("meshes");
+    std::fs::create_dir_all(&m).unwrap();
+    let boxed = |c: [f64; 3]| -> (Vec<[f64; 3]>, Vec<[u32; 3]>) {
+        let b = cuboid(0.02, 0.02, 0.02);
+        let v = b
+            .vertices
+            .iter()
+            .map(|p| [p[0] + c[0], p[1] + c[1], p[2] + c[2]])
+            .collect();
+        (v, b.triangles.iter().map(|t| t.map(|i| i as u32)).collect())
+    };
+    let (mut v, mut t) = boxed([0.0; 3]);
+    let (v2, t2) = boxed([0.04, 0.04, 0.0]);
+    let off = v.len() as u32;
+    v.extend(v2);
+    t.extend(t2.iter().map(|tri| tri.map(|i| i + off)));
+    std::fs::write(m.join("bowtie.stl"), write_stl(&v, &t)).unwrap();
+    let (v, mut t) = boxed([0.0; 3]);
+    t.truncate(t.len() - 2);
+    std::fs::write(m.join("open.stl"), write_stl(&v, &t)).unwrap();
+    let (v, t) = boxed([0.0; 3]);
+    std::fs::write(m.join("closed.stl"), write_stl(&v, &t)).unwrap();
+    let o = ingest(dir.path(), &m);
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let objects = read_table(&dir.path().join("s"), "objects");
+    let mut got: Vec<(Option<String>, Option<String>, bool)> = Vec::new();
+    for b in &objects {
+        let manifold = b
+            .column_by_name("manifold")
+            .unwrap()
+            .as_any()
+            .downcast_ref::<arrow_array::BooleanArray>()
+            .unwrap();
+        let ids = strings(std::slice::from_ref(b), "object_id");
+        let topo = strings(std::slice::from_ref(b), "topology");
+        for i in 0..b.num_rows() {
+            got.push((ids[i].clone(), topo[i].clone(), manifold.value(i)));
+        }
+    }
+    got.sort();
+    let row = |id: &str, t: &str, m: bool| (Some(id.to_string()), Some(t.to_string()), m);
+    assert_eq!(
+        got,
+        [
+            row("bowtie", "non_manifold", false),
+            row("closed", "closed", true),
+            row("open", "open", true)
+        ]
+    );
+}

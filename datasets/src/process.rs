@@ -59,6 +59,22 @@ pub struct Hull {
     pub volume: f64,
 }
 
+impl Processed {
+    /// Why the mesh is not a closed manifold, as a reason code: `closed` (watertight),
+    /// `open` (manifold, with boundary edges) or `non_manifold` (some edge is used by three or
+    /// more triangles or twice in the same direction). Anything but `closed` takes its mass
+    /// from the convex hull.
+    pub fn topology(&self) -> &'static str {
+        if !self.manifold {
+            "non_manifold"
+        } else if self.boundary_edges > 0 {
+            "open"
+        } else {
+            "closed"
+        }
+    }
+}
+
 /// A processed object, in its own frame (origin at the centre of mass, metres).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Processed {
@@ -71,6 +87,8 @@ pub struct Processed {
     pub watertight: bool,
     pub boundary_edges: usize,
     pub non_manifold_edges: usize,
+    /// No edge is used by three or more triangles or twice in the same direction.
+    pub manifold: bool,
     pub flipped: bool,
     pub convex: bool,
     pub volume: f64,
@@ -324,6 +342,7 @@ pub fn process(
         watertight,
         boundary_edges,
         non_manifold_edges,
+        manifold: non_manifold_edges == 0,
         flipped,
         convex,
         volume,

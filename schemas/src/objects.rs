@@ -9,7 +9,7 @@ pub const OBJECT_HULLS: &str = "object_hulls";
 table! {
     pub fn objects() {
         name: OBJECTS,
-        version: 1,
+        version: 2,
         doc: "One row per accepted object. Key: object_id. The object frame has its origin at the centre of mass, axes as in the source file, metres.",
         let f64v = |n| fixed_list_of(DataType::Float64, n);
         fields: vec![
@@ -31,6 +31,8 @@ table! {
             field("watertight", DataType::Boolean, false, "", "every edge shared by exactly two consistently oriented triangles"),
             field("boundary_edges", DataType::UInt32, false, "", "edges used by one triangle"),
             field("non_manifold_edges", DataType::UInt32, false, "", "edges used by three or more triangles, or twice in the same direction"),
+            field("manifold", DataType::Boolean, false, "", "no edge is used by three or more triangles or twice in the same direction"),
+            field("topology", DataType::Utf8, false, "", "reason code: `closed` (watertight), `open` (manifold with boundary edges) or `non_manifold`; anything but `closed` takes its mass from the convex hull"),
             field("flipped", DataType::Boolean, false, "", "triangle winding was inverted (negative signed volume) and was flipped"),
             field("convex", DataType::Boolean, false, "", "mesh volume within 1% of its convex hull's"),
             field("volume", DataType::Float64, false, "m^3", "enclosed volume used for mass"),

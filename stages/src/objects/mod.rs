@@ -287,6 +287,8 @@ impl Stage for Objects {
                 out.metrics.insert("hulls".into(), proc_.hulls.len() as f64);
                 out.metrics
                     .insert("watertight".into(), proc_.watertight as u8 as f64);
+                out.metrics
+                    .insert(format!("topology.{}", proc_.topology()), 1.0);
                 let (o, m, h) = tables(&shard.id, &info, &proc_).map_err(StageError::caused_by)?;
                 out.tables.insert(schema::OBJECTS.into(), vec![o]);
                 out.tables.insert(schema::OBJECT_MESHES.into(), vec![m]);
@@ -478,6 +480,8 @@ fn tables(
         .array("watertight", b(p.watertight))?
         .array("boundary_edges", u(p.boundary_edges))?
         .array("non_manifold_edges", u(p.non_manifold_edges))?
+        .array("manifold", b(p.manifold))?
+        .array("topology", s(p.topology()))?
         .array("flipped", b(p.flipped))?
         .array("convex", b(p.convex))?
         .array("volume", f(p.volume))?
