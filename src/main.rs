@@ -34,6 +34,10 @@ enum Command {
     Verify(cmd::store::VerifyArgs),
     /// Remove files no commit references (left by interrupted runs).
     Gc(cmd::store::GcArgs),
+    /// Make a damaged store whole again by writing create-only tombstones: for missing or
+    /// undecodable log entries, and for commits whose files are missing or corrupt. Deletes
+    /// nothing; the next run rebuilds the affected shards.
+    Repair(cmd::store::RepairArgs),
     /// Record a named dataset version (every stage's committed shard keys), or list tags.
     Tag(cmd::store::TagArgs),
     /// Write a PNG of one view of a committed scene: depth (near = bright) beside instances.
@@ -70,6 +74,7 @@ fn main() -> ExitCode {
         Command::Status(a) => cmd::store::status(a, registry()),
         Command::Verify(a) => cmd::store::verify(a, registry()),
         Command::Gc(a) => cmd::store::gc(a, registry()),
+        Command::Repair(a) => cmd::store::repair(a, registry()),
         Command::Tag(a) => cmd::store::tag(a, registry()),
         Command::RenderScene(a) => cmd::look::render_scene(a, registry()),
         Command::Replay(a) => cmd::look::replay(a, registry()),

@@ -250,7 +250,7 @@ fn a_gap_in_the_log_makes_gc_refuse_and_no_key_is_committed_twice() {
     );
     assert_eq!(stage_files(&s), before, "gc deleted files past a gap");
     let o = gf(dir.path(), &["status", "--store", "s"]);
-    assert!(text(&o).contains("entries 2 are missing"), "{}", text(&o));
+    assert!(text(&o).contains("entry 2 is missing"), "{}", text(&o));
     // verify names the missing entry and still checks every file of the others.
     let o = gf(dir.path(), &["verify", "--store", "s", "--json"]);
     assert_eq!(code(&o), 1, "{}", text(&o));

@@ -76,6 +76,8 @@ fn verify_names_corrupt_and_missing_files() {
     assert!(v["problems"].to_string().contains("gap"), "{v}");
 }
 
+/// A corrupt entry does not stop a run: the run names it (on stderr), rebuilds the shard it
+/// can no longer read, and verify keeps reporting the entry until `repair`.
 #[test]
 fn a_corrupt_log_entry_is_named() {
     let dir = tempfile::tempdir().unwrap();
@@ -94,12 +96,23 @@ fn a_corrupt_log_entry_is_named() {
     .unwrap();
     let o = gf(
         dir.path(),
-        &["run", r.to_str().unwrap(), "--store", "s", "--quiet"],
+        &[
+            "run",
+            r.to_str().unwrap(),
+            "--store",
+            "s",
+            "--quiet",
+            "--json",
+        ],
     );
-    assert_eq!(code(&o), 1);
+    assert_eq!(code(&o), 0, "{}", text(&o));
     assert!(
-        text(&o).contains("_log/00000000000000000000.json"),
+        text(&o).contains("_log/00000000000000000000.json: undecodable"),
         "{}",
         text(&o)
     );
+    assert_eq!(json(&o)["stages"][0]["built"], 1, "{}", text(&o));
+    let o = gf(dir.path(), &["verify", "--store", "s"]);
+    assert_eq!(code(&o), 1, "{}", text(&o));
+    assert!(text(&o).contains("undecodable"), "{}", text(&o));
 }

@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 
 use anyhow::{Context, Result};
 use graspforge_pipeline::engine::{Engine, StatusReport};
+use graspforge_pipeline::log::Log;
 use graspforge_pipeline::{PipelineError, Recipe, RecipeFile, Registry, Store};
 
 pub mod analysis;
@@ -36,7 +37,9 @@ pub fn open_store(flag: Option<String>, recipe_store: Option<String>) -> Result<
     let loc = flag
         .or(recipe_store)
         .unwrap_or_else(|| DEFAULT_STORE.to_string());
-    Store::open(&loc).with_context(|| format!("opening store {loc}"))
+    let store = Store::open(&loc).with_context(|| format!("opening store {loc}"))?;
+    warn_damage(&store, &loc);
+    Ok(store)
 }
 
 /// The store a reading or maintenance command works on: it must exist already.
@@ -44,7 +47,27 @@ pub fn open_existing_store(flag: Option<String>, recipe_store: Option<String>) -
     let loc = flag
         .or(recipe_store)
         .unwrap_or_else(|| DEFAULT_STORE.to_string());
-    Ok(Store::open_existing(&loc)?)
+    let store = Store::open_existing(&loc)?;
+    warn_damage(&store, &loc);
+    Ok(store)
+}
+
+/// Every command names each damaged log entry it read past (on stderr, so `--json` output
+/// stays clean), and says how to repair it.
+fn warn_damage(store: &Store, loc: &str) {
+    let Ok(log) = Log::load(store) else { return };
+    let damage = log.damage();
+    for d in &damage {
+        eprintln!("warning: {loc}/{}: {}", d.path, d.problem);
+    }
+    if !damage.is_empty() {
+        eprintln!(
+            "warning: the log has {} damaged entr{}; readers go on past {}, gc refuses; `graspforge repair --store {loc}` writes tombstones so the affected shards are rebuilt",
+            damage.len(),
+            if damage.len() == 1 { "y" } else { "ies" },
+            if damage.len() == 1 { "it" } else { "them" },
+        );
+    }
 }
 
 pub fn print_json<T: serde::Serialize>(v: &T) {
@@ -99,14 +122,17 @@ pub fn print_status(st: &StatusReport) {
         "store {} ({} commits), recipe {}",
         st.store, st.log_entries, st.recipe
     );
-    if !st.log_gaps.is_empty() {
+    for d in &st.log_damage {
         println!(
-            "log damaged: entries {} are missing; the entries past them are read, gc refuses to delete anything",
-            st.log_gaps
-                .iter()
-                .map(|n| n.to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
+            "log damaged: entry {} is {}; the entries past it are read, gc refuses to delete anything until `graspforge repair`",
+            d.entry, d.problem
+        );
+    }
+    if st.tombstones > 0 {
+        println!(
+            "{} tombstone{} written by repair",
+            st.tombstones,
+            if st.tombstones == 1 { "" } else { "s" }
         );
     }
     println!(

@@ -28,6 +28,10 @@ pub struct RunArgs {
     /// Rows per Parquet row group (layout only: not part of any key).
     #[arg(long, default_value_t = Layout::default().row_group_rows)]
     pub row_group_rows: usize,
+    /// Re-check the checksums of every committed shard the run would reuse; a shard with a
+    /// missing or corrupt file gets a tombstone and is rebuilt (byte-identical, new files).
+    #[arg(long)]
+    pub verify_inputs: bool,
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
@@ -44,6 +48,7 @@ pub fn run(a: RunArgs, registry: Registry) -> Result<ExitCode> {
         until,
         threads,
         row_group_rows,
+        verify_inputs,
         quiet,
         json,
     } = a;
@@ -63,11 +68,27 @@ pub fn run(a: RunArgs, registry: Registry) -> Result<ExitCode> {
             row_group_rows,
             ..Layout::default()
         },
+        verify_inputs,
     };
     let report = engine.run(&r, &opts)?;
     if json {
         print_json(&report);
     } else {
+        if verify_inputs {
+            println!(
+                "verified {} committed files before reuse; {} damaged shard{} rebuilt",
+                report.verified_files,
+                report.rebuilt_damaged.len(),
+                if report.rebuilt_damaged.len() == 1 {
+                    ""
+                } else {
+                    "s"
+                }
+            );
+            for p in &report.rebuilt_damaged {
+                println!("  rebuilt {}: {}", p.path, p.problem);
+            }
+        }
         for s in &report.stages {
             println!(
                 "{:>10}: {} planned, {} cached, {} built{}, {} failed{} in {:.1}s",

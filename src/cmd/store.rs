@@ -92,6 +92,63 @@ pub fn verify(a: VerifyArgs, registry: Registry) -> Result<ExitCode> {
     })
 }
 
+/// The arguments of `graspforge repair` (its help text is on `Command` in main.rs).
+#[derive(Args)]
+pub struct RepairArgs {
+    #[arg(long)]
+    pub store: Option<String>,
+    /// Only repair the log (missing and undecodable entries); do not re-check the committed
+    /// files' checksums.
+    #[arg(long)]
+    pub log_only: bool,
+    /// Say what would be written; write nothing.
+    #[arg(long)]
+    pub dry_run: bool,
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn repair(a: RepairArgs, registry: Registry) -> Result<ExitCode> {
+    let RepairArgs {
+        store,
+        log_only,
+        dry_run,
+        json,
+    } = a;
+    let engine = Engine::new(open_existing_store(store, None)?, registry);
+    let r = engine.repair(!log_only, dry_run)?;
+    if json {
+        print_json(&r);
+    } else {
+        for t in &r.repaired {
+            let at = match t.written {
+                Some(n) => format!("tombstone {n:020}"),
+                None => "would write a tombstone".into(),
+            };
+            println!(
+                "{at}: voids entry {} ({}): {}; {} file{} covered, kept",
+                t.voids,
+                t.kind,
+                t.reason,
+                t.files.len(),
+                if t.files.len() == 1 { "" } else { "s" }
+            );
+        }
+        println!(
+            "{} {} tombstone{}{}; the next `graspforge run` rebuilds the affected shards",
+            if dry_run { "would write" } else { "wrote" },
+            r.repaired.len(),
+            if r.repaired.len() == 1 { "" } else { "s" },
+            if log_only {
+                String::new()
+            } else {
+                format!(" ({} committed files checked)", r.files_checked)
+            }
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 /// The arguments of `graspforge gc` (its help text is on `Command` in main.rs).
 #[derive(Args)]
 pub struct GcArgs {

@@ -1,13 +1,16 @@
-//! Maintenance: `verify` re-checks committed files, `gc` removes unreferenced ones.
+//! Maintenance: `verify` re-checks committed files, `gc` removes unreferenced ones, and
+//! `repair` writes tombstones for damaged entries and shards (docs/storage.md).
 
-use std::collections::BTreeSet;
 use std::time::UNIX_EPOCH;
 
 use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::error::{PipelineError, Result};
-use crate::log::{CommittedFile, LOG_PREFIX, Log};
+use crate::log::{
+    CommittedFile, Damage, ENTRY_FORMAT, LOG_PREFIX, Log, Tombstone, Voids, entry_number,
+    salvage_paths,
+};
 
 use super::*;
 
@@ -20,10 +23,36 @@ pub struct Problem {
 #[derive(Debug, Clone, Serialize)]
 pub struct VerifyReport {
     pub store: String,
+    /// Readable commit entries (voided ones included).
     pub log_entries: usize,
+    /// Tombstones written by repair.
+    pub tombstones: usize,
     pub files_checked: usize,
     pub bytes_checked: u64,
     pub problems: Vec<Problem>,
+}
+
+/// One tombstone `repair` wrote (or, with `dry_run`, would write).
+#[derive(Debug, Clone, Serialize)]
+pub struct Repaired {
+    /// The entry number written (None in a dry run, or when the missing entry reappeared).
+    pub written: Option<u64>,
+    /// The entry it voids.
+    pub voids: u64,
+    /// `missing`, `undecodable` or `shard` (a readable commit with bad files).
+    pub kind: &'static str,
+    pub reason: String,
+    /// The files the voided entry covered; gc keeps them.
+    pub files: Vec<String>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct RepairReport {
+    pub store: String,
+    pub dry_run: bool,
+    /// Committed files whose checksums were checked (0 without file checks).
+    pub files_checked: usize,
+    pub repaired: Vec<Repaired>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -69,42 +98,53 @@ pub(super) fn staged_uploads(root: &std::path::Path) -> Vec<(std::path::PathBuf,
 }
 
 impl Engine {
-    /// Re-check every committed file's size and checksum, and the log's numbering.
-    pub fn verify(&self) -> Result<VerifyReport> {
-        let mut problems = Vec::new();
-        let log = match Log::load(&self.store) {
-            Ok(l) => l,
-            Err(e) => {
-                return Ok(VerifyReport {
-                    store: self.store.description().to_string(),
-                    log_entries: 0,
-                    files_checked: 0,
-                    bytes_checked: 0,
-                    problems: vec![Problem {
-                        path: LOG_PREFIX.into(),
-                        problem: e.to_string(),
-                    }],
-                });
-            }
-        };
-        for e in self.store.list(LOG_PREFIX)? {
-            let n = e
-                .path
-                .strip_prefix(&format!("{LOG_PREFIX}/"))
-                .and_then(|f| f.strip_suffix(".json"))
-                .and_then(|f| f.parse::<u64>().ok());
-            match n {
-                Some(_) => {}
-                None => problems.push(Problem {
-                    path: e.path.clone(),
-                    problem: "not a commit entry name".into(),
-                }),
+    /// Size and checksum of one committed file against its commit: None if it matches, else
+    /// what is wrong. Also returns the bytes read.
+    pub(super) fn check_file(&self, f: &CommittedFile) -> (u64, Option<String>) {
+        match self.store.get_opt(&f.path) {
+            Err(e) => (0, Some(format!("unreadable: {e}"))),
+            Ok(None) => (0, Some("missing".into())),
+            Ok(Some(b)) => {
+                let n = b.len() as u64;
+                if n != f.size {
+                    (n, Some(format!("corrupt: size {n}, committed {}", f.size)))
+                } else if blake3::hash(&b).to_hex().as_str() != f.blake3 {
+                    (
+                        n,
+                        Some("corrupt: blake3 checksum differs from the commit".into()),
+                    )
+                } else {
+                    (n, None)
+                }
             }
         }
-        for n in &log.gaps {
+    }
+
+    /// The log's damage (missing or undecodable entries no tombstone accounts for).
+    pub fn log_damage(&self) -> Result<Vec<Damage>> {
+        Ok(Log::load(&self.store)?.damage())
+    }
+
+    /// Re-check every live commit's files (size and checksum), and the log itself: every
+    /// readable entry is checked even when others are damaged.
+    pub fn verify(&self) -> Result<VerifyReport> {
+        let mut problems = Vec::new();
+        let log = Log::load(&self.store)?;
+        for e in self.store.list(LOG_PREFIX)? {
+            if entry_number(&e.path).is_none() {
+                problems.push(Problem {
+                    path: e.path.clone(),
+                    problem: "not a commit entry name".into(),
+                });
+            }
+        }
+        for d in log.damage() {
             problems.push(Problem {
-                path: crate::log::entry_path(*n),
-                problem: "missing: a gap in the log (the entries past it are read; gc refuses until it is repaired)".into(),
+                path: d.path,
+                problem: format!(
+                    "{}: the entries past it are read; gc refuses until `graspforge repair` writes a tombstone",
+                    d.problem
+                ),
             });
         }
         for k in log.duplicate_keys() {
@@ -113,46 +153,18 @@ impl Engine {
                 problem: format!("shard key {k} committed more than once"),
             });
         }
-        let files: Vec<&CommittedFile> = log.referenced_files().collect();
+        let files: Vec<&CommittedFile> = log.live_files().collect();
         let checked: Vec<(u64, Option<Problem>)> = files
             .par_iter()
-            .map(|f| match self.store.get_opt(&f.path) {
-                Err(e) => (
-                    0,
-                    Some(Problem {
+            .map(|f| {
+                let (n, p) = self.check_file(f);
+                (
+                    n,
+                    p.map(|problem| Problem {
                         path: f.path.clone(),
-                        problem: format!("unreadable: {e}"),
+                        problem,
                     }),
-                ),
-                Ok(None) => (
-                    0,
-                    Some(Problem {
-                        path: f.path.clone(),
-                        problem: "missing".into(),
-                    }),
-                ),
-                Ok(Some(b)) => {
-                    let n = b.len() as u64;
-                    if n != f.size {
-                        (
-                            n,
-                            Some(Problem {
-                                path: f.path.clone(),
-                                problem: format!("corrupt: size {n}, committed {}", f.size),
-                            }),
-                        )
-                    } else if blake3::hash(&b).to_hex().as_str() != f.blake3 {
-                        (
-                            n,
-                            Some(Problem {
-                                path: f.path.clone(),
-                                problem: "corrupt: blake3 checksum differs from the commit".into(),
-                            }),
-                        )
-                    } else {
-                        (n, None)
-                    }
-                }
+                )
             })
             .collect();
         let bytes_checked = checked.iter().map(|c| c.0).sum();
@@ -160,38 +172,147 @@ impl Engine {
         Ok(VerifyReport {
             store: self.store.description().to_string(),
             log_entries: log.entries.len(),
+            tombstones: log.tombstones.len(),
             files_checked: files.len(),
             bytes_checked,
             problems,
         })
     }
 
-    /// Remove files under `stages/` that no commit references (and interrupted uploads of a
-    /// local store), if older than `grace_seconds`. Never touches committed files.
+    /// Make a damaged log readable again, writing only new (create-only) tombstone entries:
+    /// - each missing entry number gets a tombstone at that number;
+    /// - each undecodable entry gets a tombstone appended after the highest;
+    /// - with `check_files`, each live commit whose files are missing or corrupt gets a
+    ///   tombstone, so its shard is planned as missing and the next `run` rebuilds it.
+    ///
+    /// Each tombstone lists the files its entry covered: a readable commit's own list; for a
+    /// missing or undecodable entry, the paths still legible in its bytes plus every file
+    /// under `stages/` that no readable entry names. gc keeps every file a tombstone lists.
+    pub fn repair(&self, check_files: bool, dry_run: bool) -> Result<RepairReport> {
+        let mut log = Log::load(&self.store)?;
+        let damage = log.damage();
+        let mut unnamed: Vec<String> = Vec::new();
+        if !damage.is_empty() {
+            unnamed = self
+                .store
+                .list(STAGES_PREFIX)?
+                .into_iter()
+                .map(|e| e.path)
+                .filter(|p| !log.names(p))
+                .collect();
+        }
+        let mut todo: Vec<(Voids, &'static str, String, Vec<String>)> = Vec::new();
+        for d in &damage {
+            let (kind, mut files) = if log.gaps.contains(&d.entry) {
+                ("missing", Vec::new())
+            } else {
+                let bytes = self.store.get_opt(&d.path)?.unwrap_or_default();
+                ("undecodable", salvage_paths(&bytes))
+            };
+            for p in &unnamed {
+                if !files.contains(p) {
+                    files.push(p.clone());
+                }
+            }
+            todo.push((
+                Voids::Entry { entry: d.entry },
+                kind,
+                d.problem.clone(),
+                files,
+            ));
+        }
+        let mut files_checked = 0;
+        if check_files {
+            let live: Vec<&(u64, crate::log::CommitEntry)> = log.live().collect();
+            files_checked = live.iter().map(|(_, e)| e.files.len()).sum();
+            let bad: Vec<(Voids, &'static str, String, Vec<String>)> = live
+                .par_iter()
+                .filter_map(|(n, e)| {
+                    let problems: Vec<String> = e
+                        .files
+                        .iter()
+                        .filter_map(|f| self.check_file(f).1.map(|p| format!("{}: {p}", f.path)))
+                        .collect();
+                    (!problems.is_empty()).then(|| {
+                        (
+                            Voids::Shard {
+                                entry: *n,
+                                stage: e.stage.clone(),
+                                shard_id: e.shard_id.clone(),
+                                key: e.key,
+                            },
+                            "shard",
+                            problems.join("; "),
+                            e.files.iter().map(|f| f.path.clone()).collect(),
+                        )
+                    })
+                })
+                .collect();
+            todo.extend(bad);
+        }
+        let mut repaired = Vec::new();
+        for (voids, kind, reason, files) in todo {
+            let entry = match &voids {
+                Voids::Entry { entry } | Voids::Shard { entry, .. } => *entry,
+            };
+            let written = if dry_run {
+                None
+            } else {
+                log.tombstone(
+                    &self.store,
+                    Tombstone {
+                        format: ENTRY_FORMAT,
+                        tombstone: voids,
+                        reason: reason.clone(),
+                        files: files.clone(),
+                        graspforge: env!("CARGO_PKG_VERSION").to_string(),
+                        written_unix: now_unix(),
+                    },
+                )?
+            };
+            repaired.push(Repaired {
+                written,
+                voids: entry,
+                kind,
+                reason,
+                files,
+            });
+        }
+        Ok(RepairReport {
+            store: self.store.description().to_string(),
+            dry_run,
+            files_checked,
+            repaired,
+        })
+    }
+
+    /// Remove files under `stages/` that no entry names (and interrupted uploads of a local
+    /// store), if older than `grace_seconds`. Never touches a file that a readable commit
+    /// (voided or not) or a tombstone lists, and refuses to delete anything while the log
+    /// has damage no tombstone accounts for: a missing or unreadable entry may have listed
+    /// any file.
     pub fn gc(&self, grace_seconds: u64, dry_run: bool) -> Result<GcReport> {
         let log = Log::load(&self.store)?;
-        // A missing entry may have listed any file: with a gap nothing can be proven
-        // unreferenced, so gc deletes nothing.
-        if !log.gaps.is_empty() {
+        let damage = log.damage();
+        if !damage.is_empty() {
             return Err(PipelineError::Corrupt {
                 path: format!("{}/_log", self.store.description()),
                 message: format!(
-                    "entries {} are missing (a gap in the log): gc deletes nothing until the log is repaired",
-                    log.gaps
+                    "{}: gc deletes nothing until `graspforge repair` has written a tombstone for each",
+                    damage
                         .iter()
-                        .map(|n| n.to_string())
+                        .map(|d| format!("entry {} is {}", d.entry, d.problem))
                         .collect::<Vec<_>>()
-                        .join(", ")
+                        .join("; ")
                 ),
             });
         }
-        let referenced: BTreeSet<&str> = log.referenced_files().map(|f| f.path.as_str()).collect();
         let cutoff = now_unix() as i64 - grace_seconds as i64;
         let mut removed = Vec::new();
         let mut bytes = 0;
         let mut kept_recent = 0;
         for e in self.store.list(STAGES_PREFIX)? {
-            if referenced.contains(e.path.as_str()) {
+            if log.names(&e.path) {
                 continue;
             }
             if e.modified_unix > cutoff {

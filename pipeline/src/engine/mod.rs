@@ -15,7 +15,7 @@ mod run;
 mod status;
 mod tags;
 
-pub use maintenance::{GcReport, Problem, VerifyReport};
+pub use maintenance::{GcReport, Problem, RepairReport, Repaired, VerifyReport};
 pub use plan::{KeyedShard, StagePlan};
 pub use run::{RunOptions, RunReport, ShardFailure, StageRunReport};
 pub use status::{StageStatus, StaleShard, StatusReport};

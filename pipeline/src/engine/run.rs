@@ -15,7 +15,9 @@ use serde::Serialize;
 use crate::error::{PipelineError, Result};
 use crate::faults;
 use crate::key::derive_seed;
-use crate::log::{CommitEntry, CommitOutcome, CommittedFile, ENTRY_FORMAT, Log, Provenance};
+use crate::log::{
+    CommitEntry, CommitOutcome, CommittedFile, ENTRY_FORMAT, Log, Provenance, Tombstone, Voids,
+};
 use crate::parquet_io::{self, FileMeta, Layout};
 use crate::progress;
 use crate::recipe::Recipe;
@@ -30,6 +32,10 @@ pub struct RunOptions {
     pub threads: usize,
     pub quiet: bool,
     pub layout: Layout,
+    /// Before reusing a committed shard, re-check its files' sizes and checksums; a shard
+    /// with a missing or corrupt file gets a tombstone and is rebuilt (new files, the damaged
+    /// ones are never overwritten).
+    pub verify_inputs: bool,
 }
 
 impl Default for RunOptions {
@@ -38,6 +44,7 @@ impl Default for RunOptions {
             threads: 0,
             quiet: true,
             layout: Layout::default(),
+            verify_inputs: false,
         }
     }
 }
@@ -70,6 +77,10 @@ pub struct ShardFailure {
 #[derive(Debug, Clone, Serialize)]
 pub struct RunReport {
     pub store: String,
+    /// With `verify_inputs`: committed files re-checked before reuse.
+    pub verified_files: usize,
+    /// With `verify_inputs`: shards whose files were bad, now tombstoned and rebuilt.
+    pub rebuilt_damaged: Vec<super::Problem>,
     pub stages: Vec<StageRunReport>,
 }
 
@@ -153,7 +164,11 @@ impl Engine {
     pub fn run(&self, recipe: &Recipe, opts: &RunOptions) -> Result<RunReport> {
         let plans = self.replan(recipe)?;
         let record = serde_json::to_vec_pretty(&recipe.record()).expect("records serialise");
-        self.store.put(RECIPE_RECORD, Bytes::from(record))?;
+        // Written only when it changes, so a run with nothing to do writes nothing (and works
+        // on a read-only store).
+        if self.store.get_opt(RECIPE_RECORD)?.as_deref() != Some(&record[..]) {
+            self.store.put(RECIPE_RECORD, Bytes::from(record))?;
+        }
         let log = Arc::new(Mutex::new(Log::load(&self.store)?));
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(opts.threads)
@@ -162,6 +177,11 @@ impl Engine {
                 PipelineError::Usage(format!("cannot start {} threads: {e}", opts.threads))
             })?;
         let threads = pool.current_num_threads();
+        let (verified_files, rebuilt_damaged) = if opts.verify_inputs {
+            self.verify_reused(&plans, &log, &pool)?
+        } else {
+            (0, Vec::new())
+        };
         let keys = shard_keys(&plans);
         let reader = StoreReader {
             store: &self.store,
@@ -252,8 +272,103 @@ impl Engine {
         }
         Ok(RunReport {
             store: self.store.description().to_string(),
+            verified_files,
+            rebuilt_damaged,
             stages: reports,
         })
+    }
+
+    /// `run --verify-inputs`: check the files of every committed shard this plan would
+    /// reuse; tombstone each shard with a missing or corrupt file, so the run rebuilds it.
+    fn verify_reused(
+        &self,
+        plans: &[StagePlan],
+        log: &Arc<Mutex<Log>>,
+        pool: &rayon::ThreadPool,
+    ) -> Result<(usize, Vec<super::Problem>)> {
+        let reused: Vec<(u64, CommitEntry)> = {
+            let l = log.lock().expect("log lock");
+            plans
+                .iter()
+                .flat_map(|sp| sp.shards.iter())
+                .filter_map(|s| Some((l.entry_of(&s.key)?, l.get(&s.key)?.clone())))
+                .collect()
+        };
+        let files = reused.iter().map(|(_, e)| e.files.len()).sum();
+        let bad: Vec<(u64, &CommitEntry, String)> = pool.install(|| {
+            reused
+                .par_iter()
+                .filter_map(|(n, e)| {
+                    let problems: Vec<String> = e
+                        .files
+                        .iter()
+                        .filter_map(|f| self.check_file(f).1.map(|p| format!("{}: {p}", f.path)))
+                        .collect();
+                    (!problems.is_empty()).then(|| (*n, e, problems.join("; ")))
+                })
+                .collect()
+        });
+        let mut out = Vec::new();
+        let mut l = log.lock().expect("log lock");
+        for (n, e, reason) in bad {
+            l.tombstone(
+                &self.store,
+                Tombstone {
+                    format: ENTRY_FORMAT,
+                    tombstone: Voids::Shard {
+                        entry: n,
+                        stage: e.stage.clone(),
+                        shard_id: e.shard_id.clone(),
+                        key: e.key,
+                    },
+                    reason: reason.clone(),
+                    files: e.files.iter().map(|f| f.path.clone()).collect(),
+                    graspforge: env!("CARGO_PKG_VERSION").to_string(),
+                    written_unix: now_unix(),
+                },
+            )?;
+            out.push(super::Problem {
+                path: format!("{}/{}", e.stage, e.shard_id),
+                problem: reason,
+            });
+        }
+        Ok((files, out))
+    }
+
+    /// Where a shard file's bytes go. The name is content-addressed: unique per content, and
+    /// identical bytes always get the same name, so a rerun after a crash rewrites its own
+    /// orphan instead of adding one. A path that a commit or a tombstone names is never
+    /// overwritten: if it already holds these bytes it is reused, if it is gone it is
+    /// created again, and if it holds other (damaged) bytes the next `.<k>` name is used.
+    fn place(
+        &self,
+        base: &str,
+        bytes: &Bytes,
+        hash: &str,
+        log: &Arc<Mutex<Log>>,
+    ) -> Result<String> {
+        let mut k = 0;
+        loop {
+            let path = if k == 0 {
+                format!("{base}.parquet")
+            } else {
+                format!("{base}.{k}.parquet")
+            };
+            if !log.lock().expect("log lock").names(&path) {
+                self.store.put(&path, bytes.clone())?;
+                return Ok(path);
+            }
+            match self.store.get_opt(&path)? {
+                Some(b) if blake3::hash(&b).to_hex().as_str() == hash => return Ok(path),
+                None => {
+                    if self.store.put_if_absent(&path, bytes.clone())? {
+                        return Ok(path);
+                    }
+                    // Created meanwhile by another writer: look at it again.
+                }
+                Some(_) => k += 1,
+            }
+        }
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -370,10 +485,12 @@ impl Engine {
             let rows: u64 = batches.iter().map(|b| b.num_rows() as u64).sum();
             let bytes = parquet_io::encode(table, &batches, &meta, layout)?;
             let hash = blake3::hash(&bytes).to_hex().to_string();
-            // Content-addressed name: unique per content, and identical bytes always get the
-            // same name, so a rerun after a crash rewrites the orphan instead of adding one.
-            let path = format!("{dir}/{}-{}.parquet", table.name, &hash[..16]);
-            self.store.put(&path, bytes.clone())?;
+            let path = self.place(
+                &format!("{dir}/{}-{}", table.name, &hash[..16]),
+                &bytes,
+                &hash,
+                log,
+            )?;
             files.push(CommittedFile {
                 table: table.name.to_string(),
                 path,

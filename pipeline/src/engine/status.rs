@@ -44,8 +44,10 @@ pub struct StatusReport {
     pub store: String,
     pub recipe: String,
     pub log_entries: usize,
-    /// Missing entry numbers below the highest (damage; see docs/storage.md).
-    pub log_gaps: Vec<u64>,
+    /// Missing or undecodable entries no tombstone accounts for (see docs/storage.md).
+    pub log_damage: Vec<crate::log::Damage>,
+    /// Tombstones written by `repair`.
+    pub tombstones: usize,
     pub stages: Vec<StageStatus>,
 }
 
@@ -201,8 +203,7 @@ impl Engine {
             }
             let planned: BTreeSet<&str> = sp.shards.iter().map(|s| s.plan.id.as_str()).collect();
             let committed_ids: BTreeSet<&str> = log
-                .entries
-                .iter()
+                .live()
                 .filter(|(_, e)| e.stage == sp.name())
                 .map(|(_, e)| e.shard_id.as_str())
                 .collect();
@@ -213,7 +214,8 @@ impl Engine {
             store: self.store.description().to_string(),
             recipe: recipe.origin.clone(),
             log_entries: log.entries.len(),
-            log_gaps: log.gaps.clone(),
+            log_damage: log.damage(),
+            tombstones: log.tombstones.len(),
             stages,
         })
     }
