@@ -17,7 +17,7 @@ pub mod scores;
 pub mod simulate;
 pub mod splits;
 
-pub use common::{arrays, columns, inputs, render};
+pub use common::{arrays, columns, inputs, render, targets};
 pub use simulate::{replay, study, trial};
 
 /// The largest view `render_scene_png` renders: 50 megapixels (the released 1280×720 view at

@@ -1,5 +1,6 @@
 //! What several stages share: reading columns and arrays, reading upstream inputs, object
-//! bodies, scene geometry, the camera and renderer, and the gripper frame. Nothing here
+//! bodies, scene geometry, the camera and renderer, the gripper frame, and the training
+//! targets a scene's scores give. Nothing here
 //! belongs to one stage.
 
 pub mod arrays;
@@ -12,3 +13,4 @@ pub mod gripper_frame;
 pub mod inputs;
 pub mod render;
 pub mod split_rule;
+pub mod targets;
