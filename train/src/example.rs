@@ -1,0 +1,272 @@
+//! One training example from one cloud of a scene and the scene's targets: sampled points,
+//! augmented (scale and a rotation about x, as the released loader does) and normalised into
+//! the unit sphere, with the dense affordance target, the seeds, and per seed the approach
+//! and grasp targets of its nearest grasp centre, each with a known-mask.
+
+use graspforge_schemas::lattice;
+use graspforge_stages::targets::{SceneTargets, dense_gcs, subsample};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::TrainError;
+use crate::net::NetConfig;
+
+/// How examples are made (not the network's shape).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExampleOptions {
+    /// Augment: scale U(`scale_min`, `scale_max`) and a rotation about x of U(±`tilt_deg`).
+    pub augment: bool,
+    pub scale_min: f32,
+    pub scale_max: f32,
+    pub tilt_deg: f32,
+    /// Approach target: the binary ADS (released) or the normalised ADS itself (soft).
+    pub soft_approach: bool,
+}
+
+impl Default for ExampleOptions {
+    /// As released: augmented with U(0.9, 1.2) and ±30°, binary approach targets.
+    fn default() -> Self {
+        ExampleOptions {
+            augment: true,
+            scale_min: 0.9,
+            scale_max: 1.2,
+            tilt_deg: 30.0,
+            soft_approach: false,
+        }
+    }
+}
+
+/// One example, in the normalised frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Example {
+    pub points: Vec<[f32; 3]>,
+    pub normals: Vec<[f32; 3]>,
+    /// Dense GCS per point and whether it is known (1/0).
+    pub gcs: Vec<f32>,
+    pub gcs_known: Vec<f32>,
+    /// Object instance per point (0: the table).
+    pub instances: Vec<u32>,
+    /// Seed point indices.
+    pub seeds: Vec<u32>,
+    /// Per seed: the approach class the grasp head is trained at, and its direction.
+    pub grasp_class: Vec<u16>,
+    pub grasp_direction: Vec<[f32; 3]>,
+    /// Per seed × approach class: target and known.
+    pub approach: Vec<f32>,
+    pub approach_known: Vec<f32>,
+    /// Per seed × (angle·depths + depth): IGS target and known.
+    pub grasp: Vec<f32>,
+    pub grasp_known: Vec<f32>,
+}
+
+/// A cloud as read from the `clouds` table: flat xyz, flat normals, instance per point.
+pub struct Cloud<'a> {
+    pub points: &'a [f32],
+    pub normals: &'a [f32],
+    pub instances: &'a [u32],
+}
+
+type Mat = [[f32; 3]; 3];
+
+fn mul(m: &Mat, v: [f32; 3]) -> [f32; 3] {
+    [0, 1, 2].map(|r| m[r][0] * v[0] + m[r][1] * v[1] + m[r][2] * v[2])
+}
+
+fn d2(a: [f32; 3], b: [f32; 3]) -> f32 {
+    (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)
+}
+
+/// Build the example of `cloud` of `scene`, drawing every random choice from `seed`.
+pub fn build_example(
+    scene: &str,
+    cloud: &Cloud,
+    t: &SceneTargets,
+    cfg: &NetConfig,
+    opts: &ExampleOptions,
+    seed: u64,
+) -> Result<Example, TrainError> {
+    let err = |m: &str| TrainError::Example {
+        scene: scene.to_string(),
+        message: m.to_string(),
+    };
+    let n_cloud = cloud.instances.len();
+    if n_cloud == 0 || cloud.points.len() != 3 * n_cloud || cloud.normals.len() != 3 * n_cloud {
+        return Err(err(
+            "empty cloud, or points / normals / instance_ids of different lengths",
+        ));
+    }
+    if t.centres.is_empty() {
+        return Err(err("no grasp centres"));
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    // Points: a uniform subset, or all of them and then repeats drawn with replacement.
+    let mut idx = subsample(n_cloud, cfg.points, rng.random());
+    while idx.len() < cfg.points {
+        idx.push(rng.random_range(0..n_cloud));
+    }
+    let at = |v: &[f32], i: usize| [v[3 * i], v[3 * i + 1], v[3 * i + 2]];
+    let world: Vec<f32> = idx.iter().flat_map(|&i| at(cloud.points, i)).collect();
+    let ids: Vec<u32> = idx.iter().map(|&i| cloud.instances[i]).collect();
+    let (gcs, gcs_known) = dense_gcs(&world, &ids, t);
+    // Augmentation: p' = R·(s·p), normals and directions rotate with R.
+    let (s, theta) = if opts.augment {
+        (
+            rng.random_range(opts.scale_min..=opts.scale_max),
+            rng.random_range(-opts.tilt_deg..=opts.tilt_deg)
+                .to_radians(),
+        )
+    } else {
+        (1.0, 0.0)
+    };
+    let (sn, cs) = theta.sin_cos();
+    let r: Mat = [[1.0, 0.0, 0.0], [0.0, cs, -sn], [0.0, sn, cs]];
+    let moved: Vec<[f32; 3]> = (0..cfg.points)
+        .map(|i| mul(&r, at(&world, i).map(|x| x * s)))
+        .collect();
+    let centroid = moved
+        .iter()
+        .fold([0.0f64; 3], |a, p| [0, 1, 2].map(|k| a[k] + p[k] as f64))
+        .map(|x| (x / cfg.points as f64) as f32);
+    let radius = moved
+        .iter()
+        .map(|p| d2(*p, centroid).sqrt())
+        .fold(0.0f32, f32::max)
+        .max(1e-9);
+    let norm = |p: [f32; 3]| [0, 1, 2].map(|k| (p[k] - centroid[k]) / radius);
+    let points: Vec<[f32; 3]> = moved.iter().map(|p| norm(*p)).collect();
+    let normals: Vec<[f32; 3]> = idx.iter().map(|&i| mul(&r, at(cloud.normals, i))).collect();
+    let centres: Vec<[f32; 3]> = t
+        .centres
+        .iter()
+        .map(|c| norm(mul(&r, c.map(|x| x * s))))
+        .collect();
+    // Seeds: FPS over the object points (the ground-truth object mask stands in for the
+    // released code's predicted affordance > 0.001), repeated cyclically if there are fewer.
+    let pool: Vec<u32> = {
+        let obj: Vec<u32> = (0..cfg.points as u32)
+            .filter(|&i| ids[i as usize] != 0)
+            .collect();
+        if obj.is_empty() {
+            (0..cfg.points as u32).collect()
+        } else {
+            obj
+        }
+    };
+    let (x, y, z): (Vec<f32>, Vec<f32>, Vec<f32>) = (
+        pool.iter().map(|&i| points[i as usize][0]).collect(),
+        pool.iter().map(|&i| points[i as usize][1]).collect(),
+        pool.iter().map(|&i| points[i as usize][2]).collect(),
+    );
+    let picks = graspforge_stages::centres::fps(&x, &y, &z, cfg.seeds, 0);
+    let seeds: Vec<u32> = (0..cfg.seeds)
+        .map(|k| pool[picks[k % picks.len()] as usize])
+        .collect();
+    // The lattice class a direction lands in after the rotation.
+    let v = cfg.approach_classes;
+    let rotated_class = |class: u16| -> u16 {
+        let d = lattice::direction(class as usize, v);
+        let d = mul(&r, [d[0] as f32, d[1] as f32, d[2] as f32]);
+        lattice::nearest([d[0] as f64, d[1] as f64, d[2] as f64], v) as u16
+    };
+    // Per centre: its approach pairs (class, target, known) and grasps, in rotated classes.
+    let k = centres.len();
+    let mut pairs: Vec<Vec<(u16, f32, bool)>> = vec![Vec::new(); k];
+    let a = &t.approach;
+    for i in 0..a.centre.len() {
+        let target = if opts.soft_approach {
+            a.score[i]
+        } else {
+            a.binary[i] as f32
+        };
+        pairs[a.centre[i] as usize].push((rotated_class(a.class[i]), target, a.known[i] == 1));
+    }
+    let mut grasps: Vec<Vec<(u16, usize, f32, bool)>> = vec![Vec::new(); k];
+    let g = &t.grasp;
+    let ad = cfg.grasp_logits();
+    for i in 0..g.centre.len() {
+        let cell = g.angle[i] as usize * cfg.depths + g.depth[i] as usize;
+        if cell >= ad {
+            return Err(err(
+                "a grasp's angle or depth index is beyond the network's grid",
+            ));
+        }
+        grasps[g.centre[i] as usize].push((
+            rotated_class(g.class[i]),
+            cell,
+            g.igs[i] as f32,
+            g.known[i] == 1,
+        ));
+    }
+    let m = cfg.seeds;
+    let mut ex = Example {
+        points,
+        normals,
+        gcs,
+        gcs_known: gcs_known.into_iter().map(f32::from).collect(),
+        instances: ids,
+        seeds,
+        grasp_class: Vec::with_capacity(m),
+        grasp_direction: Vec::with_capacity(m),
+        // Unlisted (centre, class) pairs score a known 0 (the ADS is dense, zero where the
+        // centre has no candidates in the class).
+        approach: vec![0.0; m * v],
+        approach_known: vec![1.0; m * v],
+        grasp: vec![0.0; m * ad],
+        grasp_known: vec![1.0; m * ad],
+    };
+    for (si, &sp) in ex.seeds.clone().iter().enumerate() {
+        let p = ex.points[sp as usize];
+        let c = (0..k)
+            .min_by(|&i, &j| d2(p, centres[i]).total_cmp(&d2(p, centres[j])))
+            .expect("centres is not empty");
+        let row = si * v;
+        for &(class, target, known) in &pairs[c] {
+            let j = row + class as usize;
+            ex.approach[j] = ex.approach[j].max(target);
+            if !known {
+                ex.approach_known[j] = 0.0;
+            }
+        }
+        // The grasp head's class: one of the centre's sampled classes at random, preferring
+        // those with a simulated (known) grasp (the released code samples from the predicted
+        // approach scores instead); a centre without candidates has no grasp targets (all
+        // masked).
+        let labelled: Vec<u16> = pairs[c]
+            .iter()
+            .map(|p| p.0)
+            .filter(|&class| grasps[c].iter().any(|g| g.0 == class && g.3))
+            .collect();
+        let classes: Vec<u16> = if labelled.is_empty() {
+            pairs[c].iter().map(|p| p.0).collect()
+        } else {
+            labelled
+        };
+        let class = if classes.is_empty() {
+            rng.random_range(0..v as u16)
+        } else {
+            classes[rng.random_range(0..classes.len())]
+        };
+        let d = lattice::direction(class as usize, v);
+        ex.grasp_class.push(class);
+        ex.grasp_direction
+            .push([d[0] as f32, d[1] as f32, d[2] as f32]);
+        let row = si * ad;
+        if classes.is_empty() {
+            ex.grasp_known[row..row + ad].fill(0.0);
+            continue;
+        }
+        // In a sampled class, an unlisted grasp failed collision: a known 0.
+        for &(gc, cell, igs, known) in &grasps[c] {
+            if gc == class {
+                let j = row + cell;
+                if known {
+                    ex.grasp[j] = ex.grasp[j].max(igs);
+                } else {
+                    ex.grasp_known[j] = 0.0;
+                }
+            }
+        }
+    }
+    Ok(ex)
+}

@@ -1,0 +1,11 @@
+//! The network: configuration and presets, layers, the PointNet++ backbone and the heads.
+
+mod config;
+mod indices;
+mod layers;
+mod model;
+
+pub use config::{NetConfig, SaConfig};
+pub use indices::{BatchIndices, IndexInput, approach_frame, batch_indices};
+pub use layers::Mlp;
+pub use model::{Outputs, SimGraspNet};
