@@ -54,6 +54,14 @@ fn live_contents(store: &Path) -> BTreeMap<(String, String, String, String), Vec
     out
 }
 
+/// Run `recipe` into two stores: `clean`, never damaged, and `s`, the one a test damages.
+fn run_twice(dir: &Path, recipe: &str) {
+    for s in ["clean", "s"] {
+        let o = gf(dir, &["run", recipe, "--store", s, "--quiet"]);
+        assert_eq!(code(&o), 0, "{}", text(&o));
+    }
+}
+
 /// One corrupt (half-written) entry: every command names it and goes on, verify checks every
 /// other entry, gc refuses; `repair` appends a tombstone (the damaged entry stays as it is),
 /// and the next run rebuilds the lost shard so that the store is byte-identical to one that
@@ -63,10 +71,7 @@ fn a_corrupt_entry_is_repaired_and_the_dataset_rebuilt_to_byte_identity() {
     let dir = tempfile::tempdir().unwrap();
     let recipe = builtin_recipe(dir.path(), 6);
     let r = recipe.to_str().unwrap();
-    for s in ["clean", "s"] {
-        let o = gf(dir.path(), &["run", r, "--store", s, "--quiet"]);
-        assert_eq!(code(&o), 0, "{}", text(&o));
-    }
+    run_twice(dir.path(), r);
     let s = dir.path().join("s");
     let clean = dir.path().join("clean");
     let files = stage_files(&s);
@@ -176,10 +181,7 @@ fn a_missing_entry_is_tombstoned_at_its_number_and_rebuilt() {
     let dir = tempfile::tempdir().unwrap();
     let recipe = builtin_recipe(dir.path(), 4);
     let r = recipe.to_str().unwrap();
-    for s in ["clean", "s"] {
-        let o = gf(dir.path(), &["run", r, "--store", s, "--quiet"]);
-        assert_eq!(code(&o), 0, "{}", text(&o));
-    }
+    run_twice(dir.path(), r);
     let s = dir.path().join("s");
     let n = commits(&s).len() as u64;
     std::fs::remove_file(entry(&s, 1)).unwrap();
@@ -213,10 +215,7 @@ fn a_flipped_byte_in_a_clouds_file_is_rebuilt_by_verify_inputs() {
     let body = "seed = 5\n[stages.objects]\nbuiltin_count = 6\n[stages.scenes]\ncount = 2\n[stages.clouds]\nsv_views = 1\nresolution_scale = 0.1\n";
     let recipe = write(dir.path(), "chain.toml", body);
     let r = recipe.to_str().unwrap();
-    for s in ["clean", "s"] {
-        let o = gf(dir.path(), &["run", r, "--store", s, "--quiet"]);
-        assert_eq!(code(&o), 0, "{}", text(&o));
-    }
+    run_twice(dir.path(), r);
     let s = dir.path().join("s");
     let clean = dir.path().join("clean");
     let victim = stage_files(&s)

@@ -8,8 +8,8 @@ use serde::Serialize;
 
 use crate::error::{PipelineError, Result};
 use crate::log::{
-    CommittedFile, Damage, ENTRY_FORMAT, LOG_PREFIX, Log, Tombstone, Voids, entry_number,
-    salvage_paths,
+    CommitEntry, CommittedFile, Damage, ENTRY_FORMAT, LOG_PREFIX, Log, Tombstone, Voids,
+    entry_number, salvage_paths,
 };
 
 use super::*;
@@ -62,6 +62,32 @@ pub struct GcReport {
     pub bytes: u64,
     pub kept_recent: usize,
     pub dry_run: bool,
+}
+
+/// A tombstone voiding `voids`, written now by this build.
+pub(super) fn tombstone(voids: Voids, reason: String, files: Vec<String>) -> Tombstone {
+    Tombstone {
+        format: ENTRY_FORMAT,
+        tombstone: voids,
+        reason,
+        files,
+        graspforge: env!("CARGO_PKG_VERSION").to_string(),
+        written_unix: now_unix(),
+    }
+}
+
+/// The tombstone voiding the readable commit `n` (`e`), whose files are bad for `reason`.
+pub(super) fn shard_tombstone(n: u64, e: &CommitEntry, reason: String) -> Tombstone {
+    tombstone(
+        Voids::Shard {
+            entry: n,
+            stage: e.stage.clone(),
+            shard_id: e.shard_id.clone(),
+            key: e.key,
+        },
+        reason,
+        e.files.iter().map(|f| f.path.clone()).collect(),
+    )
 }
 
 /// Interrupted uploads of a local store: object_store stages a put as `<name>#<digits>` and
@@ -118,6 +144,17 @@ impl Engine {
                 }
             }
         }
+    }
+
+    /// What is wrong with commit `e`'s files (`path: problem`, joined), or None when every
+    /// file matches its size and checksum.
+    pub(super) fn commit_problems(&self, e: &CommitEntry) -> Option<String> {
+        let problems: Vec<String> = e
+            .files
+            .iter()
+            .filter_map(|f| self.check_file(f).1.map(|p| format!("{}: {p}", f.path)))
+            .collect();
+        (!problems.is_empty()).then(|| problems.join("; "))
     }
 
     /// The log's damage (missing or undecodable entries no tombstone accounts for).
@@ -201,7 +238,7 @@ impl Engine {
                 .filter(|p| !log.names(p))
                 .collect();
         }
-        let mut todo: Vec<(Voids, &'static str, String, Vec<String>)> = Vec::new();
+        let mut todo: Vec<(&'static str, Tombstone)> = Vec::new();
         for d in &damage {
             let (kind, mut files) = if log.gaps.contains(&d.entry) {
                 ("missing", Vec::new())
@@ -214,61 +251,32 @@ impl Engine {
                     files.push(p.clone());
                 }
             }
-            todo.push((
-                Voids::Entry { entry: d.entry },
-                kind,
-                d.problem.clone(),
-                files,
-            ));
+            let voids = Voids::Entry { entry: d.entry };
+            todo.push((kind, tombstone(voids, d.problem.clone(), files)));
         }
         let mut files_checked = 0;
         if check_files {
-            let live: Vec<&(u64, crate::log::CommitEntry)> = log.live().collect();
+            let live: Vec<&(u64, CommitEntry)> = log.live().collect();
             files_checked = live.iter().map(|(_, e)| e.files.len()).sum();
-            let bad: Vec<(Voids, &'static str, String, Vec<String>)> = live
+            let bad: Vec<(&'static str, Tombstone)> = live
                 .par_iter()
                 .filter_map(|(n, e)| {
-                    let problems: Vec<String> = e
-                        .files
-                        .iter()
-                        .filter_map(|f| self.check_file(f).1.map(|p| format!("{}: {p}", f.path)))
-                        .collect();
-                    (!problems.is_empty()).then(|| {
-                        (
-                            Voids::Shard {
-                                entry: *n,
-                                stage: e.stage.clone(),
-                                shard_id: e.shard_id.clone(),
-                                key: e.key,
-                            },
-                            "shard",
-                            problems.join("; "),
-                            e.files.iter().map(|f| f.path.clone()).collect(),
-                        )
-                    })
+                    let reason = self.commit_problems(e)?;
+                    Some(("shard", shard_tombstone(*n, e, reason)))
                 })
                 .collect();
             todo.extend(bad);
         }
         let mut repaired = Vec::new();
-        for (voids, kind, reason, files) in todo {
-            let entry = match &voids {
+        for (kind, t) in todo {
+            let entry = match &t.tombstone {
                 Voids::Entry { entry } | Voids::Shard { entry, .. } => *entry,
             };
+            let (reason, files) = (t.reason.clone(), t.files.clone());
             let written = if dry_run {
                 None
             } else {
-                log.tombstone(
-                    &self.store,
-                    Tombstone {
-                        format: ENTRY_FORMAT,
-                        tombstone: voids,
-                        reason: reason.clone(),
-                        files: files.clone(),
-                        graspforge: env!("CARGO_PKG_VERSION").to_string(),
-                        written_unix: now_unix(),
-                    },
-                )?
+                log.tombstone(&self.store, t)?
             };
             repaired.push(Repaired {
                 written,

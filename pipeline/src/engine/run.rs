@@ -15,9 +15,7 @@ use serde::Serialize;
 use crate::error::{PipelineError, Result};
 use crate::faults;
 use crate::key::derive_seed;
-use crate::log::{
-    CommitEntry, CommitOutcome, CommittedFile, ENTRY_FORMAT, Log, Provenance, Tombstone, Voids,
-};
+use crate::log::{CommitEntry, CommitOutcome, CommittedFile, ENTRY_FORMAT, Log, Provenance};
 use crate::parquet_io::{self, FileMeta, Layout};
 use crate::progress;
 use crate::recipe::Recipe;
@@ -298,14 +296,7 @@ impl Engine {
         let bad: Vec<(u64, &CommitEntry, String)> = pool.install(|| {
             reused
                 .par_iter()
-                .filter_map(|(n, e)| {
-                    let problems: Vec<String> = e
-                        .files
-                        .iter()
-                        .filter_map(|f| self.check_file(f).1.map(|p| format!("{}: {p}", f.path)))
-                        .collect();
-                    (!problems.is_empty()).then(|| (*n, e, problems.join("; ")))
-                })
+                .filter_map(|(n, e)| Some((*n, e, self.commit_problems(e)?)))
                 .collect()
         });
         let mut out = Vec::new();
@@ -313,19 +304,7 @@ impl Engine {
         for (n, e, reason) in bad {
             l.tombstone(
                 &self.store,
-                Tombstone {
-                    format: ENTRY_FORMAT,
-                    tombstone: Voids::Shard {
-                        entry: n,
-                        stage: e.stage.clone(),
-                        shard_id: e.shard_id.clone(),
-                        key: e.key,
-                    },
-                    reason: reason.clone(),
-                    files: e.files.iter().map(|f| f.path.clone()).collect(),
-                    graspforge: env!("CARGO_PKG_VERSION").to_string(),
-                    written_unix: now_unix(),
-                },
+                super::maintenance::shard_tombstone(n, e, reason.clone()),
             )?;
             out.push(super::Problem {
                 path: format!("{}/{}", e.stage, e.shard_id),
