@@ -123,7 +123,8 @@ fn stages_lists_every_parameter_of_every_stage_with_doc_default_and_unit() {
             "candidates",
             "collision",
             "simulate",
-            "scores"
+            "scores",
+            "train"
         ]
     );
     let mut total = 0;

@@ -55,6 +55,7 @@ pub mod scenes;
 pub mod scores;
 pub mod simulations;
 pub mod splits;
+pub mod train;
 
 pub use batch::{BatchBuilder, BatchError};
 
@@ -123,6 +124,9 @@ pub fn catalog() -> Vec<TableSchema> {
         scores::approach_scores(),
         scores::direction_scores(),
         scores::grasp_scores(),
+        train::training_metrics(),
+        train::model_weights(),
+        train::model_config(),
         export::training(),
         diff::trial_changes(),
         engine::rejects(),

@@ -16,8 +16,11 @@ pub mod store;
 
 const DEFAULT_STORE: &str = "graspforge-store";
 
+/// Every stage: the dataset's (`graspforge_stages`) and `train`.
 pub fn registry() -> Registry {
-    graspforge_analysis::registry()
+    let mut r = graspforge_analysis::registry();
+    r.register(graspforge_pipeline::boxed(graspforge_train::Train));
+    r
 }
 
 pub fn load_recipe(

@@ -10,3 +10,4 @@ pub const CANDIDATES: &str = "candidates";
 pub const COLLISION: &str = "collision";
 pub const SIMULATE: &str = "simulate";
 pub const SCORES: &str = "scores";
+pub const TRAIN: &str = "train";

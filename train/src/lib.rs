@@ -14,8 +14,10 @@ pub mod example;
 pub mod fit;
 pub mod loss;
 pub mod net;
+pub mod stage;
 
 pub use error::TrainError;
 pub use example::{Example, ExampleOptions, build_example};
 pub use loss::{LossParts, LossWeights};
 pub use net::{NetConfig, SimGraspNet};
+pub use stage::{Train, TrainParams};

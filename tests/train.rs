@@ -1,0 +1,170 @@
+//! Stage `train` through the real binary: it trains on the train scenes, validates on the val
+//! scenes, never reads a test scene, commits weights, metrics and config, is cached like any
+//! stage, and gives the same weights again from the same recipe.
+
+mod common;
+use common::*;
+
+use arrow_array::cast::AsArray;
+
+const RECIPE: &str = "seed = 5\n[stages.objects]\nbuiltin_count = 10\n\
+     [stages.splits]\ntrain = 0.5\nval = 0.25\nnovel_objects = 0.0\n\
+     [stages.scenes]\ncount = 6\nmin_objects = 2\nmax_objects = 3\ntable_half = 0.25\n\
+     [stages.clouds]\nsv_views = 1\nresolution_scale = 0.2\n[stages.centres]\nper_object = 8\n\
+     [stages.candidates]\n[stages.collision]\nobject_cap = 0\n\
+     [stages.simulate]\nmax_trials_per_object = 4\n[stages.scores]\n\
+     [stages.train]\npreset = \"tiny\"\nepochs = 2\nbatch_size = 2\nclouds = \"both\"\n";
+
+#[test]
+fn train_uses_train_and_val_scenes_only_commits_its_tables_and_is_cached() {
+    let dir = tempfile::tempdir().unwrap();
+    run_chain(dir.path(), RECIPE);
+    let s = dir.path().join("s");
+    // Which scenes are in which split.
+    let mut split_of = std::collections::BTreeMap::new();
+    for b in read_batches(&s, "scenes", "scenes") {
+        let ids = b
+            .column_by_name("scene_id")
+            .unwrap()
+            .as_string::<i32>()
+            .clone();
+        let sp = b
+            .column_by_name("split")
+            .unwrap()
+            .as_string::<i32>()
+            .clone();
+        for i in 0..b.num_rows() {
+            split_of.insert(ids.value(i).to_string(), sp.value(i).to_string());
+        }
+    }
+    assert!(split_of.values().any(|v| v == "test"), "{split_of:?}");
+    assert!(split_of.values().any(|v| v == "val"), "{split_of:?}");
+    // The train commit reads no test scene.
+    let train = commits(&s)
+        .into_iter()
+        .find(|c| c.0 == "train")
+        .expect("train committed");
+    let entry: serde_json::Value = std::fs::read_dir(s.join("_log"))
+        .unwrap()
+        .flatten()
+        .map(|e| {
+            serde_json::from_slice::<serde_json::Value>(&std::fs::read(e.path()).unwrap()).unwrap()
+        })
+        .find(|v| v["key"] == train.2)
+        .unwrap();
+    let read: Vec<String> = entry["upstream"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|u| u["shard_id"].as_str().unwrap().to_string())
+        .collect();
+    assert!(!read.is_empty());
+    for id in &read {
+        assert_ne!(split_of[id], "test", "train read test scene {id}");
+    }
+    // Metrics: per epoch a train and a val row, finite losses.
+    let m = read_batches(&s, "train", "training_metrics");
+    let rows: usize = m.iter().map(|b| b.num_rows()).sum();
+    assert_eq!(rows, 4, "2 epochs × (train, val)");
+    for b in &m {
+        let total = b
+            .column_by_name("total")
+            .unwrap()
+            .as_primitive::<arrow_array::types::Float64Type>();
+        assert!(
+            total
+                .iter()
+                .all(|x| x.unwrap().is_finite() && x.unwrap() > 0.0)
+        );
+    }
+    // Weights: every tensor with its shape; the config says what was trained.
+    let w = read_batches(&s, "train", "model_weights");
+    assert!(w.iter().map(|b| b.num_rows()).sum::<usize>() > 10);
+    let c = read_batches(&s, "train", "model_config");
+    let cfg: serde_json::Value = serde_json::from_str(
+        c[0].column_by_name("config")
+            .unwrap()
+            .as_string::<i32>()
+            .value(0),
+    )
+    .unwrap();
+    assert_eq!(cfg["net"]["points"], 256);
+    assert_eq!(cfg["loss"]["approach"], 95.0);
+    // Cached like any stage; a training parameter makes only `train` stale.
+    let r = dir.path().join("chain.toml");
+    let o = gf(
+        dir.path(),
+        &[
+            "run",
+            r.to_str().unwrap(),
+            "--store",
+            "s",
+            "--quiet",
+            "--json",
+        ],
+    );
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let rep = json(&o);
+    assert!(
+        rep["stages"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|s| s["built"] == 0),
+        "{rep}"
+    );
+    let st = json(&gf(
+        dir.path(),
+        &[
+            "status",
+            "--store",
+            "s",
+            "--set",
+            "train.lr=0.002",
+            "--json",
+        ],
+    ));
+    for stage in st["stages"].as_array().unwrap() {
+        let stale = stage["stale"].as_u64().unwrap();
+        assert_eq!(stale, (stage["stage"] == "train") as u64, "{stage}");
+    }
+    // A changed label (a scores parameter) retrains: scores and train go stale, nothing else.
+    let st = json(&gf(
+        dir.path(),
+        &[
+            "status",
+            "--store",
+            "s",
+            "--set",
+            "scores.binary_threshold=0.8",
+            "--json",
+        ],
+    ));
+    for stage in st["stages"].as_array().unwrap() {
+        let stale = stage["stale"].as_u64().unwrap() > 0;
+        let name = stage["stage"].as_str().unwrap();
+        assert_eq!(stale, name == "scores" || name == "train", "{stage}");
+    }
+    // The same recipe in another store trains the same weights, byte for byte.
+    let o = gf(
+        dir.path(),
+        &[
+            "run",
+            r.to_str().unwrap(),
+            "--store",
+            "s2",
+            "--quiet",
+            "--threads",
+            "1",
+        ],
+    );
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let weights_file = |store: &str| {
+        let files = stage_files(&dir.path().join(store));
+        files
+            .into_iter()
+            .find(|(p, _)| p.starts_with("stages/train/") && p.contains("/model_weights-"))
+            .unwrap()
+    };
+    assert_eq!(weights_file("s"), weights_file("s2"));
+}

@@ -1,0 +1,437 @@
+//! Stage `train`: Sim-GraspNet trained on the dataset's `train` scenes and validated on its
+//! `val` scenes each epoch (never reading a `test` scene), streaming one scene at a time from
+//! the committed clouds, centres and scores shards. One shard: its key covers the parameters,
+//! the seed and the key of every shard it reads, so a changed label retrains and an unchanged
+//! dataset does not.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use arrow_array::types::{Float32Type, UInt32Type};
+use arrow_array::{Float64Array, RecordBatch, StringArray, UInt32Array};
+use burn::prelude::*;
+use graspforge_pipeline::params::{Finite, POSITIVE};
+use graspforge_pipeline::{
+    PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError, StageInfo, derive_seed,
+};
+use graspforge_schemas::{BatchBuilder, clouds as cschema, train as schema};
+use graspforge_stages::arrays::lists;
+use graspforge_stages::columns::Rows;
+use graspforge_stages::names;
+use graspforge_stages::targets::scene_targets;
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::batch::make_batch;
+use crate::example::{Cloud, Example, ExampleOptions, build_example};
+use crate::fit::{LossValues, adam, evaluate, step};
+use crate::loss::LossWeights;
+use crate::net::{NetConfig, SimGraspNet};
+
+pub const NAME: &str = names::TRAIN;
+
+/// Which network shape (see docs/training.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NetPreset {
+    /// The released widths, 20,000 points, 2,048 seeds: for a GPU.
+    Paper,
+    /// The same architecture sized for a 2-core CPU.
+    Cpu,
+    /// For tests.
+    Tiny,
+}
+
+/// Which clouds of a scene are examples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CloudChoice {
+    /// The single views.
+    Sv,
+    /// The merged multi-view cloud.
+    Mv,
+    Both,
+}
+
+impl Finite for NetPreset {}
+impl Finite for CloudChoice {}
+
+graspforge_pipeline::params! {
+    pub struct TrainParams {
+        /// Network shape: `paper`, `cpu` or `tiny`.
+        pub preset: NetPreset = NetPreset::Cpu, unit "choice";
+        /// Clouds used as examples: `sv`, `mv` or `both`.
+        pub clouds: CloudChoice = CloudChoice::Mv, unit "choice";
+        /// Passes over the train scenes.
+        pub epochs: u32 = 10, unit "count", range 1..;
+        /// Examples per optimisation step (released: 8).
+        pub batch_size: u32 = 4, unit "count", range 1..;
+        /// Adam learning rate (released: 1e-4 at batch 8, ×0.1 at epochs 30, 34, 38).
+        pub lr: f64 = 1e-3, unit "1", range POSITIVE;
+        /// Loss weight of the affordance term (released: 45).
+        pub affordance_weight: f64 = 45.0, unit "1", range 0.0..;
+        /// Loss weight of the approach term (released: 95).
+        pub approach_weight: f64 = 95.0, unit "1", range 0.0..;
+        /// Loss weight of the grasp term (released: 70).
+        pub grasp_weight: f64 = 70.0, unit "1", range 0.0..;
+        /// Train the approach head on the normalised ADS instead of its binary target.
+        pub soft_approach: bool = false, unit "flag";
+        /// Augment training examples (scale U(0.9, 1.2), rotation ±30° about x).
+        pub augment: bool = true, unit "flag";
+    }
+}
+
+impl TrainParams {
+    pub fn net(&self) -> NetConfig {
+        match self.preset {
+            NetPreset::Paper => NetConfig::paper(),
+            NetPreset::Cpu => NetConfig::cpu(),
+            NetPreset::Tiny => NetConfig::tiny(),
+        }
+    }
+    pub fn weights(&self) -> LossWeights {
+        LossWeights {
+            affordance: self.affordance_weight as f32,
+            approach: self.approach_weight as f32,
+            grasp: self.grasp_weight as f32,
+        }
+    }
+}
+
+/// A scene's split as `scenes` planned it (None without a `splits` stage).
+#[derive(Deserialize)]
+struct SceneSplit {
+    split: Option<[String; 2]>,
+}
+
+/// What `plan` hands `run_shard`: the scenes of each split that has scores.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TrainPlan {
+    pub train: Vec<String>,
+    pub val: Vec<String>,
+}
+
+pub struct Train;
+
+/// Running sums of loss terms over examples.
+#[derive(Default)]
+struct Sums {
+    n: u32,
+    v: [f64; 4],
+}
+
+impl Sums {
+    fn add(&mut self, l: LossValues, n: usize) {
+        for (s, x) in self
+            .v
+            .iter_mut()
+            .zip([l.affordance, l.approach, l.grasp, l.total])
+        {
+            *s += x as f64 * n as f64;
+        }
+        self.n += n as u32;
+    }
+    fn mean(&self) -> [f64; 4] {
+        self.v.map(|x| x / self.n.max(1) as f64)
+    }
+}
+
+impl Train {
+    /// The examples of one scene: each chosen cloud with the scene's targets.
+    fn scene_examples(
+        p: &TrainParams,
+        cfg: &NetConfig,
+        ctx: &ShardContext,
+        scene: &str,
+        opts: &ExampleOptions,
+        draw: &str,
+    ) -> Result<Vec<Example>, StageError> {
+        let t = scene_targets(ctx.inputs, scene)?;
+        let mut out = Vec::new();
+        for b in ctx.inputs.read(names::CLOUDS, scene, cschema::CLOUDS)? {
+            let r = Rows::new(cschema::CLOUDS, &b);
+            for i in 0..r.len() {
+                let kind = r.str("kind", i)?;
+                let wanted = match p.clouds {
+                    CloudChoice::Both => true,
+                    CloudChoice::Mv => kind == "mv",
+                    CloudChoice::Sv => kind == "sv",
+                };
+                if !wanted {
+                    continue;
+                }
+                let id = r.u32("cloud_id", i)?;
+                let (pts, nrm, ins) = (
+                    r.f32_list("points", i)?,
+                    r.f32_list("normals", i)?,
+                    r.u32_list("instance_ids", i)?,
+                );
+                let cloud = Cloud {
+                    points: &pts,
+                    normals: &nrm,
+                    instances: &ins,
+                };
+                let seed = derive_seed(ctx.seed, draw, &format!("{scene}/{id}"));
+                out.push(
+                    build_example(scene, &cloud, &t, cfg, opts, seed)
+                        .map_err(StageError::caused_by)?,
+                );
+            }
+        }
+        Ok(out)
+    }
+}
+
+impl Stage for Train {
+    type Params = TrainParams;
+
+    const INFO: StageInfo = StageInfo {
+        name: NAME,
+        version: 1,
+        description: "Train Sim-GraspNet (burn, CPU by default) on the train scenes, validating on the val scenes each epoch; commits the weights, the per-epoch losses and the resolved config",
+        inputs: &[names::SCENES, names::CLOUDS, names::CENTRES, names::SCORES],
+        optional_inputs: &[],
+        tables: &[
+            schema::training_metrics,
+            schema::model_weights,
+            schema::model_config,
+        ],
+        item_unit: Some("scenes"),
+    };
+
+    fn plan(&self, _p: &TrainParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
+        let scored: std::collections::BTreeSet<&str> = ctx
+            .upstream(names::SCORES)?
+            .iter()
+            .map(|s| s.id.as_str())
+            .collect();
+        let mut plan = TrainPlan {
+            train: Vec::new(),
+            val: Vec::new(),
+        };
+        for s in ctx.upstream(names::SCENES)? {
+            if !scored.contains(s.id.as_str()) {
+                continue;
+            }
+            let split: SceneSplit = s.data()?;
+            // Without a `splits` stage every scene is `all`: all of them train, none validate.
+            match split.split.as_ref().map(|x| x[0].as_str()) {
+                None | Some("train") | Some("all") => plan.train.push(s.id.clone()),
+                Some("val") => plan.val.push(s.id.clone()),
+                _ => {} // test: never read
+            }
+        }
+        if plan.train.is_empty() {
+            return Err(StageError::new(
+                "no scored scene in the train split: nothing to train on",
+            ));
+        }
+        let reads = plan
+            .train
+            .iter()
+            .chain(&plan.val)
+            .flat_map(|id| {
+                [names::CLOUDS, names::CENTRES, names::SCORES]
+                    .map(|st| (st.to_string(), id.clone()))
+            })
+            .collect();
+        let mut shard = ShardPlan::new("model").with_data(&plan);
+        shard.reads = reads;
+        Ok(vec![shard])
+    }
+
+    fn run_shard(
+        &self,
+        p: &TrainParams,
+        shard: &ShardPlan,
+        ctx: &ShardContext,
+    ) -> Result<ShardOutput, StageError> {
+        let plan: TrainPlan = shard.data()?;
+        let cfg = p.net();
+        cfg.check().map_err(StageError::caused_by)?;
+        let w = p.weights();
+        let dev = Device::flex().autodiff();
+        let mut model = SimGraspNet::new(&cfg, ctx.seed, &dev);
+        let mut optim = adam();
+        let train_opts = ExampleOptions {
+            augment: p.augment,
+            soft_approach: p.soft_approach,
+            ..Default::default()
+        };
+        let val_opts = ExampleOptions {
+            augment: false,
+            ..train_opts.clone()
+        };
+        let batch = p.batch_size as usize;
+        // Progress counts the train scenes read, over all epochs.
+        ctx.progress
+            .items(plan.train.len() as u64 * p.epochs as u64);
+        let mut rows: Vec<(u32, &'static str, u32, [f64; 4], f64, f64)> = Vec::new();
+        for epoch in 0..p.epochs {
+            let t0 = Instant::now();
+            let mut order = plan.train.clone();
+            order.shuffle(&mut ChaCha8Rng::seed_from_u64(derive_seed(
+                ctx.seed,
+                "train.order",
+                &epoch.to_string(),
+            )));
+            let mut sums = Sums::default();
+            let mut pending: Vec<Example> = Vec::new();
+            let draw = format!("train.example.{epoch}");
+            let mut run_batch = |pending: &mut Vec<Example>, model: SimGraspNet| -> SimGraspNet {
+                let take: Vec<Example> = pending.drain(..pending.len().min(batch)).collect();
+                let refs: Vec<&Example> = take.iter().collect();
+                let b = make_batch(&cfg, &refs, &dev);
+                let (m, v) = step(model, &mut optim, &cfg, &b, &w, p.lr);
+                sums.add(v, take.len());
+                m
+            };
+            for scene in &order {
+                pending.extend(Self::scene_examples(
+                    p,
+                    &cfg,
+                    ctx,
+                    scene,
+                    &train_opts,
+                    &draw,
+                )?);
+                ctx.progress.done(1);
+                while pending.len() >= batch {
+                    model = run_batch(&mut pending, model);
+                }
+            }
+            while !pending.is_empty() {
+                model = run_batch(&mut pending, model);
+            }
+            let secs = t0.elapsed().as_secs_f64();
+            rows.push((epoch, "train", sums.n, sums.mean(), p.lr, secs));
+            if !plan.val.is_empty() {
+                let t0 = Instant::now();
+                let frozen = model.valid();
+                let plain = dev.clone().without_autodiff();
+                let mut sums = Sums::default();
+                for scene in &plan.val {
+                    let ex = Self::scene_examples(p, &cfg, ctx, scene, &val_opts, "train.val")?;
+                    for chunk in ex.chunks(batch) {
+                        let refs: Vec<&Example> = chunk.iter().collect();
+                        let b = make_batch(&cfg, &refs, &plain);
+                        sums.add(evaluate(&frozen, &cfg, &b, &w), chunk.len());
+                    }
+                }
+                rows.push((
+                    epoch,
+                    "val",
+                    sums.n,
+                    sums.mean(),
+                    p.lr,
+                    t0.elapsed().as_secs_f64(),
+                ));
+            }
+        }
+        let mut out = ShardOutput::default();
+        let last = |split: &str| rows.iter().rev().find(|r| r.1 == split).map(|r| r.3[3]);
+        if let Some(v) = last("train") {
+            out.metrics.insert("final.train.total".into(), v);
+        }
+        if let Some(v) = last("val") {
+            out.metrics.insert("final.val.total".into(), v);
+        }
+        out.metrics.insert("epochs".into(), p.epochs as f64);
+        let err = StageError::caused_by;
+        let f = |k: usize| Arc::new(Float64Array::from_iter_values(rows.iter().map(|r| r.3[k])));
+        let metrics = BatchBuilder::new(&schema::training_metrics())
+            .array(
+                "epoch",
+                Arc::new(UInt32Array::from_iter_values(rows.iter().map(|r| r.0))),
+            )
+            .map_err(err)?
+            .array(
+                "split",
+                Arc::new(StringArray::from_iter_values(rows.iter().map(|r| r.1))),
+            )
+            .map_err(err)?
+            .array(
+                "examples",
+                Arc::new(UInt32Array::from_iter_values(rows.iter().map(|r| r.2))),
+            )
+            .map_err(err)?
+            .array("affordance", f(0))
+            .map_err(err)?
+            .array("approach", f(1))
+            .map_err(err)?
+            .array("grasp", f(2))
+            .map_err(err)?
+            .array("total", f(3))
+            .map_err(err)?
+            .array(
+                "lr",
+                Arc::new(Float64Array::from_iter_values(rows.iter().map(|r| r.4))),
+            )
+            .map_err(err)?
+            .array(
+                "wall_seconds",
+                Arc::new(Float64Array::from_iter_values(rows.iter().map(|r| r.5))),
+            )
+            .map_err(err)?
+            .array(
+                "examples_per_second",
+                Arc::new(Float64Array::from_iter_values(
+                    rows.iter().map(|r| r.2 as f64 / r.5.max(1e-9)),
+                )),
+            )
+            .map_err(err)?
+            .finish()
+            .map_err(err)?;
+        let weights = model.weights();
+        let shapes: Vec<Vec<u32>> = weights
+            .iter()
+            .map(|w| w.1.iter().map(|&d| d as u32).collect())
+            .collect();
+        let wb: RecordBatch = BatchBuilder::new(&schema::model_weights())
+            .array(
+                "name",
+                Arc::new(StringArray::from_iter_values(
+                    weights.iter().map(|w| w.0.as_str()),
+                )),
+            )
+            .map_err(err)?
+            .array(
+                "shape",
+                lists::<UInt32Type>(shapes.iter().map(Vec::as_slice)),
+            )
+            .map_err(err)?
+            .array(
+                "values",
+                lists::<Float32Type>(weights.iter().map(|w| w.2.as_slice())),
+            )
+            .map_err(err)?
+            .finish()
+            .map_err(err)?;
+        let config = serde_json::json!({ "net": cfg, "loss": w, "examples": train_opts });
+        let cb = BatchBuilder::new(&schema::model_config())
+            .array(
+                "preset",
+                Arc::new(StringArray::from(vec![
+                    serde_json::to_value(p.preset)
+                        .ok()
+                        .and_then(|v| v.as_str().map(str::to_string))
+                        .unwrap_or_default(),
+                ])),
+            )
+            .map_err(err)?
+            .array(
+                "config",
+                Arc::new(StringArray::from(vec![config.to_string()])),
+            )
+            .map_err(err)?
+            .finish()
+            .map_err(err)?;
+        out.tables
+            .insert(schema::TRAINING_METRICS.into(), vec![metrics]);
+        out.tables.insert(schema::MODEL_WEIGHTS.into(), vec![wb]);
+        out.tables.insert(schema::MODEL_CONFIG.into(), vec![cb]);
+        Ok(out)
+    }
+}
