@@ -165,7 +165,7 @@ fn a_corrupt_entry_is_repaired_and_the_dataset_rebuilt_to_byte_identity() {
     assert_eq!(json(&o)["stages"][0]["missing"], 1, "{}", text(&o));
     assert!(!text(&o).contains("warning"), "{}", text(&o));
     // The next run rebuilds exactly the lost shard, to the same bytes.
-    let o = gf(dir.path(), &["run", r, "--store", "s", "--quiet", "--json"]);
+    let o = run_json(dir.path(), r, "s", &[]);
     assert_eq!(code(&o), 0, "{}", text(&o));
     assert_eq!(json(&o)["stages"][0]["built"], 1, "{}", text(&o));
     assert_eq!(stage_files(&s), stage_files(&clean));
@@ -200,7 +200,7 @@ fn a_missing_entry_is_tombstoned_at_its_number_and_rebuilt() {
     assert_eq!(json(&o)["repaired"].as_array().unwrap().len(), 0);
     let o = gf(dir.path(), &["gc", "--store", "s", "--grace", "0"]);
     assert_eq!(code(&o), 0, "{}", text(&o));
-    let o = gf(dir.path(), &["run", r, "--store", "s", "--quiet", "--json"]);
+    let o = run_json(dir.path(), r, "s", &[]);
     assert_eq!(json(&o)["stages"][0]["built"], 1, "{}", text(&o));
     assert_eq!(stage_files(&s), stage_files(&dir.path().join("clean")));
     assert_eq!(live_contents(&s), live_contents(&dir.path().join("clean")));
@@ -228,17 +228,7 @@ fn a_flipped_byte_in_a_clouds_file_is_rebuilt_by_verify_inputs() {
     b[mid] ^= 0x08;
     std::fs::write(s.join(&victim), &b).unwrap();
 
-    let o = gf(
-        dir.path(),
-        &[
-            "run",
-            r,
-            "--store",
-            s.to_str().unwrap(),
-            "--quiet",
-            "--json",
-        ],
-    );
+    let o = run_json(dir.path(), r, s.to_str().unwrap(), &[]);
     assert_eq!(code(&o), 0, "{}", text(&o));
     assert_eq!(
         json(&o)["stages"][2]["cached"],
@@ -246,18 +236,7 @@ fn a_flipped_byte_in_a_clouds_file_is_rebuilt_by_verify_inputs() {
         "a plain run reuses commits"
     );
 
-    let o = gf(
-        dir.path(),
-        &[
-            "run",
-            r,
-            "--store",
-            "s",
-            "--quiet",
-            "--json",
-            "--verify-inputs",
-        ],
-    );
+    let o = run_json(dir.path(), r, "s", &["--verify-inputs"]);
     assert_eq!(code(&o), 0, "{}", text(&o));
     let rep = json(&o);
     let bad = rep["rebuilt_damaged"].as_array().unwrap();
@@ -294,18 +273,7 @@ fn a_flipped_byte_in_a_clouds_file_is_rebuilt_by_verify_inputs() {
         text(&o)
     );
     // And a second verifying run has nothing to rebuild.
-    let o = gf(
-        dir.path(),
-        &[
-            "run",
-            r,
-            "--store",
-            "s",
-            "--quiet",
-            "--json",
-            "--verify-inputs",
-        ],
-    );
+    let o = run_json(dir.path(), r, "s", &["--verify-inputs"]);
     assert_eq!(json(&o)["rebuilt_damaged"].as_array().unwrap().len(), 0);
 }
 

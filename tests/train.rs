@@ -92,17 +92,7 @@ fn train_uses_train_and_val_scenes_only_commits_its_tables_and_is_cached() {
     assert_eq!(cfg["loss"]["approach"], 95.0);
     // Cached like any stage; a training parameter makes only `train` stale.
     let r = dir.path().join("chain.toml");
-    let o = gf(
-        dir.path(),
-        &[
-            "run",
-            r.to_str().unwrap(),
-            "--store",
-            "s",
-            "--quiet",
-            "--json",
-        ],
-    );
+    let o = run_json(dir.path(), r.to_str().unwrap(), "s", &[]);
     assert_eq!(code(&o), 0, "{}", text(&o));
     let rep = json(&o);
     assert!(

@@ -265,6 +265,13 @@ pub fn key_of(b: &arrow_array::RecordBatch, i: usize) -> String {
     )
 }
 
+/// `graspforge run RECIPE --store STORE --quiet --json EXTRA…` in `dir`.
+pub fn run_json(dir: &Path, recipe: &str, store: &str, extra: &[&str]) -> Output {
+    let mut args = vec!["run", recipe, "--store", store, "--quiet", "--json"];
+    args.extend_from_slice(extra);
+    gf(dir, &args)
+}
+
 /// Write `body` as `chain.toml` in `dir` and run it into store `s`; it must succeed.
 pub fn run_chain(dir: &Path, body: &str) {
     let r = write(dir, "chain.toml", body);
