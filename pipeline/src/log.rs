@@ -344,11 +344,6 @@ impl Log {
         self.next = next.max(n + 1);
     }
 
-    /// Every file any readable commit references, voided ones included.
-    pub fn referenced_files(&self) -> impl Iterator<Item = &CommittedFile> {
-        self.entries.iter().flat_map(|(_, e)| e.files.iter())
-    }
-
     /// Files of live commits only (what verify checks).
     pub fn live_files(&self) -> impl Iterator<Item = &CommittedFile> {
         self.live().flat_map(|(_, e)| e.files.iter())

@@ -8,8 +8,8 @@ use serde::Serialize;
 
 use crate::error::{PipelineError, Result};
 use crate::log::{
-    CommitEntry, CommittedFile, Damage, ENTRY_FORMAT, LOG_PREFIX, Log, Tombstone, Voids,
-    entry_number, salvage_paths,
+    CommitEntry, CommittedFile, ENTRY_FORMAT, LOG_PREFIX, Log, Tombstone, Voids, entry_number,
+    salvage_paths,
 };
 
 use super::*;
@@ -155,11 +155,6 @@ impl Engine {
             .filter_map(|f| self.check_file(f).1.map(|p| format!("{}: {p}", f.path)))
             .collect();
         (!problems.is_empty()).then(|| problems.join("; "))
-    }
-
-    /// The log's damage (missing or undecodable entries no tombstone accounts for).
-    pub fn log_damage(&self) -> Result<Vec<Damage>> {
-        Ok(Log::load(&self.store)?.damage())
     }
 
     /// Re-check every live commit's files (size and checksum), and the log itself: every
