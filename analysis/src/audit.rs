@@ -117,6 +117,7 @@ fn label_robustness(
                 seed: graspforge_pipeline::derive_seed(recipe.seed, SIM, s),
                 inputs,
                 progress: &graspforge_pipeline::NoProgress,
+                scratch: &graspforge_pipeline::NoScratch,
             };
             match stored_trials(&ctx, s) {
                 Ok(t) => all.extend(t),

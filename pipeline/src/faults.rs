@@ -5,7 +5,8 @@
 //! `graspforge: paused at <point> #<n>` to stderr and sleeps forever, so a test can SIGKILL the
 //! process at exactly that point. With `GRASPFORGE_RESUME_FILE=<path>` too, it goes on once
 //! that file exists (a test of what another process may do meanwhile). Points: `before-run` (shard planned, nothing written),
-//! `after-files` (files written, not committed), `after-commit` (entry written).
+//! `after-files` (files written, not committed), `after-commit` (entry written), `scratch-saved`
+//! (a shard's working file saved, e.g. a training epoch checkpoint).
 //! Without the variable this is one relaxed atomic load per call.
 
 use std::sync::OnceLock;

@@ -21,8 +21,8 @@ pub use key::{ShardKey, derive_seed};
 pub use params::{ParamDoc, Params};
 pub use recipe::{Recipe, RecipeFile};
 pub use stage::{
-    DynStage, InputReader, ItemProgress, NoProgress, ParamProblem, PlanContext, Registry, Reject,
-    ShardContext, ShardOutput, ShardPlan, Stage, StageInfo, boxed,
+    DynStage, InputReader, ItemProgress, NoProgress, NoScratch, ParamProblem, PlanContext,
+    Registry, Reject, Scratch, ShardContext, ShardOutput, ShardPlan, Stage, StageInfo, boxed,
 };
 pub use store::Store;
 #[cfg(test)]

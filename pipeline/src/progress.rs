@@ -59,7 +59,7 @@ impl ItemBar {
         let bar = ProgressBar::new(0);
         bar.set_style(
             ProgressStyle::with_template(&format!(
-                "{{prefix:>12.bold}} [{{bar:32.green/blue}}] {{pos}}/~{{len}} {unit}  {{per_sec}}  ETA {{eta}}"
+                "{{prefix:>12.bold}} [{{bar:32.green/blue}}] {{pos}}/~{{len}} {unit}  {{per_sec}}  ETA {{eta}}  {{msg}}"
             ))
             .expect("valid template")
             .progress_chars("=> "),
@@ -83,5 +83,8 @@ impl crate::stage::ItemProgress for ItemBar {
     }
     fn done(&self, n: u64) {
         self.bar.inc(n);
+    }
+    fn message(&self, msg: &str) {
+        self.bar.set_message(msg.to_string());
     }
 }

@@ -113,13 +113,37 @@ pub struct ShardContext<'a> {
     pub inputs: &'a dyn InputReader,
     /// Item-level progress for long shards (trials, rays…); reporting is optional.
     pub progress: &'a dyn ItemProgress,
+    /// Durable working files of this shard (a training run's epoch checkpoints).
+    pub scratch: &'a dyn Scratch,
 }
+
+/// Durable working files of a long shard, such as a training run's epoch checkpoints. The
+/// engine keeps them in the store under the shard's key (`_scratch/<stage>/<key>/`), so a
+/// run killed mid-shard finds them again, and a changed key never sees another key's files.
+/// They are not part of the dataset: no commit lists them, and the engine deletes them once
+/// the shard is committed. A stage must produce the same output whether or not it resumed.
+pub trait Scratch: Sync {
+    /// The file saved under `name`, if any.
+    fn load(&self, _name: &str) -> Result<Option<Vec<u8>>, StageError> {
+        Ok(None)
+    }
+    /// Save `bytes` under `name`, replacing what was there in one step (never half-written).
+    fn save(&self, _name: &str, _bytes: &[u8]) -> Result<(), StageError> {
+        Ok(())
+    }
+}
+
+/// Scratch space that keeps nothing: every shard starts from the beginning.
+pub struct NoScratch;
+impl Scratch for NoScratch {}
 
 /// Progress within a shard, for stages whose shards are long: announce how many items a shard
 /// has, then count them off. The engine turns it into a second bar with a rate and an ETA.
 pub trait ItemProgress: Sync {
     fn items(&self, _total: u64) {}
     fn done(&self, _n: u64) {}
+    /// A short live note beside the bar (a training run's loss and examples/s).
+    fn message(&self, _msg: &str) {}
 }
 
 /// Progress that goes nowhere.

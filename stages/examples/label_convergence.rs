@@ -224,6 +224,7 @@ fn main() -> Result<(), Box<dyn Error>> {
                     seed: derive_seed(seed, sim, s),
                     inputs,
                     progress: &NoProgress,
+                    scratch: &graspforge_pipeline::NoScratch,
                 };
                 all.extend(stored_trials(&ctx, s).map_err(|e| format!("scene {s}: {e}"))?);
             }

@@ -25,6 +25,8 @@ use plan::shard_keys;
 use reads::StoreReader;
 
 pub const STAGES_PREFIX: &str = "stages";
+/// Shards' working files until they commit (see `Scratch`); never part of the dataset.
+pub const SCRATCH_PREFIX: &str = "_scratch";
 pub const RECIPE_RECORD: &str = "_meta/recipe.json";
 pub const TAGS_PREFIX: &str = "_tags";
 

@@ -23,6 +23,55 @@ use crate::stage::ShardContext;
 
 use super::*;
 
+/// Where a shard's scratch files live: beside the dataset, under the shard's key.
+pub(super) fn scratch_dir(stage: &str, key: &crate::key::ShardKey) -> String {
+    format!("{SCRATCH_PREFIX}/{stage}/{}", key.hex())
+}
+
+/// `Scratch` in the engine's store (see `crate::stage::Scratch`).
+struct StoreScratch<'a> {
+    store: &'a Store,
+    dir: String,
+}
+
+impl StoreScratch<'_> {
+    fn path(&self, name: &str) -> Result<String, crate::StageError> {
+        if name.is_empty() || name.contains('/') || name.starts_with('.') {
+            return Err(crate::StageError::new(format!(
+                "scratch file name `{name}` must be one plain path segment"
+            )));
+        }
+        Ok(format!("{}/{name}", self.dir))
+    }
+    fn clear(&self) {
+        if let Ok(files) = self.store.list(&self.dir) {
+            for f in files {
+                let _ = self.store.delete(&f.path);
+            }
+        }
+    }
+}
+
+impl crate::stage::Scratch for StoreScratch<'_> {
+    fn load(&self, name: &str) -> Result<Option<Vec<u8>>, crate::StageError> {
+        let p = self.path(name)?;
+        self.store
+            .get_opt(&p)
+            .map(|b| b.map(|b| b.to_vec()))
+            .map_err(crate::StageError::caused_by)
+    }
+    fn save(&self, name: &str, bytes: &[u8]) -> Result<(), crate::StageError> {
+        let p = self.path(name)?;
+        // A put replaces the object in one step (the local store writes a temporary file and
+        // renames it), so a kill mid-save leaves the previous checkpoint.
+        self.store
+            .put(&p, Bytes::copy_from_slice(bytes))
+            .map_err(crate::StageError::caused_by)?;
+        faults::point("scratch-saved");
+        Ok(())
+    }
+}
+
 /// How to run (none of this enters a key).
 #[derive(Debug, Clone)]
 pub struct RunOptions {
@@ -383,11 +432,16 @@ impl Engine {
             }
         }
         faults::point("before-run");
+        let scratch = StoreScratch {
+            store: &self.store,
+            dir: scratch_dir(sp.name(), &s.key),
+        };
         let ctx = ShardContext {
             recipe_seed,
             seed: derive_seed(recipe_seed, sp.name(), &s.plan.id),
             inputs: reader,
             progress,
+            scratch: &scratch,
         };
         let out = match std::panic::catch_unwind(AssertUnwindSafe(|| {
             sp.stage.run_shard(&sp.params, &s.plan, &ctx)
@@ -403,7 +457,13 @@ impl Engine {
                 return fail(format!("stage panicked: {msg}"));
             }
         };
-        match self.write_and_commit(sp, s, out, log, layout, threads, t0) {
+        let committed = self.write_and_commit(sp, s, out, log, layout, threads, t0);
+        if committed.is_ok() {
+            // The shard is in the log: its working files have served their purpose. A failed
+            // delete leaves files that only cost space (`gc` never reads `_scratch`).
+            scratch.clear();
+        }
+        match committed {
             Ok((entry, CommitOutcome::Committed(_))) => {
                 faults::point("after-commit");
                 ShardResult::Built {

@@ -209,6 +209,7 @@ pub fn replay_from_store(
             seed: graspforge_pipeline::derive_seed(recipe.seed, super::NAME, scene),
             inputs,
             progress: &graspforge_pipeline::NoProgress,
+            scratch: &graspforge_pipeline::NoScratch,
         };
         replay(&ctx, &p, &gripper, scene, key, procedure, &mut |pose| {
             Recorder::new(*pose * Vec3::new(0.0, 0.0, 0.03), width, height, every)
