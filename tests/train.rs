@@ -40,18 +40,7 @@ fn train_uses_train_and_val_scenes_only_commits_its_tables_and_is_cached() {
     assert!(split_of.values().any(|v| v == "test"), "{split_of:?}");
     assert!(split_of.values().any(|v| v == "val"), "{split_of:?}");
     // The train commit reads no test scene.
-    let train = commits(&s)
-        .into_iter()
-        .find(|c| c.0 == "train")
-        .expect("train committed");
-    let entry: serde_json::Value = std::fs::read_dir(s.join("_log"))
-        .unwrap()
-        .flatten()
-        .map(|e| {
-            serde_json::from_slice::<serde_json::Value>(&std::fs::read(e.path()).unwrap()).unwrap()
-        })
-        .find(|v| v["key"] == train.2)
-        .unwrap();
+    let entry = train_entry(&s);
     let read: Vec<String> = entry["upstream"]
         .as_array()
         .unwrap()
@@ -157,4 +146,100 @@ fn train_uses_train_and_val_scenes_only_commits_its_tables_and_is_cached() {
             .unwrap()
     };
     assert_eq!(weights_file("s"), weights_file("s2"));
+}
+
+/// A training run SIGKILLed after its second epoch checkpoint resumes from it: the rerun
+/// trains only the third epoch (the commit says where it resumed), ends with the same weights
+/// file, byte for byte, as a run that was never killed, has each epoch's metrics once, and
+/// leaves no working file behind.
+#[test]
+fn a_killed_training_run_resumes_from_its_last_epoch_checkpoint() {
+    let dir = tempfile::tempdir().unwrap();
+    let body = RECIPE.replace("epochs = 2", "epochs = 3");
+    let r = write(dir.path(), "three.toml", &body);
+    let r = r.to_str().unwrap();
+    let o = run_json(dir.path(), r, "clean", &[]);
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let mut child = run_until_paused(
+        dir.path(),
+        &["run", r, "--store", "killed", "--quiet"],
+        "scratch-saved:2",
+    );
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let s = dir.path().join("killed");
+    assert!(
+        commits(&s).iter().all(|c| c.0 != "train"),
+        "killed before train committed"
+    );
+    let scratch: Vec<_> = walk(&s.join("_scratch"));
+    assert_eq!(scratch.len(), 1, "one epoch checkpoint: {scratch:?}");
+    let o = run_json(dir.path(), r, "killed", &[]);
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let entry = train_entry(&s);
+    assert_eq!(entry["metrics"]["resumed_at_epoch"], 2.0, "{entry}");
+    assert_eq!(
+        train_entry(&dir.path().join("clean"))["metrics"]["resumed_at_epoch"],
+        0.0
+    );
+    let weights = |store: &str| {
+        stage_files(&dir.path().join(store))
+            .into_iter()
+            .find(|(p, _)| p.starts_with("stages/train/") && p.contains("/model_weights-"))
+            .unwrap()
+    };
+    assert!(
+        weights("killed") == weights("clean"),
+        "resumed weights differ"
+    );
+    let m = read_batches(&s, "train", "training_metrics");
+    let mut seen: Vec<(u32, String)> = Vec::new();
+    for b in &m {
+        let e = b
+            .column_by_name("epoch")
+            .unwrap()
+            .as_primitive::<arrow_array::types::UInt32Type>();
+        let sp = b.column_by_name("split").unwrap().as_string::<i32>();
+        for i in 0..b.num_rows() {
+            seen.push((e.value(i), sp.value(i).to_string()));
+        }
+    }
+    let want: Vec<(u32, String)> = (0..3)
+        .flat_map(|e| [(e, "train".to_string()), (e, "val".to_string())])
+        .collect();
+    assert_eq!(seen, want);
+    assert!(
+        walk(&s.join("_scratch")).is_empty(),
+        "scratch left after commit"
+    );
+    let o = gf(dir.path(), &["verify", "--store", "killed"]);
+    assert_eq!(code(&o), 0, "{}", text(&o));
+}
+
+/// Every file under `d` (none if it does not exist).
+fn walk(d: &std::path::Path) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    let mut dirs = vec![d.to_path_buf()];
+    while let Some(d) = dirs.pop() {
+        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            if e.path().is_dir() {
+                dirs.push(e.path());
+            } else {
+                out.push(e.path());
+            }
+        }
+    }
+    out
+}
+
+/// The commit entry of the `train` shard.
+fn train_entry(store: &std::path::Path) -> serde_json::Value {
+    std::fs::read_dir(store.join("_log"))
+        .unwrap()
+        .flatten()
+        .map(|e| {
+            serde_json::from_slice::<serde_json::Value>(&std::fs::read(e.path()).unwrap()).unwrap()
+        })
+        .find(|v| v["stage"] == "train")
+        .expect("train committed")
 }

@@ -9,7 +9,7 @@ pub const MODEL_CONFIG: &str = "model_config";
 table! {
     pub fn training_metrics() {
         name: TRAINING_METRICS,
-        version: 1,
+        version: 2,
         doc: "One row per (epoch, split): the loss terms averaged over the split's examples (train: during the epoch, as the weights moved; val: after it), with the learning rate and speed. Key: (epoch, split).",
         fields: vec![
             field("epoch", DataType::UInt32, false, "", "0-based"),
@@ -22,6 +22,7 @@ table! {
             field("lr", DataType::Float64, false, "", "learning rate of the epoch"),
             field("wall_seconds", DataType::Float64, false, "s", "time the epoch's pass over the split took (not part of any key; differs run to run)"),
             field("examples_per_second", DataType::Float64, false, "1/s", "examples / wall_seconds"),
+            field("centre_spearman", DataType::Float64, true, "", "val rows: Spearman correlation of the predicted affordance vs the true GCS at the grasp centres the clouds see (null on train rows, or with fewer than 3 centres)"),
         ],
     }
 }

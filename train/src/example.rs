@@ -58,7 +58,16 @@ pub struct Example {
     /// Per seed × (angle·depths + depth): IGS target and known.
     pub grasp: Vec<f32>,
     pub grasp_known: Vec<f32>,
+    /// The grasp centres this cloud sees, with a known GCS: the sampled point nearest each
+    /// (on the centre's object, within `CENTRE_MATCH` metres) and the centre's GCS. For the
+    /// validation metric (Spearman of predicted vs true GCS at the centres); not a target.
+    pub centre_points: Vec<u32>,
+    pub centre_gcs: Vec<f32>,
 }
+
+/// How far (in metres, before normalisation) a sampled point may lie from a grasp centre to
+/// stand for it in the centre metric.
+pub const CENTRE_MATCH: f32 = 0.01;
 
 /// A cloud as read from the `clouds` table: flat xyz, flat normals, instance per point.
 pub struct Cloud<'a> {
@@ -214,7 +223,27 @@ pub fn build_example(
         approach_known: vec![1.0; m * v],
         grasp: vec![0.0; m * ad],
         grasp_known: vec![1.0; m * ad],
+        centre_points: Vec::new(),
+        centre_gcs: Vec::new(),
     };
+    // Centres seen by this cloud: distances in the normalised frame are world distances
+    // × s / radius.
+    let reach = (CENTRE_MATCH * s / radius).powi(2);
+    for (c, centre) in centres.iter().enumerate() {
+        if t.gcs_known[c] != 1 {
+            continue;
+        }
+        let best = (0..cfg.points)
+            .filter(|&i| ex.instances[i] == t.instances[c])
+            .map(|i| (i, d2(ex.points[i], *centre)))
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        if let Some((i, d)) = best
+            && d <= reach
+        {
+            ex.centre_points.push(i as u32);
+            ex.centre_gcs.push(t.gcs[c]);
+        }
+    }
     for (si, &sp) in ex.seeds.clone().iter().enumerate() {
         let p = ex.points[sp as usize];
         let c = (0..k)

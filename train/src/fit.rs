@@ -29,9 +29,25 @@ pub fn evaluate(
     batch: &Batch,
     w: &LossWeights,
 ) -> LossValues {
+    evaluate_with_affordance(model, cfg, batch, w).0
+}
+
+/// The same, with the predicted affordance per point (`[B·N]`, batch-major).
+pub fn evaluate_with_affordance(
+    model: &SimGraspNet,
+    cfg: &NetConfig,
+    batch: &Batch,
+    w: &LossWeights,
+) -> (LossValues, Vec<f32>) {
     let out = model.forward(cfg, batch.normals.clone(), &batch.ix);
     let l = loss(&out, &batch.targets, w);
-    values(&l)
+    let a = out
+        .affordance
+        .into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .expect("f32 affordance");
+    (values(&l), a)
 }
 
 fn values(l: &crate::loss::LossParts) -> LossValues {

@@ -9,10 +9,12 @@
 //! Kept out of the engine's and the physics' crates: only this crate compiles burn.
 
 pub mod batch;
+pub mod checkpoint;
 pub mod error;
 pub mod example;
 pub mod fit;
 pub mod loss;
+pub mod metrics;
 pub mod net;
 pub mod stage;
 

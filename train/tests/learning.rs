@@ -5,6 +5,7 @@ use burn::prelude::*;
 use graspforge_pipeline::{Engine, Recipe, RecipeFile, RunOptions, Store};
 use graspforge_stages::targets::scene_targets;
 use graspforge_train::batch::make_batch;
+use graspforge_train::checkpoint::Checkpoint;
 use graspforge_train::example::{Cloud, build_example};
 use graspforge_train::fit::{adam, evaluate, step};
 use graspforge_train::loss::LossWeights;
@@ -72,6 +73,8 @@ fn synthetic(cfg: &NetConfig, seed: u64) -> Example {
         points,
         normals,
         grasp_direction,
+        centre_points: Vec::new(),
+        centre_gcs: Vec::new(),
     }
 }
 
@@ -429,4 +432,52 @@ fn training_gives_the_same_weights_at_1_and_2_threads() {
         SimGraspNet::new(&cfg, 3, &Device::flex()).weights(),
         "no step changed the weights"
     );
+}
+
+/// An epoch checkpoint holds the whole training state: a network and optimizer rebuilt from
+/// one after step 2 take steps 3 and 4 to the same weights, bit for bit, as a run that never
+/// stopped. Adam's moments and step count are in it (a fresh Adam from the same weights
+/// lands elsewhere, which the last assertion checks, so the test cannot pass without them).
+#[test]
+fn a_checkpoint_resumes_training_bit_for_bit() {
+    let cfg = micro();
+    let dev = Device::flex().autodiff();
+    let w = LossWeights::default();
+    let ex: Vec<Example> = (0..4).map(|i| synthetic(&cfg, 10 + i)).collect();
+    let batch = |i: usize| make_batch(&cfg, &[&ex[i]], &dev);
+    let lr = 1e-2;
+    let mut model = SimGraspNet::new(&cfg, 3, &dev);
+    let mut optim = adam();
+    for i in 0..2 {
+        model = step(model, &mut optim, &cfg, &batch(i), &w, lr).0;
+    }
+    let bytes = Checkpoint::capture(2, &[], &model, &optim)
+        .unwrap()
+        .to_bytes();
+    let mut straight = model;
+    for i in 2..4 {
+        straight = step(straight, &mut optim, &cfg, &batch(i), &w, lr).0;
+    }
+    let c = Checkpoint::from_bytes(&bytes).unwrap();
+    assert_eq!(c.epochs_done, 2);
+    let resume = |with_optimizer: bool| {
+        // A network built afresh from another seed: every weight must come from the file.
+        let mut m = SimGraspNet::new(&cfg, 99, &dev);
+        m.set_weights(&c.weights, &dev).unwrap();
+        let mut o = adam();
+        if with_optimizer {
+            o = o.load_record(c.optimizer_record().unwrap());
+        }
+        for i in 2..4 {
+            m = step(m, &mut o, &cfg, &batch(i), &w, lr).0;
+        }
+        m.weights()
+    };
+    assert!(resume(true) == straight.weights(), "resumed weights differ");
+    assert!(
+        resume(false) != straight.weights(),
+        "the optimizer state made no difference"
+    );
+    // A truncated checkpoint is an error, not a silent restart.
+    assert!(Checkpoint::from_bytes(&bytes[..bytes.len() - 1]).is_err());
 }

@@ -1,7 +1,7 @@
 //! Layers: a shared MLP (a 1×1 convolution is a linear map over the channels of every point)
 //! and a deterministic initialisation keyed by each layer's path.
 
-use burn::module::Param;
+use burn::module::{Param, ParamId};
 use burn::nn::Linear;
 use burn::prelude::*;
 use burn::tensor::activation::relu;
@@ -19,9 +19,26 @@ pub fn linear(d_in: usize, d_out: usize, seed: u64, path: &str, device: &Device)
     let w = draw(d_in * d_out);
     let b = draw(d_out);
     Linear {
-        weight: Param::from_data(TensorData::new(w, [d_in, d_out]), device),
-        bias: Some(Param::from_data(TensorData::new(b, [d_out]), device)),
+        weight: param(
+            TensorData::new(w, [d_in, d_out]),
+            &format!("{path}.weight"),
+            device,
+        ),
+        bias: Some(param(
+            TensorData::new(b, [d_out]),
+            &format!("{path}.bias"),
+            device,
+        )),
     }
+}
+
+/// A trainable parameter whose id is derived from its path, not drawn at random: the
+/// optimizer's state is keyed by parameter id, so a checkpoint's Adam moments find their
+/// weights again in a network built afresh (`checkpoint`).
+pub fn param<const D: usize>(data: TensorData, path: &str, device: &Device) -> Param<Tensor<D>> {
+    let mut p = Param::from_data(data, device);
+    p.id = ParamId::from(graspforge_pipeline::derive_seed(0, "train.param", path));
+    p
 }
 
 /// Linear layers with a ReLU after each (and after the last unless `last_linear`).

@@ -238,11 +238,16 @@ impl SimGraspNet {
         for (path, l) in self.linears_mut() {
             let dims = l.weight.val().dims();
             let w = get(&format!("{path}.weight"), &dims)?;
+            // The ids stay: the optimizer's state is keyed by them (`checkpoint`).
+            let id = l.weight.id;
             l.weight = Param::from_data(TensorData::new(w, dims), device);
+            l.weight.id = id;
             if let Some(b) = &l.bias {
-                let dims = b.val().dims();
+                let (id, dims) = (b.id, b.val().dims());
                 let v = get(&format!("{path}.bias"), &dims)?;
-                l.bias = Some(Param::from_data(TensorData::new(v, dims), device));
+                let mut p = Param::from_data(TensorData::new(v, dims), device);
+                p.id = id;
+                l.bias = Some(p);
             }
         }
         Ok(())

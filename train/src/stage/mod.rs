@@ -25,12 +25,19 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::batch::make_batch;
+use crate::checkpoint::{Checkpoint, MetricRow};
 use crate::example::{Cloud, Example, ExampleOptions, build_example};
-use crate::fit::{LossValues, adam, evaluate, step};
+use crate::fit::{LossValues, adam, evaluate_with_affordance, step};
 use crate::loss::LossWeights;
+use crate::metrics::spearman;
 use crate::net::{NetConfig, SimGraspNet};
 
 pub const NAME: &str = names::TRAIN;
+
+/// The scratch file holding the last epoch checkpoint.
+const CHECKPOINT: &str = "epoch-checkpoint";
+/// Scenes whose examples are built ahead of the training step.
+const PREFETCH: usize = 2;
 
 /// Which network shape (see docs/training.md).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -255,6 +262,20 @@ impl Stage for Train {
         let dev = Device::flex().autodiff();
         let mut model = SimGraspNet::new(&cfg, ctx.seed, &dev);
         let mut optim = adam();
+        let mut rows: Vec<MetricRow> = Vec::new();
+        // Resume from the last epoch checkpoint of this very key, if a run was killed.
+        let mut first_epoch = 0;
+        if let Some(bytes) = ctx.scratch.load(CHECKPOINT)? {
+            let c = Checkpoint::from_bytes(&bytes).map_err(StageError::caused_by)?;
+            if c.epochs_done <= p.epochs {
+                model
+                    .set_weights(&c.weights, &dev)
+                    .map_err(StageError::caused_by)?;
+                optim = optim.load_record(c.optimizer_record().map_err(StageError::caused_by)?);
+                rows = c.rows;
+                first_epoch = c.epochs_done;
+            }
+        }
         let train_opts = ExampleOptions {
             augment: p.augment,
             soft_approach: p.soft_approach,
@@ -266,10 +287,10 @@ impl Stage for Train {
         };
         let batch = p.batch_size as usize;
         // Progress counts the train scenes read, over all epochs.
-        ctx.progress
-            .items(plan.train.len() as u64 * p.epochs as u64);
-        let mut rows: Vec<(u32, &'static str, u32, [f64; 4], f64, f64)> = Vec::new();
-        for epoch in 0..p.epochs {
+        let per_epoch = plan.train.len() as u64;
+        ctx.progress.items(per_epoch * p.epochs as u64);
+        ctx.progress.done(per_epoch * first_epoch as u64);
+        for epoch in first_epoch..p.epochs {
             let t0 = Instant::now();
             let mut order = plan.train.clone();
             order.shuffle(&mut ChaCha8Rng::seed_from_u64(derive_seed(
@@ -278,83 +299,128 @@ impl Stage for Train {
                 &epoch.to_string(),
             )));
             let mut sums = Sums::default();
-            let mut pending: Vec<Example> = Vec::new();
             let draw = format!("train.example.{epoch}");
+            let mut pending: Vec<Example> = Vec::new();
             let mut run_batch = |pending: &mut Vec<Example>, model: SimGraspNet| -> SimGraspNet {
                 let take: Vec<Example> = pending.drain(..pending.len().min(batch)).collect();
                 let refs: Vec<&Example> = take.iter().collect();
                 let b = make_batch(&cfg, &refs, &dev);
                 let (m, v) = step(model, &mut optim, &cfg, &b, &w, p.lr);
                 sums.add(v, take.len());
+                ctx.progress.message(&format!(
+                    "epoch {}/{}  loss {:.3}  {:.1} examples/s",
+                    epoch + 1,
+                    p.epochs,
+                    sums.mean()[3],
+                    sums.n as f64 / t0.elapsed().as_secs_f64().max(1e-9)
+                ));
                 m
             };
-            for scene in &order {
-                pending.extend(Self::scene_examples(
-                    p,
-                    &cfg,
-                    ctx,
-                    scene,
-                    &train_opts,
-                    &draw,
-                )?);
-                ctx.progress.done(1);
-                while pending.len() >= batch {
+            // A second thread reads and builds the next scenes' examples (at most PREFETCH
+            // scenes ahead) while this one trains: memory holds a few scenes, never the split.
+            model = std::thread::scope(|sc| -> Result<SimGraspNet, StageError> {
+                let (tx, rx) = std::sync::mpsc::sync_channel(PREFETCH);
+                let (order, draw, opts, cfg) = (&order, &draw, &train_opts, &cfg);
+                sc.spawn(move || {
+                    for scene in order {
+                        let r = Self::scene_examples(p, cfg, ctx, scene, opts, draw);
+                        let failed = r.is_err();
+                        if tx.send(r).is_err() || failed {
+                            break;
+                        }
+                    }
+                });
+                let mut model = model;
+                for examples in rx {
+                    pending.extend(examples?);
+                    ctx.progress.done(1);
+                    while pending.len() >= batch {
+                        model = run_batch(&mut pending, model);
+                    }
+                }
+                while !pending.is_empty() {
                     model = run_batch(&mut pending, model);
                 }
-            }
-            while !pending.is_empty() {
-                model = run_batch(&mut pending, model);
-            }
-            let secs = t0.elapsed().as_secs_f64();
-            rows.push((epoch, "train", sums.n, sums.mean(), p.lr, secs));
+                Ok(model)
+            })?;
+            let row = |split: &str, sums: &Sums, secs: f64, spearman: Option<f64>| MetricRow {
+                epoch,
+                split: split.to_string(),
+                examples: sums.n,
+                losses: sums.mean(),
+                lr: p.lr,
+                wall_seconds: secs,
+                centre_spearman: spearman,
+            };
+            rows.push(row("train", &sums, t0.elapsed().as_secs_f64(), None));
             if !plan.val.is_empty() {
+                ctx.progress
+                    .message(&format!("epoch {}/{}  validating", epoch + 1, p.epochs));
                 let t0 = Instant::now();
                 let frozen = model.valid();
                 let plain = dev.clone().without_autodiff();
                 let mut sums = Sums::default();
+                let (mut predicted, mut truth) = (Vec::new(), Vec::new());
                 for scene in &plan.val {
                     let ex = Self::scene_examples(p, &cfg, ctx, scene, &val_opts, "train.val")?;
                     for chunk in ex.chunks(batch) {
                         let refs: Vec<&Example> = chunk.iter().collect();
                         let b = make_batch(&cfg, &refs, &plain);
-                        sums.add(evaluate(&frozen, &cfg, &b, &w), chunk.len());
+                        let (v, a) = evaluate_with_affordance(&frozen, &cfg, &b, &w);
+                        sums.add(v, chunk.len());
+                        for (j, e) in chunk.iter().enumerate() {
+                            for (&i, &g) in e.centre_points.iter().zip(&e.centre_gcs) {
+                                predicted.push(a[j * cfg.points + i as usize] as f64);
+                                truth.push(g as f64);
+                            }
+                        }
                     }
                 }
-                rows.push((
-                    epoch,
-                    "val",
-                    sums.n,
-                    sums.mean(),
-                    p.lr,
-                    t0.elapsed().as_secs_f64(),
-                ));
+                let rho = spearman(&predicted, &truth);
+                rows.push(row("val", &sums, t0.elapsed().as_secs_f64(), rho));
             }
+            let c = Checkpoint::capture(epoch + 1, &rows, &model, &optim)
+                .map_err(StageError::caused_by)?;
+            ctx.scratch.save(CHECKPOINT, &c.to_bytes())?;
         }
         let mut out = ShardOutput::default();
-        let last = |split: &str| rows.iter().rev().find(|r| r.1 == split).map(|r| r.3[3]);
-        if let Some(v) = last("train") {
-            out.metrics.insert("final.train.total".into(), v);
+        let last = |split: &str| rows.iter().rev().find(|r| r.split == split);
+        if let Some(r) = last("train") {
+            out.metrics.insert("final.train.total".into(), r.losses[3]);
         }
-        if let Some(v) = last("val") {
-            out.metrics.insert("final.val.total".into(), v);
+        if let Some(r) = last("val") {
+            out.metrics.insert("final.val.total".into(), r.losses[3]);
+            if let Some(rho) = r.centre_spearman {
+                out.metrics.insert("final.val.centre_spearman".into(), rho);
+            }
         }
         out.metrics.insert("epochs".into(), p.epochs as f64);
+        out.metrics
+            .insert("resumed_at_epoch".into(), first_epoch as f64);
         let err = StageError::caused_by;
-        let f = |k: usize| Arc::new(Float64Array::from_iter_values(rows.iter().map(|r| r.3[k])));
+        let f = |k: usize| {
+            Arc::new(Float64Array::from_iter_values(
+                rows.iter().map(|r| r.losses[k]),
+            ))
+        };
         let metrics = BatchBuilder::new(&schema::training_metrics())
             .array(
                 "epoch",
-                Arc::new(UInt32Array::from_iter_values(rows.iter().map(|r| r.0))),
+                Arc::new(UInt32Array::from_iter_values(rows.iter().map(|r| r.epoch))),
             )
             .map_err(err)?
             .array(
                 "split",
-                Arc::new(StringArray::from_iter_values(rows.iter().map(|r| r.1))),
+                Arc::new(StringArray::from_iter_values(
+                    rows.iter().map(|r| r.split.as_str()),
+                )),
             )
             .map_err(err)?
             .array(
                 "examples",
-                Arc::new(UInt32Array::from_iter_values(rows.iter().map(|r| r.2))),
+                Arc::new(UInt32Array::from_iter_values(
+                    rows.iter().map(|r| r.examples),
+                )),
             )
             .map_err(err)?
             .array("affordance", f(0))
@@ -367,18 +433,28 @@ impl Stage for Train {
             .map_err(err)?
             .array(
                 "lr",
-                Arc::new(Float64Array::from_iter_values(rows.iter().map(|r| r.4))),
+                Arc::new(Float64Array::from_iter_values(rows.iter().map(|r| r.lr))),
             )
             .map_err(err)?
             .array(
                 "wall_seconds",
-                Arc::new(Float64Array::from_iter_values(rows.iter().map(|r| r.5))),
+                Arc::new(Float64Array::from_iter_values(
+                    rows.iter().map(|r| r.wall_seconds),
+                )),
             )
             .map_err(err)?
             .array(
                 "examples_per_second",
                 Arc::new(Float64Array::from_iter_values(
-                    rows.iter().map(|r| r.2 as f64 / r.5.max(1e-9)),
+                    rows.iter()
+                        .map(|r| r.examples as f64 / r.wall_seconds.max(1e-9)),
+                )),
+            )
+            .map_err(err)?
+            .array(
+                "centre_spearman",
+                Arc::new(Float64Array::from_iter(
+                    rows.iter().map(|r| r.centre_spearman),
                 )),
             )
             .map_err(err)?
