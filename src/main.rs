@@ -59,6 +59,9 @@ enum Command {
     /// Write a trainer-ready Parquet view: one row per point cloud with points, normals,
     /// per-point GCS and the centre/approach/grasp targets, partitioned by split.
     Export(cmd::analysis::ExportArgs),
+    /// The `train` stage's learning curves: loss terms on train and val per epoch, the
+    /// centre Spearman and speed, as a table or JSON, and as a PNG with --out.
+    TrainReport(cmd::analysis::TrainReportArgs),
 }
 
 fn main() -> ExitCode {
@@ -83,6 +86,7 @@ fn main() -> ExitCode {
         Command::Audit(a) => cmd::analysis::audit(a, registry()),
         Command::Diff(a) => cmd::analysis::diff(a, registry()),
         Command::Export(a) => cmd::analysis::export(a, registry()),
+        Command::TrainReport(a) => cmd::analysis::train_report(a, registry()),
     };
     match done {
         Ok(code) => code,

@@ -8,6 +8,7 @@ pub mod audit;
 pub mod diff;
 pub mod export;
 pub mod report;
+pub mod training;
 
 /// Every stage this build knows (this crate adds none).
 pub fn registry() -> Registry {

@@ -12,7 +12,7 @@ use crate::audit::{AuditReport, Rate, render_text};
 
 static FONT: OnceLock<Result<(), String>> = OnceLock::new();
 
-fn font() -> Result<(), String> {
+pub(crate) fn font() -> Result<(), String> {
     FONT.get_or_init(|| {
         plotters::style::register_font(
             "sans-serif",
