@@ -79,6 +79,23 @@ fn train_uses_train_and_val_scenes_only_commits_its_tables_and_is_cached() {
     .unwrap();
     assert_eq!(cfg["net"]["points"], 256);
     assert_eq!(cfg["loss"]["approach"], 95.0);
+    // train-report reads the same rows back: per epoch train and val, and a PNG.
+    let o = gf(
+        dir.path(),
+        &["train-report", "--store", "s", "--json", "--out", "plots"],
+    );
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let rep = json(&o);
+    let epochs = rep["epochs"].as_array().unwrap();
+    assert_eq!(epochs.len(), 2, "{rep}");
+    for e in epochs {
+        assert!(e["train"]["total"].as_f64().unwrap() > 0.0, "{e}");
+        assert!(e["val"]["total"].as_f64().unwrap() > 0.0, "{e}");
+    }
+    let png = std::fs::read(dir.path().join("plots/training-loss.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let o = gf(dir.path(), &["train-report", "--store", "s"]);
+    assert!(text(&o).contains("val loss"), "{}", text(&o));
     // Cached like any stage; a training parameter makes only `train` stale.
     let r = dir.path().join("chain.toml");
     let o = run_json(dir.path(), r.to_str().unwrap(), "s", &[]);
