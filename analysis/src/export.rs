@@ -35,6 +35,8 @@ pub struct ExportReport {
     pub out: String,
     pub points: usize,
     pub files: Vec<ExportedFile>,
+    /// Scenes `scenes` rejected (in its rejects table with the reason): nothing to export.
+    pub rejected_scenes: Vec<String>,
 }
 
 fn stage_err(scene: &str) -> impl Fn(StageError) -> PipelineError + '_ {
@@ -76,6 +78,7 @@ pub fn export_training(
     let table = schema::training();
     let io = |p: &Path, e: std::io::Error| PipelineError::Usage(format!("{}: {e}", p.display()));
     let mut files = Vec::new();
+    let mut rejected_scenes = Vec::new();
     engine.with_inputs(recipe, |inputs| -> Result<(), PipelineError> {
         for scene in &scenes {
             let err = stage_err(scene);
@@ -84,10 +87,11 @@ pub fn export_training(
             let b = inputs
                 .read(graspforge_stages::names::SCENES, scene, ss::SCENES)
                 .map_err(&err)?;
-            let b = b
-                .iter()
-                .find(|b| b.num_rows() > 0)
-                .ok_or_else(|| err(StageError::new("no scenes row (was it rejected?)")))?;
+            // A scene `scenes` rejected (it never settled) has no row: no clouds, no labels.
+            let Some(b) = b.iter().find(|b| b.num_rows() > 0) else {
+                rejected_scenes.push(scene.clone());
+                continue;
+            };
             let r = Rows::new(ss::SCENES, b);
             let split = r.opt_str("split", 0).map_err(&err)?;
             let tag = r.opt_str("tag", 0).map_err(&err)?;
@@ -265,5 +269,6 @@ pub fn export_training(
         out: out.display().to_string(),
         points,
         files,
+        rejected_scenes,
     })
 }

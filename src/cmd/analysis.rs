@@ -241,6 +241,13 @@ pub fn export(a: ExportArgs, registry: Registry) -> Result<ExitCode> {
             "wrote {} (at most {} points per cloud)",
             rep.out, rep.points
         );
+        if !rep.rejected_scenes.is_empty() {
+            println!(
+                "skipped {} scenes that `scenes` rejected (see its rejects table): {}",
+                rep.rejected_scenes.len(),
+                rep.rejected_scenes.join(", ")
+            );
+        }
     }
     Ok(ExitCode::SUCCESS)
 }
