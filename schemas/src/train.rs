@@ -22,7 +22,7 @@ table! {
             field("lr", DataType::Float64, false, "", "learning rate of the epoch"),
             field("wall_seconds", DataType::Float64, false, "s", "time the epoch's pass over the split took (not part of any key; differs run to run)"),
             field("examples_per_second", DataType::Float64, false, "1/s", "examples / wall_seconds"),
-            field("centre_spearman", DataType::Float64, true, "", "val rows: Spearman correlation of the predicted affordance vs the true GCS at the grasp centres the clouds see (null on train rows, or with fewer than 3 centres)"),
+            field("centre_spearman", DataType::Float64, true, "", "val rows: Spearman correlation of the predicted affordance vs the true GCS at the grasp centres a cloud sees, averaged over the val clouds that have at least 3 such centres and not all of one GCS (null on train rows, and when no cloud qualifies)"),
         ],
     }
 }
@@ -47,7 +47,7 @@ table! {
         doc: "One row: the resolved network configuration, loss weights and example options, as JSON. Key: none (one row).",
         fields: vec![
             field("preset", DataType::Utf8, false, "", "the `train.preset` the configuration came from"),
-            field("config", DataType::Utf8, false, "", "JSON: {net, loss, examples}"),
+            field("config", DataType::Utf8, false, "", "JSON: {net, loss, examples, inputs}: inputs gives the shape of each array of one example as the loader feeds the network"),
         ],
     }
 }

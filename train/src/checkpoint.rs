@@ -31,12 +31,53 @@ pub struct MetricRow {
     pub centre_spearman: Option<f64>,
 }
 
+/// A `MetricRow` with its floats as their bits: exact, and NaN or ∞ survive (JSON has
+/// neither), so a resumed run's rows equal an uninterrupted one's.
+#[derive(Serialize, Deserialize)]
+struct RowBits {
+    epoch: u32,
+    split: String,
+    examples: u32,
+    losses: [u64; 4],
+    lr: u64,
+    wall_seconds: u64,
+    centre_spearman: Option<u64>,
+}
+
+impl From<&MetricRow> for RowBits {
+    fn from(r: &MetricRow) -> Self {
+        RowBits {
+            epoch: r.epoch,
+            split: r.split.clone(),
+            examples: r.examples,
+            losses: r.losses.map(f64::to_bits),
+            lr: r.lr.to_bits(),
+            wall_seconds: r.wall_seconds.to_bits(),
+            centre_spearman: r.centre_spearman.map(f64::to_bits),
+        }
+    }
+}
+
+impl From<RowBits> for MetricRow {
+    fn from(r: RowBits) -> Self {
+        MetricRow {
+            epoch: r.epoch,
+            split: r.split,
+            examples: r.examples,
+            losses: r.losses.map(f64::from_bits),
+            lr: f64::from_bits(r.lr),
+            wall_seconds: f64::from_bits(r.wall_seconds),
+            centre_spearman: r.centre_spearman.map(f64::from_bits),
+        }
+    }
+}
+
 #[derive(Serialize, Deserialize)]
 struct Header {
     format: u32,
     /// Epochs finished (the next one to run).
     epochs_done: u32,
-    rows: Vec<MetricRow>,
+    rows: Vec<RowBits>,
     weights: Vec<(String, Vec<usize>)>,
     optimizer_bytes: usize,
 }
@@ -80,7 +121,7 @@ impl Checkpoint {
         let header = Header {
             format: FORMAT,
             epochs_done: self.epochs_done,
-            rows: self.rows.clone(),
+            rows: self.rows.iter().map(RowBits::from).collect(),
             weights: self
                 .weights
                 .iter()
@@ -137,7 +178,7 @@ impl Checkpoint {
         }
         Ok(Checkpoint {
             epochs_done: h.epochs_done,
-            rows: h.rows,
+            rows: h.rows.into_iter().map(MetricRow::from).collect(),
             weights,
             optimizer: b[at..].to_vec(),
         })

@@ -22,6 +22,19 @@ pub struct ExampleOptions {
     pub tilt_deg: f32,
     /// Approach target: the binary ADS (released) or the normalised ADS itself (soft).
     pub soft_approach: bool,
+    /// Keep only the cloud's points within this margin (m) of the objects' bounding box in
+    /// x and y before sampling: the table beyond the clutter holds no grasp and, uncropped,
+    /// most sampled points (95% on `train-cpu.toml`). None keeps the whole cloud (released).
+    #[serde(default)]
+    pub crop_margin: Option<f32>,
+    /// Weigh the affordance loss so the known table points and the known object points count
+    /// half each (the released loss averages over all points, most of them the table's).
+    #[serde(default)]
+    pub balance_affordance: bool,
+    /// Match the grasp centres to sampled points (`Example::centre_points`), for the
+    /// validation metric; not a training input, so not in the config.
+    #[serde(skip)]
+    pub centre_pairs: bool,
 }
 
 impl Default for ExampleOptions {
@@ -33,6 +46,9 @@ impl Default for ExampleOptions {
             scale_max: 1.2,
             tilt_deg: 30.0,
             soft_approach: false,
+            crop_margin: None,
+            balance_affordance: false,
+            centre_pairs: false,
         }
     }
 }
@@ -42,7 +58,9 @@ impl Default for ExampleOptions {
 pub struct Example {
     pub points: Vec<[f32; 3]>,
     pub normals: Vec<[f32; 3]>,
-    /// Dense GCS per point and whether it is known (1/0).
+    /// Dense GCS per point, and the weight of each point's term in the affordance loss: 0
+    /// where the GCS is unknown, else 1, or with `balance_affordance` the weight that gives
+    /// the known table points and the known object points half the loss each.
     pub gcs: Vec<f32>,
     pub gcs_known: Vec<f32>,
     /// Object instance per point (0: the table).
@@ -86,6 +104,58 @@ fn d2(a: [f32; 3], b: [f32; 3]) -> f32 {
     (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)
 }
 
+/// The cloud's point indices inside the objects' xy bounding box grown by `margin` (all of
+/// them without a margin, or when the cloud has no object point).
+fn crop(cloud: &Cloud, margin: Option<f32>) -> Vec<usize> {
+    let n = cloud.instances.len();
+    let Some(m) = margin else {
+        return (0..n).collect();
+    };
+    let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+    for i in (0..n).filter(|&i| cloud.instances[i] != 0) {
+        for k in 0..2 {
+            lo[k] = lo[k].min(cloud.points[3 * i + k]);
+            hi[k] = hi[k].max(cloud.points[3 * i + k]);
+        }
+    }
+    if lo[0] > hi[0] {
+        return (0..n).collect();
+    }
+    (0..n)
+        .filter(|&i| {
+            (0..2).all(|k| {
+                let x = cloud.points[3 * i + k];
+                x >= lo[k] - m && x <= hi[k] + m
+            })
+        })
+        .collect()
+}
+
+/// Per point: 0 where the GCS is unknown, else 1, or (`balance`) K/(2·n) with n the known
+/// points of the point's kind (table or object) and K all known points, so each kind carries
+/// half of the loss and the weights still sum to K.
+fn affordance_weights(known: &[u8], instances: &[u32], balance: bool) -> Vec<f32> {
+    let table = |i: usize| instances[i] == 0;
+    let (mut nt, mut no) = (0usize, 0usize);
+    for (i, &k) in known.iter().enumerate() {
+        if k == 1 {
+            if table(i) {
+                nt += 1;
+            } else {
+                no += 1;
+            }
+        }
+    }
+    let all = (nt + no) as f32;
+    (0..known.len())
+        .map(|i| match (known[i] == 1, balance && nt > 0 && no > 0) {
+            (false, _) => 0.0,
+            (true, false) => 1.0,
+            (true, true) => all / (2.0 * if table(i) { nt } else { no } as f32),
+        })
+        .collect()
+}
+
 /// Build the example of `cloud` of `scene`, drawing every random choice from `seed`.
 pub fn build_example(
     scene: &str,
@@ -109,10 +179,14 @@ pub fn build_example(
         return Err(err("no grasp centres"));
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let pool = crop(cloud, opts.crop_margin);
     // Points: a uniform subset, or all of them and then repeats drawn with replacement.
-    let mut idx = subsample(n_cloud, cfg.points, rng.random());
+    let mut idx: Vec<usize> = subsample(pool.len(), cfg.points, rng.random())
+        .into_iter()
+        .map(|i| pool[i])
+        .collect();
     while idx.len() < cfg.points {
-        idx.push(rng.random_range(0..n_cloud));
+        idx.push(pool[rng.random_range(0..pool.len())]);
     }
     let at = |v: &[f32], i: usize| [v[3 * i], v[3 * i + 1], v[3 * i + 2]];
     let world: Vec<f32> = idx.iter().flat_map(|&i| at(cloud.points, i)).collect();
@@ -212,7 +286,7 @@ pub fn build_example(
         points,
         normals,
         gcs,
-        gcs_known: gcs_known.into_iter().map(f32::from).collect(),
+        gcs_known: affordance_weights(&gcs_known, &ids, opts.balance_affordance),
         instances: ids,
         seeds,
         grasp_class: Vec::with_capacity(m),
@@ -230,7 +304,7 @@ pub fn build_example(
     // × s / radius.
     let reach = (CENTRE_MATCH * s / radius).powi(2);
     for (c, centre) in centres.iter().enumerate() {
-        if t.gcs_known[c] != 1 {
+        if !opts.centre_pairs || t.gcs_known[c] != 1 {
             continue;
         }
         let best = (0..cfg.points)

@@ -368,6 +368,34 @@ fn fit_two(examples: &[Example], cfg: &NetConfig, steps: usize) -> Fit {
 fn the_network_overfits_two_scenes() {
     let (scenes, cfg) = two_scenes(1);
     let examples: Vec<Example> = scenes.into_iter().flatten().collect();
+    // What model_config tells external readers is what the loader really builds.
+    let shapes = cfg.input_shapes();
+    for e in &examples {
+        let got = [
+            ("points", vec![e.points.len(), 3]),
+            ("normals", vec![e.normals.len(), 3]),
+            ("gcs", vec![e.gcs.len()]),
+            ("gcs_known", vec![e.gcs_known.len()]),
+            ("seeds", vec![e.seeds.len()]),
+            ("grasp_direction", vec![e.grasp_direction.len(), 3]),
+            (
+                "approach",
+                vec![e.seeds.len(), e.approach.len() / e.seeds.len()],
+            ),
+            (
+                "approach_known",
+                vec![e.seeds.len(), e.approach_known.len() / e.seeds.len()],
+            ),
+            ("grasp", vec![e.seeds.len(), e.grasp.len() / e.seeds.len()]),
+            (
+                "grasp_known",
+                vec![e.seeds.len(), e.grasp_known.len() / e.seeds.len()],
+            ),
+        ];
+        for (name, shape) in got {
+            assert_eq!(shapes[name], shape, "{name}");
+        }
+    }
     let known: f32 = examples
         .iter()
         .map(|e| e.grasp_known.iter().sum::<f32>())

@@ -314,7 +314,11 @@ impl Engine {
         let mut removed = Vec::new();
         let mut bytes = 0;
         let mut kept_recent = 0;
-        for e in self.store.list(STAGES_PREFIX)? {
+        // Unnamed shard files, and scratch files (a long shard's working state: a run killed
+        // and not resumed within the grace period leaves them; a live one rewrites its
+        // checkpoint every epoch).
+        let scratch = self.store.list(SCRATCH_PREFIX)?;
+        for e in self.store.list(STAGES_PREFIX)?.into_iter().chain(scratch) {
             if log.names(&e.path) {
                 continue;
             }

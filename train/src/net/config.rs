@@ -165,6 +165,33 @@ impl NetConfig {
         self.angles * self.depths
     }
 
+    /// The shape of each array of one training example, as the loader hands it to the
+    /// network (`Example`; a batch stacks B of them along the first axis). Written into
+    /// `model_config` so an external reader can check its tensors against it
+    /// (examples/python/check_training_inputs.py); a test checks it against real examples.
+    pub fn input_shapes(&self) -> std::collections::BTreeMap<&'static str, Vec<usize>> {
+        let (n, m, v, ad) = (
+            self.points,
+            self.seeds,
+            self.approach_classes,
+            self.grasp_logits(),
+        );
+        [
+            ("points", vec![n, 3]),
+            ("normals", vec![n, 3]),
+            ("gcs", vec![n]),
+            ("gcs_known", vec![n]),
+            ("seeds", vec![m]),
+            ("grasp_direction", vec![m, 3]),
+            ("approach", vec![m, v]),
+            ("approach_known", vec![m, v]),
+            ("grasp", vec![m, ad]),
+            ("grasp_known", vec![m, ad]),
+        ]
+        .into_iter()
+        .collect()
+    }
+
     /// Every count positive, every MLP non-empty, one FP layer per SA layer, centroids
     /// decreasing and no more seeds than points.
     pub fn check(&self) -> Result<(), TrainError> {

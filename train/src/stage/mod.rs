@@ -12,7 +12,8 @@ use arrow_array::{Float64Array, RecordBatch, StringArray, UInt32Array};
 use burn::prelude::*;
 use graspforge_pipeline::params::{Finite, POSITIVE};
 use graspforge_pipeline::{
-    PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError, StageInfo, derive_seed,
+    ParamProblem, PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError, StageInfo,
+    derive_seed,
 };
 use graspforge_schemas::{BatchBuilder, clouds as cschema, train as schema};
 use graspforge_stages::arrays::lists;
@@ -36,8 +37,32 @@ pub const NAME: &str = names::TRAIN;
 
 /// The scratch file holding the last epoch checkpoint.
 const CHECKPOINT: &str = "epoch-checkpoint";
-/// Scenes whose examples are built ahead of the training step.
+/// Scenes whose examples wait, built, for the training step (one more is being built).
 const PREFETCH: usize = 2;
+
+/// The state a checkpoint holds, loaded into `model` and a fresh optimizer: (optimizer,
+/// metric rows, epochs done).
+fn resume(
+    bytes: &[u8],
+    epochs: u32,
+    model: &mut SimGraspNet,
+    optim: burn::optim::ModuleOptimizer,
+    dev: &Device,
+) -> Result<(burn::optim::ModuleOptimizer, Vec<MetricRow>, u32), crate::TrainError> {
+    let c = Checkpoint::from_bytes(bytes)?;
+    if c.epochs_done > epochs {
+        return Err(crate::TrainError::Checkpoint(format!(
+            "{} epochs done, the recipe asks for {epochs}",
+            c.epochs_done
+        )));
+    }
+    model.set_weights(&c.weights, dev)?;
+    Ok((
+        optim.load_record(c.optimizer_record()?),
+        c.rows,
+        c.epochs_done,
+    ))
+}
 
 /// Which network shape (see docs/training.md).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -62,11 +87,41 @@ pub enum CloudChoice {
     Both,
 }
 
+/// Which burn backend trains.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TrainBackend {
+    /// burn's flex CPU backend (every build).
+    Cpu,
+    /// CUDA, GPU 0 (a build with the `cuda` feature: `cargo build --release --features cuda`).
+    Cuda,
+}
+
+impl TrainBackend {
+    /// The device, or why this build cannot give it.
+    pub fn device(self) -> Result<Device, String> {
+        match self {
+            TrainBackend::Cpu => Ok(Device::flex()),
+            #[cfg(feature = "cuda")]
+            TrainBackend::Cuda => Ok(Device::cuda(0)),
+            #[cfg(not(feature = "cuda"))]
+            TrainBackend::Cuda => Err(
+                "this build has no CUDA backend: rebuild with `cargo build --release --features cuda`"
+                    .into(),
+            ),
+        }
+    }
+}
+
 impl Finite for NetPreset {}
 impl Finite for CloudChoice {}
+impl Finite for TrainBackend {}
 
 graspforge_pipeline::params! {
     pub struct TrainParams {
+        /// Where to train: `cpu` (burn's flex backend) or `cuda` (a build with the `cuda`
+        /// feature). In the key: backends round differently, so their weights differ.
+        pub backend: TrainBackend = TrainBackend::Cpu, unit "choice";
         /// Network shape: `paper`, `cpu` or `tiny`.
         pub preset: NetPreset = NetPreset::Cpu, unit "choice";
         /// Clouds used as examples: `sv`, `mv` or `both`.
@@ -75,8 +130,13 @@ graspforge_pipeline::params! {
         pub epochs: u32 = 10, unit "count", range 1..;
         /// Examples per optimisation step (released: 8).
         pub batch_size: u32 = 4, unit "count", range 1..;
-        /// Adam learning rate (released: 1e-4 at batch 8, ×0.1 at epochs 30, 34, 38).
+        /// Adam learning rate at the first epoch (released: 1e-4 at batch 8).
         pub lr: f64 = 1e-3, unit "1", range POSITIVE;
+        /// Epochs (0-based) from which the learning rate is multiplied by `lr_decay` once
+        /// more, a step schedule (released: [30, 34, 38]); empty keeps it constant.
+        pub lr_milestones: Vec<u32> = Vec::new(), unit "list";
+        /// The factor applied at each milestone (released: 0.1).
+        pub lr_decay: f64 = 0.1, unit "1", range POSITIVE;
         /// Loss weight of the affordance term (released: 45).
         pub affordance_weight: f64 = 45.0, unit "1", range 0.0..;
         /// Loss weight of the approach term (released: 95).
@@ -87,10 +147,25 @@ graspforge_pipeline::params! {
         pub soft_approach: bool = false, unit "flag";
         /// Augment training examples (scale U(0.9, 1.2), rotation ±30° about x).
         pub augment: bool = true, unit "flag";
+        /// Crop each cloud to the objects' bounding box in x and y grown by this margin
+        /// before sampling its points (0 keeps the whole cloud, as released): uncropped,
+        /// the table is most of the points and the affordance head learns only "table = 0".
+        pub crop_margin: f64 = 0.05, unit "m", range 0.0..;
+        /// Weigh the affordance loss so the known table points and the known object points
+        /// count half each (false: a plain mean over known points, as released). Unbalanced,
+        /// the table (most points, target 0) teaches the head that up-facing, low, flat
+        /// surfaces score 0, which ranks the objects' best grasp spots last.
+        pub balance_affordance: bool = true, unit "flag";
     }
 }
 
 impl TrainParams {
+    /// The learning rate of `epoch` (0-based): `lr` × `lr_decay`^(milestones ≤ epoch).
+    pub fn lr_at(&self, epoch: u32) -> f64 {
+        let passed = self.lr_milestones.iter().filter(|&&m| m <= epoch).count();
+        self.lr * self.lr_decay.powi(passed as i32)
+    }
+
     pub fn net(&self) -> NetConfig {
         match self.preset {
             NetPreset::Paper => NetConfig::paper(),
@@ -208,6 +283,16 @@ impl Stage for Train {
         item_unit: Some("scenes"),
     };
 
+    fn check(&self, p: &TrainParams) -> Result<(), ParamProblem> {
+        if let Err(m) = p.backend.device() {
+            return ParamProblem::err("backend", m);
+        }
+        if let Err(e) = p.net().check() {
+            return ParamProblem::err("preset", e.to_string());
+        }
+        Ok(())
+    }
+
     fn plan(&self, _p: &TrainParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
         let scored: std::collections::BTreeSet<&str> = ctx
             .upstream(names::SCORES)?
@@ -259,37 +344,41 @@ impl Stage for Train {
         let cfg = p.net();
         cfg.check().map_err(StageError::caused_by)?;
         let w = p.weights();
-        let dev = Device::flex().autodiff();
+        let dev = p.backend.device().map_err(StageError::new)?.autodiff();
         let mut model = SimGraspNet::new(&cfg, ctx.seed, &dev);
         let mut optim = adam();
         let mut rows: Vec<MetricRow> = Vec::new();
-        // Resume from the last epoch checkpoint of this very key, if a run was killed.
+        // Resume from the last epoch checkpoint of this very key, if a run was killed. One
+        // that does not decode or fit (cut short, or from another build of this stage) is
+        // set aside, and training starts over: a bad working file must not block the shard.
         let mut first_epoch = 0;
+        let mut discarded = false;
         if let Some(bytes) = ctx.scratch.load(CHECKPOINT)? {
-            let c = Checkpoint::from_bytes(&bytes).map_err(StageError::caused_by)?;
-            if c.epochs_done <= p.epochs {
-                model
-                    .set_weights(&c.weights, &dev)
-                    .map_err(StageError::caused_by)?;
-                optim = optim.load_record(c.optimizer_record().map_err(StageError::caused_by)?);
-                rows = c.rows;
-                first_epoch = c.epochs_done;
+            match resume(&bytes, p.epochs, &mut model, optim.clone(), &dev) {
+                Ok((o, r, e)) => (optim, rows, first_epoch) = (o, r, e),
+                Err(_) => {
+                    model = SimGraspNet::new(&cfg, ctx.seed, &dev);
+                    discarded = true;
+                }
             }
         }
         let train_opts = ExampleOptions {
             augment: p.augment,
             soft_approach: p.soft_approach,
+            crop_margin: (p.crop_margin > 0.0).then_some(p.crop_margin as f32),
+            balance_affordance: p.balance_affordance,
             ..Default::default()
         };
         let val_opts = ExampleOptions {
             augment: false,
+            centre_pairs: true,
             ..train_opts.clone()
         };
         let batch = p.batch_size as usize;
         // Progress counts the train scenes read, over all epochs.
         let per_epoch = plan.train.len() as u64;
-        ctx.progress.items(per_epoch * p.epochs as u64);
-        ctx.progress.done(per_epoch * first_epoch as u64);
+        ctx.progress
+            .items(per_epoch * (p.epochs - first_epoch.min(p.epochs)) as u64);
         for epoch in first_epoch..p.epochs {
             let t0 = Instant::now();
             let mut order = plan.train.clone();
@@ -298,6 +387,7 @@ impl Stage for Train {
                 "train.order",
                 &epoch.to_string(),
             )));
+            let lr = p.lr_at(epoch);
             let mut sums = Sums::default();
             let draw = format!("train.example.{epoch}");
             let mut pending: Vec<Example> = Vec::new();
@@ -305,7 +395,7 @@ impl Stage for Train {
                 let take: Vec<Example> = pending.drain(..pending.len().min(batch)).collect();
                 let refs: Vec<&Example> = take.iter().collect();
                 let b = make_batch(&cfg, &refs, &dev);
-                let (m, v) = step(model, &mut optim, &cfg, &b, &w, p.lr);
+                let (m, v) = step(model, &mut optim, &cfg, &b, &w, lr);
                 sums.add(v, take.len());
                 ctx.progress.message(&format!(
                     "epoch {}/{}  loss {:.3}  {:.1} examples/s",
@@ -323,7 +413,21 @@ impl Stage for Train {
                 let (order, draw, opts, cfg) = (&order, &draw, &train_opts, &cfg);
                 sc.spawn(move || {
                     for scene in order {
-                        let r = Self::scene_examples(p, cfg, ctx, scene, opts, draw);
+                        // A panic here becomes this scene's error, message kept, instead
+                        // of a silently short epoch.
+                        let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                            Self::scene_examples(p, cfg, ctx, scene, opts, draw)
+                        }))
+                        .unwrap_or_else(|e| {
+                            let msg = e
+                                .downcast_ref::<String>()
+                                .cloned()
+                                .or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string()))
+                                .unwrap_or_else(|| "panic".into());
+                            Err(StageError::new(format!(
+                                "building the examples of scene {scene} panicked: {msg}"
+                            )))
+                        });
                         let failed = r.is_err();
                         if tx.send(r).is_err() || failed {
                             break;
@@ -348,7 +452,7 @@ impl Stage for Train {
                 split: split.to_string(),
                 examples: sums.n,
                 losses: sums.mean(),
-                lr: p.lr,
+                lr,
                 wall_seconds: secs,
                 centre_spearman: spearman,
             };
@@ -360,7 +464,10 @@ impl Stage for Train {
                 let frozen = model.valid();
                 let plain = dev.clone().without_autodiff();
                 let mut sums = Sums::default();
-                let (mut predicted, mut truth) = (Vec::new(), Vec::new());
+                // The centre metric ranks centres within each cloud (as a grasp policy
+                // ranks them) and averages over clouds; pooling clouds would mix their
+                // offsets into the ranking.
+                let mut per_cloud: Vec<f64> = Vec::new();
                 for scene in &plan.val {
                     let ex = Self::scene_examples(p, &cfg, ctx, scene, &val_opts, "train.val")?;
                     for chunk in ex.chunks(batch) {
@@ -369,14 +476,18 @@ impl Stage for Train {
                         let (v, a) = evaluate_with_affordance(&frozen, &cfg, &b, &w);
                         sums.add(v, chunk.len());
                         for (j, e) in chunk.iter().enumerate() {
-                            for (&i, &g) in e.centre_points.iter().zip(&e.centre_gcs) {
-                                predicted.push(a[j * cfg.points + i as usize] as f64);
-                                truth.push(g as f64);
-                            }
+                            let predicted: Vec<f64> = e
+                                .centre_points
+                                .iter()
+                                .map(|&i| a[j * cfg.points + i as usize] as f64)
+                                .collect();
+                            let truth: Vec<f64> = e.centre_gcs.iter().map(|&g| g as f64).collect();
+                            per_cloud.extend(spearman(&predicted, &truth));
                         }
                     }
                 }
-                let rho = spearman(&predicted, &truth);
+                let rho = (!per_cloud.is_empty())
+                    .then(|| per_cloud.iter().sum::<f64>() / per_cloud.len() as f64);
                 rows.push(row("val", &sums, t0.elapsed().as_secs_f64(), rho));
             }
             let c = Checkpoint::capture(epoch + 1, &rows, &model, &optim)
@@ -397,6 +508,9 @@ impl Stage for Train {
         out.metrics.insert("epochs".into(), p.epochs as f64);
         out.metrics
             .insert("resumed_at_epoch".into(), first_epoch as f64);
+        if discarded {
+            out.metrics.insert("checkpoint_discarded".into(), 1.0);
+        }
         let err = StageError::caused_by;
         let f = |k: usize| {
             Arc::new(Float64Array::from_iter_values(
@@ -485,7 +599,12 @@ impl Stage for Train {
             .map_err(err)?
             .finish()
             .map_err(err)?;
-        let config = serde_json::json!({ "net": cfg, "loss": w, "examples": train_opts });
+        let config = serde_json::json!({
+            "net": cfg,
+            "loss": w,
+            "examples": train_opts,
+            "inputs": cfg.input_shapes(),
+        });
         let cb = BatchBuilder::new(&schema::model_config())
             .array(
                 "preset",
@@ -509,5 +628,30 @@ impl Stage for Train {
         out.tables.insert(schema::MODEL_WEIGHTS.into(), vec![wb]);
         out.tables.insert(schema::MODEL_CONFIG.into(), vec![cb]);
         Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_learning_rate_steps_down_at_each_milestone() {
+        let p = TrainParams {
+            lr: 1e-3,
+            lr_milestones: vec![4, 2],
+            lr_decay: 0.1,
+            ..Default::default()
+        };
+        let got: Vec<f64> = (0..6).map(|e| p.lr_at(e)).collect();
+        let want = [1e-3, 1e-3, 1e-4, 1e-4, 1e-5, 1e-5];
+        for (g, w) in got.iter().zip(want) {
+            assert!((g - w).abs() < 1e-15, "{got:?}");
+        }
+        assert_eq!(
+            TrainParams::default().lr_at(100),
+            1e-3,
+            "constant by default"
+        );
     }
 }
