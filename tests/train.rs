@@ -96,6 +96,42 @@ fn train_uses_train_and_val_scenes_only_commits_its_tables_and_is_cached() {
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
     let o = gf(dir.path(), &["train-report", "--store", "s"]);
     assert!(text(&o).contains("val loss"), "{}", text(&o));
+    // A PyTorch user's view: the export at the network's point count gives the tensors the
+    // burn loader feeds the net, and the weights load as a state dict.
+    if let Some(py) = python() {
+        let script = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/examples/python/check_training_inputs.py"
+        );
+        // Export at `points` per cloud into `out`, then run the checker on it.
+        let check = |out: &str, points: &str| {
+            let o = gf(
+                dir.path(),
+                &[
+                    "export",
+                    "--training",
+                    out,
+                    "--points",
+                    points,
+                    "--store",
+                    "s",
+                ],
+            );
+            assert_eq!(code(&o), 0, "{}", text(&o));
+            std::process::Command::new(&py)
+                .current_dir(dir.path())
+                .args([script, out, "s"])
+                .output()
+                .unwrap()
+        };
+        let o = check("ex", "256");
+        assert_eq!(code(&o), 0, "{}", text(&o));
+        assert!(text(&o).contains("match what burn feeds"), "{}", text(&o));
+        // And it does catch a mismatch: an export at another point count.
+        let o = check("ex2", "200");
+        assert_eq!(code(&o), 1, "{}", text(&o));
+        assert!(text(&o).contains("MISMATCH"), "{}", text(&o));
+    }
     // Cached like any stage; a training parameter makes only `train` stale.
     let r = dir.path().join("chain.toml");
     let o = run_json(dir.path(), r.to_str().unwrap(), "s", &[]);
@@ -231,6 +267,47 @@ fn a_killed_training_run_resumes_from_its_last_epoch_checkpoint() {
     );
     let o = gf(dir.path(), &["verify", "--store", "killed"]);
     assert_eq!(code(&o), 0, "{}", text(&o));
+
+    // A checkpoint cut short is set aside, not fatal: training starts over and ends with the
+    // same weights.
+    let mut child = run_until_paused(
+        dir.path(),
+        &["run", r, "--store", "cut", "--quiet"],
+        "scratch-saved:1",
+    );
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let ck = walk(&dir.path().join("cut/_scratch"));
+    assert_eq!(ck.len(), 1);
+    let bytes = std::fs::read(&ck[0]).unwrap();
+    std::fs::write(&ck[0], &bytes[..bytes.len() / 2]).unwrap();
+    let o = run_json(dir.path(), r, "cut", &[]);
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let entry = train_entry(&dir.path().join("cut"));
+    assert_eq!(entry["metrics"]["checkpoint_discarded"], 1.0, "{entry}");
+    assert_eq!(entry["metrics"]["resumed_at_epoch"], 0.0, "{entry}");
+    assert!(weights("cut") == weights("clean"));
+
+    // A run killed and never resumed leaves a checkpoint that gc removes once it is older
+    // than the grace period (and keeps while it is younger).
+    let mut child = run_until_paused(
+        dir.path(),
+        &["run", r, "--store", "abandoned", "--quiet"],
+        "scratch-saved:1",
+    );
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let a = dir.path().join("abandoned");
+    let o = gf(dir.path(), &["gc", "--store", "abandoned"]);
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    assert_eq!(
+        walk(&a.join("_scratch")).len(),
+        1,
+        "gc took a young checkpoint"
+    );
+    let o = gf(dir.path(), &["gc", "--store", "abandoned", "--grace", "0"]);
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    assert!(walk(&a.join("_scratch")).is_empty(), "{}", text(&o));
 }
 
 /// Every file under `d` (none if it does not exist).
