@@ -16,3 +16,8 @@ cargo test --workspace --locked
 # profile, on top of the tests' dependencies, where a separate `cargo check` would type-check
 # every dependency a second time.
 cargo test --workspace --benches --no-run --locked
+# The GPU training backend must keep compiling though no CI machine has a GPU: type-checked
+# with the CUDA version named (cudarc then needs no toolkit; it loads CUDA at run time) and
+# DOCS_RS set, which makes cubecl's LLVM bundler skip the download its build script would
+# otherwise make (a real `--features cuda` build needs that download: docs/training.md).
+DOCS_RS=1 CUDARC_CUDA_VERSION=12080 cargo check -p graspforge-train --features cuda --locked

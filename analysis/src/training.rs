@@ -9,6 +9,7 @@ use arrow_array::cast::AsArray;
 use arrow_array::types::{Float64Type, UInt32Type};
 use graspforge_pipeline::{Engine, PipelineError, Recipe};
 use graspforge_schemas::train as schema;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use serde::Serialize;
 
@@ -156,34 +157,21 @@ fn e<E: std::fmt::Debug>(x: E) -> String {
     format!("{x:?}")
 }
 
-/// Lines of `series` (name, colour, (epoch, value) points) over the epochs.
-fn curves(
-    area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
-    title: &str,
+type Series<'a> = (&'a str, RGBColor, Vec<(f64, f64)>);
+
+/// Draw `series` (lines with dots, and a legend) on a chart whose y axis is `Y`.
+fn lines<'a, Y>(
+    chart: &mut ChartContext<'a, BitMapBackend<'a>, Cartesian2d<RangedCoordf64, Y>>,
+    x: &str,
     y: &str,
-    series: &[(&str, RGBColor, Vec<(f64, f64)>)],
-) -> Result<(), String> {
-    let pts = series.iter().flat_map(|s| s.2.iter());
-    let (mut lo, mut hi, mut xmax) = (f64::INFINITY, f64::NEG_INFINITY, 1.0f64);
-    for &(x, v) in pts {
-        lo = lo.min(v);
-        hi = hi.max(v);
-        xmax = xmax.max(x);
-    }
-    if !lo.is_finite() {
-        (lo, hi) = (0.0, 1.0);
-    }
-    let pad = ((hi - lo) * 0.08).max(1e-6);
-    let mut chart = ChartBuilder::on(area)
-        .caption(title, ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d(0.0..xmax, (lo - pad)..(hi + pad))
-        .map_err(e)?;
+    series: &[Series],
+) -> Result<(), String>
+where
+    Y: Ranged<ValueType = f64> + plotters::coord::ranged1d::ValueFormatter<f64>,
+{
     chart
         .configure_mesh()
-        .x_desc("epoch")
+        .x_desc(x)
         .y_desc(y)
         .draw()
         .map_err(e)?;
@@ -203,8 +191,44 @@ fn curves(
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()
-        .map_err(e)?;
-    Ok(())
+        .map_err(e)
+}
+
+/// Lines of `series` over the epochs, on a log y axis if `log` and every value is positive.
+fn curves(
+    area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
+    title: &str,
+    y: &str,
+    log: bool,
+    series: &[Series],
+) -> Result<(), String> {
+    let (mut lo, mut hi, mut xmax) = (f64::INFINITY, f64::NEG_INFINITY, 1.0f64);
+    for &(x, v) in series.iter().flat_map(|s| s.2.iter()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+        xmax = xmax.max(x);
+    }
+    if !lo.is_finite() {
+        (lo, hi) = (0.0, 1.0);
+    }
+    let mut builder = ChartBuilder::on(area);
+    builder
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70);
+    if log && lo > 0.0 {
+        let mut chart = builder
+            .build_cartesian_2d(0.0..xmax, ((lo * 0.9)..(hi * 1.1)).log_scale())
+            .map_err(e)?;
+        lines(&mut chart, "epoch", &format!("{y} (log)"), series)
+    } else {
+        let pad = ((hi - lo) * 0.08).max(1e-6);
+        let mut chart = builder
+            .build_cartesian_2d(0.0..xmax, (lo - pad)..(hi + pad))
+            .map_err(e)?;
+        lines(&mut chart, "epoch", y, series)
+    }
 }
 
 const BLUE_: RGBColor = RGBColor(70, 110, 190);
@@ -230,6 +254,7 @@ pub fn write_plots(r: &mut TrainingReport, dir: &Path) -> Result<(), String> {
         &panels[0],
         "total loss",
         "weighted loss",
+        true,
         &[
             ("train", BLUE_, at(&|x| Some(x.train.total))),
             ("val", ORANGE, at(&|x| x.val.map(|v| v.total))),
@@ -242,6 +267,7 @@ pub fn write_plots(r: &mut TrainingReport, dir: &Path) -> Result<(), String> {
         &panels[1],
         "val loss terms (÷ epoch 1)",
         "relative loss",
+        false,
         &[
             ("affordance", BLUE_, rel(|t| t.affordance)),
             ("approach", ORANGE, rel(|t| t.approach)),
@@ -250,8 +276,9 @@ pub fn write_plots(r: &mut TrainingReport, dir: &Path) -> Result<(), String> {
     )?;
     curves(
         &panels[2],
-        "val: Spearman of predicted vs true GCS at centres",
+        "val: Spearman of affordance vs GCS at centres",
         "Spearman ρ",
+        false,
         &[("centre ρ", BLUE_, at(&|x| x.centre_spearman))],
     )?;
     root.present().map_err(e)?;
