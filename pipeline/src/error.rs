@@ -103,3 +103,12 @@ impl StageError {
         StageError::Cause(Box::new(e))
     }
 }
+
+/// The message of a caught panic (`std::panic::catch_unwind`'s payload), or "panic".
+pub fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    payload
+        .downcast_ref::<String>()
+        .cloned()
+        .or_else(|| payload.downcast_ref::<&str>().map(|s| s.to_string()))
+        .unwrap_or_else(|| "panic".into())
+}

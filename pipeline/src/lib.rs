@@ -16,7 +16,7 @@ pub mod stage;
 pub mod store;
 
 pub use engine::{Engine, RunOptions, RunReport};
-pub use error::{PipelineError, Result, StageError};
+pub use error::{PipelineError, Result, StageError, panic_message};
 pub use key::{ShardKey, derive_seed};
 pub use params::{ParamDoc, Params};
 pub use recipe::{Recipe, RecipeFile};

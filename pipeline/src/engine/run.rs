@@ -32,6 +32,9 @@ pub(super) fn scratch_dir(stage: &str, key: &crate::key::ShardKey) -> String {
 struct StoreScratch<'a> {
     store: &'a Store,
     dir: String,
+    /// Whether the stage found or saved a file: only then is there anything to clear (most
+    /// shards never use scratch, and a listing per commit would cost a round trip on S3).
+    used: std::sync::atomic::AtomicBool,
 }
 
 impl StoreScratch<'_> {
@@ -44,6 +47,9 @@ impl StoreScratch<'_> {
         Ok(format!("{}/{name}", self.dir))
     }
     fn clear(&self) {
+        if !self.used.load(std::sync::atomic::Ordering::Relaxed) {
+            return;
+        }
         if let Ok(files) = self.store.list(&self.dir) {
             for f in files {
                 let _ = self.store.delete(&f.path);
@@ -55,13 +61,18 @@ impl StoreScratch<'_> {
 impl crate::stage::Scratch for StoreScratch<'_> {
     fn load(&self, name: &str) -> Result<Option<Vec<u8>>, crate::StageError> {
         let p = self.path(name)?;
-        self.store
+        let got = self
+            .store
             .get_opt(&p)
-            .map(|b| b.map(|b| b.to_vec()))
-            .map_err(crate::StageError::caused_by)
+            .map_err(crate::StageError::caused_by)?;
+        if got.is_some() {
+            self.used.store(true, std::sync::atomic::Ordering::Relaxed);
+        }
+        Ok(got.map(|b| b.to_vec()))
     }
     fn save(&self, name: &str, bytes: &[u8]) -> Result<(), crate::StageError> {
         let p = self.path(name)?;
+        self.used.store(true, std::sync::atomic::Ordering::Relaxed);
         // A put replaces the object in one step (the local store writes a temporary file and
         // renames it), so a kill mid-save leaves the previous checkpoint.
         self.store
@@ -435,6 +446,7 @@ impl Engine {
         let scratch = StoreScratch {
             store: &self.store,
             dir: scratch_dir(sp.name(), &s.key),
+            used: Default::default(),
         };
         let ctx = ShardContext {
             recipe_seed,
@@ -449,18 +461,16 @@ impl Engine {
             Ok(Ok(o)) => o,
             Ok(Err(e)) => return fail(e.to_string()),
             Err(p) => {
-                let msg = p
-                    .downcast_ref::<String>()
-                    .cloned()
-                    .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
-                    .unwrap_or_else(|| "panic".into());
-                return fail(format!("stage panicked: {msg}"));
+                return fail(format!(
+                    "stage panicked: {}",
+                    crate::error::panic_message(p.as_ref())
+                ));
             }
         };
         let committed = self.write_and_commit(sp, s, out, log, layout, threads, t0);
         if committed.is_ok() {
             // The shard is in the log: its working files have served their purpose. A failed
-            // delete leaves files that only cost space (`gc` never reads `_scratch`).
+            // delete leaves files that only cost space (`gc` removes them after the grace).
             scratch.clear();
         }
         match committed {

@@ -419,13 +419,9 @@ impl Stage for Train {
                             Self::scene_examples(p, cfg, ctx, scene, opts, draw)
                         }))
                         .unwrap_or_else(|e| {
-                            let msg = e
-                                .downcast_ref::<String>()
-                                .cloned()
-                                .or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string()))
-                                .unwrap_or_else(|| "panic".into());
                             Err(StageError::new(format!(
-                                "building the examples of scene {scene} panicked: {msg}"
+                                "building the examples of scene {scene} panicked: {}",
+                                graspforge_pipeline::panic_message(e.as_ref())
                             )))
                         });
                         let failed = r.is_err();
