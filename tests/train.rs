@@ -145,33 +145,13 @@ fn train_uses_train_and_val_scenes_only_commits_its_tables_and_is_cached() {
             .all(|s| s["built"] == 0),
         "{rep}"
     );
-    let st = json(&gf(
-        dir.path(),
-        &[
-            "status",
-            "--store",
-            "s",
-            "--set",
-            "train.lr=0.002",
-            "--json",
-        ],
-    ));
+    let st = status_with(dir.path(), "s", "train.lr=0.002");
     for stage in st["stages"].as_array().unwrap() {
         let stale = stage["stale"].as_u64().unwrap();
         assert_eq!(stale, (stage["stage"] == "train") as u64, "{stage}");
     }
     // A changed label (a scores parameter) retrains: scores and train go stale, nothing else.
-    let st = json(&gf(
-        dir.path(),
-        &[
-            "status",
-            "--store",
-            "s",
-            "--set",
-            "scores.binary_threshold=0.8",
-            "--json",
-        ],
-    ));
+    let st = status_with(dir.path(), "s", "scores.binary_threshold=0.8");
     for stage in st["stages"].as_array().unwrap() {
         let stale = stage["stale"].as_u64().unwrap() > 0;
         let name = stage["stage"].as_str().unwrap();

@@ -282,6 +282,14 @@ pub fn run_chain(dir: &Path, body: &str) {
     assert_eq!(code(&o), 0, "{}", text(&o));
 }
 
+/// `status --store STORE --set SET --json`, parsed.
+pub fn status_with(dir: &Path, store: &str, set: &str) -> serde_json::Value {
+    json(&gf(
+        dir,
+        &["status", "--store", store, "--set", set, "--json"],
+    ))
+}
+
 /// One stage's entry of a `status --json` report.
 pub fn stage_status<'a>(status: &'a serde_json::Value, stage: &str) -> &'a serde_json::Value {
     status["stages"]
