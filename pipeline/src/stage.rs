@@ -82,6 +82,10 @@ pub struct PlanContext<'a> {
     pub recipe_seed: u64,
     /// For every input stage, its planned shards in plan order.
     pub upstream: &'a BTreeMap<String, Vec<PlannedShard>>,
+    /// For every input stage, its full parameters (defaults filled in) as its key holds them.
+    /// A stage that uses them must make its shards' keys depend on them: read a shard of that
+    /// stage (whose key covers its parameters), or put them in the shard's fingerprint.
+    pub upstream_params: &'a BTreeMap<String, Value>,
 }
 
 impl PlanContext<'_> {
@@ -92,6 +96,17 @@ impl PlanContext<'_> {
             .get(stage)
             .map(Vec::as_slice)
             .ok_or_else(|| StageError::new(format!("no planned shards of input stage `{stage}`")))
+    }
+
+    /// The parameters of input `stage`, typed (an evaluation runs its trials with the
+    /// `simulate` stage's physics, for instance).
+    pub fn upstream_params<T: DeserializeOwned>(&self, stage: &str) -> Result<T, StageError> {
+        let v = self
+            .upstream_params
+            .get(stage)
+            .ok_or_else(|| StageError::new(format!("no parameters of input stage `{stage}`")))?;
+        serde_json::from_value(v.clone())
+            .map_err(|e| StageError::new(format!("the parameters of input stage `{stage}`: {e}")))
     }
 }
 

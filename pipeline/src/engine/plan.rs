@@ -87,6 +87,7 @@ impl Engine {
                 .expect("resolved against this registry")
                 .clone();
             let mut upstream: BTreeMap<String, Vec<PlannedShard>> = BTreeMap::new();
+            let mut upstream_params: BTreeMap<String, serde_json::Value> = BTreeMap::new();
             let present: std::collections::BTreeSet<&str> =
                 recipe.stages.iter().map(|s| s.name.as_str()).collect();
             for input in crate::dag::effective_inputs(&rs.name, &self.registry, &present) {
@@ -94,6 +95,7 @@ impl Engine {
                     .iter()
                     .find(|p| p.name() == input)
                     .expect("dag order puts inputs first");
+                upstream_params.insert(input.to_string(), sp.stage.key_params(&sp.params));
                 upstream.insert(
                     input.to_string(),
                     sp.shards
@@ -110,6 +112,7 @@ impl Engine {
             let ctx = PlanContext {
                 recipe_seed: recipe.seed,
                 upstream: &upstream,
+                upstream_params: &upstream_params,
             };
             let plans = stage
                 .plan(&rs.params, &ctx)
