@@ -107,15 +107,22 @@ fn d2(a: [f32; 3], b: [f32; 3]) -> f32 {
 /// The cloud's point indices inside the objects' xy bounding box grown by `margin` (all of
 /// them without a margin, or when the cloud has no object point).
 fn crop(cloud: &Cloud, margin: Option<f32>) -> Vec<usize> {
-    let n = cloud.instances.len();
-    let Some(m) = margin else {
-        return (0..n).collect();
-    };
+    match margin {
+        None => (0..cloud.instances.len()).collect(),
+        Some(m) => crop_xy(cloud.points, |i| cloud.instances[i] != 0, m),
+    }
+}
+
+/// The indices of the flat xyz `points` inside the xy bounding box of those that `object`
+/// selects, grown by `margin` (all of them when none is selected). Training selects the
+/// object points by instance; inference, which has no instances, by height above the table.
+pub fn crop_xy(points: &[f32], object: impl Fn(usize) -> bool, margin: f32) -> Vec<usize> {
+    let n = points.len() / 3;
     let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
-    for i in (0..n).filter(|&i| cloud.instances[i] != 0) {
+    for i in (0..n).filter(|&i| object(i)) {
         for k in 0..2 {
-            lo[k] = lo[k].min(cloud.points[3 * i + k]);
-            hi[k] = hi[k].max(cloud.points[3 * i + k]);
+            lo[k] = lo[k].min(points[3 * i + k]);
+            hi[k] = hi[k].max(points[3 * i + k]);
         }
     }
     if lo[0] > hi[0] {
@@ -124,8 +131,8 @@ fn crop(cloud: &Cloud, margin: Option<f32>) -> Vec<usize> {
     (0..n)
         .filter(|&i| {
             (0..2).all(|k| {
-                let x = cloud.points[3 * i + k];
-                x >= lo[k] - m && x <= hi[k] + m
+                let x = points[3 * i + k];
+                x >= lo[k] - margin && x <= hi[k] + margin
             })
         })
         .collect()
@@ -154,6 +161,22 @@ fn affordance_weights(known: &[u8], instances: &[u32], balance: bool) -> Vec<f32
             (true, true) => all / (2.0 * if table(i) { nt } else { no } as f32),
         })
         .collect()
+}
+
+/// The frame the network sees a cloud in: its centroid and the largest distance from it
+/// (a point p enters as (p − centroid) / radius, inside the unit sphere).
+pub fn normalisation(points: &[[f32; 3]]) -> ([f32; 3], f32) {
+    let n = points.len().max(1) as f64;
+    let centroid = points
+        .iter()
+        .fold([0.0f64; 3], |a, p| [0, 1, 2].map(|k| a[k] + p[k] as f64))
+        .map(|x| (x / n) as f32);
+    let radius = points
+        .iter()
+        .map(|p| d2(*p, centroid).sqrt())
+        .fold(0.0f32, f32::max)
+        .max(1e-9);
+    (centroid, radius)
 }
 
 /// Build the example of `cloud` of `scene`, drawing every random choice from `seed`.
@@ -207,15 +230,7 @@ pub fn build_example(
     let moved: Vec<[f32; 3]> = (0..cfg.points)
         .map(|i| mul(&r, at(&world, i).map(|x| x * s)))
         .collect();
-    let centroid = moved
-        .iter()
-        .fold([0.0f64; 3], |a, p| [0, 1, 2].map(|k| a[k] + p[k] as f64))
-        .map(|x| (x / cfg.points as f64) as f32);
-    let radius = moved
-        .iter()
-        .map(|p| d2(*p, centroid).sqrt())
-        .fold(0.0f32, f32::max)
-        .max(1e-9);
+    let (centroid, radius) = normalisation(&moved);
     let norm = |p: [f32; 3]| [0, 1, 2].map(|k| (p[k] - centroid[k]) / radius);
     let points: Vec<[f32; 3]> = moved.iter().map(|p| norm(*p)).collect();
     let normals: Vec<[f32; 3]> = idx.iter().map(|&i| mul(&r, at(cloud.normals, i))).collect();

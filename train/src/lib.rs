@@ -17,9 +17,11 @@ pub mod loss;
 pub mod metrics;
 pub mod net;
 pub mod stage;
+pub mod trained;
 
 pub use error::TrainError;
-pub use example::{Example, ExampleOptions, build_example};
+pub use example::{Example, ExampleOptions, build_example, crop_xy, normalisation};
 pub use loss::{LossParts, LossWeights};
 pub use net::{NetConfig, SimGraspNet};
 pub use stage::{Train, TrainParams};
+pub use trained::{Trained, load_trained};

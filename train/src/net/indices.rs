@@ -85,6 +85,50 @@ pub fn approach_frame(a: [f32; 3]) -> [[f32; 3]; 3] {
     [a, b, norm(cross(a, b))]
 }
 
+/// The grasp head's grouping for example `e` of a batch: for each seed, the flat indices of
+/// the seeds inside its cylinder about `approach[seed]` (`[M·K]`, offset by `e·M`) and their
+/// coordinates in the seed's approach frame divided by the cylinder radius (`[M·K·3]`).
+pub fn cylinder(
+    cfg: &NetConfig,
+    points: &[[f32; 3]],
+    seeds: &[u32],
+    approach: &[[f32; 3]],
+    e: usize,
+) -> (Vec<i32>, Vec<f32>) {
+    let k = cfg.cylinder_nsample;
+    let mut idx = Vec::with_capacity(seeds.len() * k);
+    let mut local_out = Vec::with_capacity(seeds.len() * k * 3);
+    let seed_xyz: Vec<[f32; 3]> = seeds.iter().map(|&s| points[s as usize]).collect();
+    let soff = (e * cfg.seeds) as i32;
+    let r = cfg.cylinder_radius;
+    for (s, c) in seed_xyz.iter().enumerate() {
+        let [a, bb, cc] = approach_frame(approach[s]);
+        let dot = |u: [f32; 3], v: [f32; 3]| u[0] * v[0] + u[1] * v[1] + u[2] * v[2];
+        let mut hits: Vec<(usize, [f32; 3])> = Vec::with_capacity(k);
+        for (i, p) in seed_xyz.iter().enumerate() {
+            let d = [p[0] - c[0], p[1] - c[1], p[2] - c[2]];
+            let local = [dot(a, d), dot(bb, d), dot(cc, d)];
+            if local[1] * local[1] + local[2] * local[2] < r * r
+                && local[0] > cfg.cylinder_hmin
+                && local[0] < cfg.cylinder_hmax
+            {
+                hits.push((i, local));
+                if hits.len() == k {
+                    break;
+                }
+            }
+        }
+        // The seed itself is always inside (its offset is 0), so `hits` is not empty.
+        let first = hits[0];
+        hits.resize(k, first);
+        for (i, l) in hits {
+            idx.push(soff + i as i32);
+            local_out.extend(l.map(|x| x / r));
+        }
+    }
+    (idx, local_out)
+}
+
 /// Build the indices of a batch. Every example must have `cfg.points` points and
 /// `cfg.seeds` seeds.
 pub fn batch_indices(cfg: &NetConfig, examples: &[IndexInput]) -> BatchIndices {
@@ -169,34 +213,9 @@ pub fn batch_indices(cfg: &NetConfig, examples: &[IndexInput]) -> BatchIndices {
         let offset = (e * cfg.points) as i32;
         out.seeds
             .extend(ex.seeds.iter().map(|&s| offset + s as i32));
-        let seed_xyz: Vec<[f32; 3]> = ex.seeds.iter().map(|&s| ex.points[s as usize]).collect();
-        let soff = (e * cfg.seeds) as i32;
-        let r = cfg.cylinder_radius;
-        for (s, c) in seed_xyz.iter().enumerate() {
-            let [a, bb, cc] = approach_frame(ex.approach[s]);
-            let dot = |u: [f32; 3], v: [f32; 3]| u[0] * v[0] + u[1] * v[1] + u[2] * v[2];
-            let mut hits: Vec<(usize, [f32; 3])> = Vec::with_capacity(cfg.cylinder_nsample);
-            for (i, p) in seed_xyz.iter().enumerate() {
-                let d = [p[0] - c[0], p[1] - c[1], p[2] - c[2]];
-                let local = [dot(a, d), dot(bb, d), dot(cc, d)];
-                if local[1] * local[1] + local[2] * local[2] < r * r
-                    && local[0] > cfg.cylinder_hmin
-                    && local[0] < cfg.cylinder_hmax
-                {
-                    hits.push((i, local));
-                    if hits.len() == cfg.cylinder_nsample {
-                        break;
-                    }
-                }
-            }
-            // The seed itself is always inside (its offset is 0), so `hits` is not empty.
-            let first = hits[0];
-            hits.resize(cfg.cylinder_nsample, first);
-            for (i, l) in hits {
-                out.cyl_idx.push(soff + i as i32);
-                out.cyl_local.extend(l.map(|x| x / r));
-            }
-        }
+        let (idx, local) = cylinder(cfg, ex.points, ex.seeds, ex.approach, e);
+        out.cyl_idx.extend(idx);
+        out.cyl_local.extend(local);
     }
     out
 }

@@ -6,6 +6,6 @@ mod layers;
 mod model;
 
 pub use config::{NetConfig, SaConfig};
-pub use indices::{BatchIndices, IndexInput, approach_frame, batch_indices};
+pub use indices::{BatchIndices, IndexInput, approach_frame, batch_indices, cylinder};
 pub use layers::Mlp;
 pub use model::{Outputs, SimGraspNet};

@@ -137,6 +137,18 @@ impl SimGraspNet {
     /// Forward pass. `normals` is `[B·N, 3]`, the input points' normals (the backbone's
     /// input features; positions enter through `ix`).
     pub fn forward(&self, cfg: &NetConfig, normals: Tensor<2>, ix: &BatchIndices) -> Outputs {
+        let x = self.backbone(cfg, normals, ix);
+        let affordance = self.affordance_of(cfg, x.clone(), ix.batch);
+        let (approach, seed) = self.approach_of(x, &ix.seeds);
+        Outputs {
+            affordance,
+            approach,
+            grasp: self.grasp_of(cfg, seed, &ix.cyl_idx, &ix.cyl_local),
+        }
+    }
+
+    /// The backbone: per-point features `[B·N, point_width]`.
+    pub fn backbone(&self, cfg: &NetConfig, normals: Tensor<2>, ix: &BatchIndices) -> Tensor<2> {
         let dev = normals.device();
         let b = ix.batch;
         let mut feats = vec![normals];
@@ -161,26 +173,45 @@ impl SimGraspNet {
             let interp = (g * w).reshape([n, 3, c]).sum_dim(1).reshape([n, c]);
             x = self.fp[j].forward(Tensor::cat(vec![interp, feats[nl - j - 1].clone()], 1));
         }
-        let affordance = self.affordance.forward(x.clone()).reshape([b * cfg.points]);
-        let seed = x.select(0, ints(&ix.seeds, &dev));
+        x
+    }
+
+    /// The affordance head over the backbone's features: `[B·N]`.
+    pub fn affordance_of(&self, cfg: &NetConfig, x: Tensor<2>, batch: usize) -> Tensor<1> {
+        self.affordance.forward(x).reshape([batch * cfg.points])
+    }
+
+    /// The approach head at `seeds` (flat point indices): the logits `[seeds, classes]`, and
+    /// the seed features the grasp head groups (the features plus the approach residual).
+    pub fn approach_of(&self, x: Tensor<2>, seeds: &[i32]) -> (Tensor<2>, Tensor<2>) {
+        let dev = x.device();
+        let seed = x.select(0, ints(seeds, &dev));
         let res = self.approach_res.forward(seed.clone());
-        let approach = self.approach_out.forward(res.clone());
-        let seed = seed + res;
-        let g = seed.select(0, ints(&ix.cyl_idx, &dev));
+        (self.approach_out.forward(res.clone()), seed + res)
+    }
+
+    /// The grasp head: each seed's cylinder (`cyl_idx` into the seeds, `cyl_local` their
+    /// coordinates in its approach frame; `batch_indices` or `cylinder` computes them) gives
+    /// its angle × depth logits `[seeds, angles·depths]`.
+    pub fn grasp_of(
+        &self,
+        cfg: &NetConfig,
+        seed: Tensor<2>,
+        cyl_idx: &[i32],
+        cyl_local: &[f32],
+    ) -> Tensor<2> {
+        let dev = seed.device();
+        let m = seed.dims()[0];
+        let g = seed.select(0, ints(cyl_idx, &dev));
         let y = self
             .cylinder
-            .forward(Tensor::cat(vec![rows(&ix.cyl_local, 3, &dev), g], 1));
+            .forward(Tensor::cat(vec![rows(cyl_local, 3, &dev), g], 1));
         let c = y.dims()[1];
-        let m = b * cfg.seeds;
         let y = y
             .reshape([m, cfg.cylinder_nsample, c])
             .max_dim(1)
             .reshape([m, c]);
-        Outputs {
-            affordance,
-            approach,
-            grasp: self.grasp.forward(y),
-        }
+        self.grasp.forward(y)
     }
 
     /// Every linear layer with its path, in a fixed order (the checkpoint's order).

@@ -156,6 +156,9 @@ graspforge_pipeline::params! {
         /// the table (most points, target 0) teaches the head that up-facing, low, flat
         /// surfaces score 0, which ranks the objects' best grasp spots last.
         pub balance_affordance: bool = true, unit "flag";
+        /// Train on at most this many of the train scenes, the first in scene order (0 = all
+        /// of them): a learning curve of the evaluation against the amount of training data.
+        pub max_train_scenes: u32 = 0, unit "count";
     }
 }
 
@@ -293,7 +296,19 @@ impl Stage for Train {
         Ok(())
     }
 
-    fn plan(&self, _p: &TrainParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
+    /// The parameters in the key, without `max_train_scenes` at its default (0), so that the
+    /// parameter's arrival left every trained model's key as it was.
+    fn key_params(&self, p: &TrainParams) -> serde_json::Value {
+        let mut v = serde_json::to_value(p).expect("parameters serialise");
+        if p.max_train_scenes == 0
+            && let Some(m) = v.as_object_mut()
+        {
+            m.remove("max_train_scenes");
+        }
+        v
+    }
+
+    fn plan(&self, p: &TrainParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
         let scored: std::collections::BTreeSet<&str> = ctx
             .upstream(names::SCORES)?
             .iter()
@@ -319,6 +334,9 @@ impl Stage for Train {
             return Err(StageError::new(
                 "no scored scene in the train split: nothing to train on",
             ));
+        }
+        if p.max_train_scenes > 0 {
+            plan.train.truncate(p.max_train_scenes as usize);
         }
         let reads = plan
             .train
