@@ -135,6 +135,22 @@ fn read_obj(file: &str, bytes: &[u8]) -> Result<RawMesh, MeshError> {
     Ok(out)
 }
 
+/// A PLY scalar property as f64 (None for a list): what every reader of PLY vertex data needs.
+pub fn ply_scalar(p: &ply_rs::ply::Property) -> Option<f64> {
+    use ply_rs::ply::Property;
+    Some(match p {
+        Property::Char(v) => *v as f64,
+        Property::UChar(v) => *v as f64,
+        Property::Short(v) => *v as f64,
+        Property::UShort(v) => *v as f64,
+        Property::Int(v) => *v as f64,
+        Property::UInt(v) => *v as f64,
+        Property::Float(v) => *v as f64,
+        Property::Double(v) => *v,
+        _ => return None,
+    })
+}
+
 fn read_ply(file: &str, bytes: &[u8]) -> Result<RawMesh, MeshError> {
     use ply_rs::ply::Property;
     let unreadable = |m: String| MeshError::Unreadable {
@@ -145,19 +161,7 @@ fn read_ply(file: &str, bytes: &[u8]) -> Result<RawMesh, MeshError> {
     let ply = parser
         .read_ply(&mut Cursor::new(bytes))
         .map_err(|e| unreadable(e.to_string()))?;
-    let scalar = |p: &Property| -> Option<f64> {
-        Some(match p {
-            Property::Char(v) => *v as f64,
-            Property::UChar(v) => *v as f64,
-            Property::Short(v) => *v as f64,
-            Property::UShort(v) => *v as f64,
-            Property::Int(v) => *v as f64,
-            Property::UInt(v) => *v as f64,
-            Property::Float(v) => *v as f64,
-            Property::Double(v) => *v,
-            _ => return None,
-        })
-    };
+    let scalar = ply_scalar;
     let list = |p: &Property| -> Option<Vec<i64>> {
         Some(match p {
             Property::ListChar(v) => v.iter().map(|&x| x as i64).collect(),

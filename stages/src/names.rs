@@ -11,3 +11,5 @@ pub const COLLISION: &str = "collision";
 pub const SIMULATE: &str = "simulate";
 pub const SCORES: &str = "scores";
 pub const TRAIN: &str = "train";
+pub const EVALUATE: &str = "evaluate";
+pub const EVAL_SUMMARY: &str = "eval_summary";

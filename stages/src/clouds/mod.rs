@@ -89,7 +89,8 @@ impl CloudsParams {
             100
         }
     }
-    fn intrinsics(&self) -> (u32, u32, f32, f32, f32, f32) {
+    /// (width, height, fx, fy, cx, cy) after `resolution_scale`.
+    pub fn intrinsics(&self) -> (u32, u32, f32, f32, f32, f32) {
         let s = self.resolution_scale;
         (
             ((self.width as f64 * s).round() as u32).max(1),
