@@ -48,6 +48,7 @@ pub mod clouds;
 pub mod collisions;
 pub mod diff;
 pub mod engine;
+pub mod evaluations;
 pub mod export;
 pub mod lattice;
 pub mod objects;
@@ -127,6 +128,10 @@ pub fn catalog() -> Vec<TableSchema> {
         train::training_metrics(),
         train::model_weights(),
         train::model_config(),
+        evaluations::evaluations(),
+        evaluations::evaluation_clouds(),
+        evaluations::evaluation_summary(),
+        evaluations::grasps(),
         export::training(),
         diff::trial_changes(),
         engine::rejects(),
