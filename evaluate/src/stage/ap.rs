@@ -1,0 +1,119 @@
+//! An AP shard: every evaluated cloud of one test scene, each method's kept grasps ranked, the
+//! top 10% of them (at least one) executed in the scene as `scenes` settled it.
+
+use graspforge_pipeline::{ShardContext, StageError};
+use graspforge_schemas::clouds as cschema;
+use graspforge_stages::columns::Rows;
+use graspforge_stages::names;
+use graspforge_stages::simulate::trial_scene;
+use graspforge_train::stage::CloudChoice;
+
+use super::evaluate::{Method, Setup};
+use super::rows::{CloudKey, CloudRow, GraspRow};
+use crate::cloud::PointCloud;
+use crate::execute::execute;
+
+/// The largest k of AP Top-k% (the others are prefixes of it).
+pub const TOP_FRACTION: f64 = 0.10;
+
+/// How many of `kept` grasps AP executes: the top 10%, at least one, at most `cap`.
+pub fn executed_count(kept: usize, cap: usize) -> usize {
+    if kept == 0 {
+        return 0;
+    }
+    ((kept as f64 * TOP_FRACTION).ceil() as usize).clamp(1, cap.max(1))
+}
+
+pub fn run(
+    s: &Setup,
+    ctx: &ShardContext,
+    scene: &str,
+    tag: &str,
+) -> Result<(Vec<GraspRow>, Vec<CloudRow>), StageError> {
+    let batches = ctx.inputs.read(names::CLOUDS, scene, cschema::CLOUDS)?;
+    let mut clouds: Vec<(u32, String, PointCloud)> = Vec::new();
+    let mut sv = 0u32;
+    for b in &batches {
+        let r = Rows::new(cschema::CLOUDS, b);
+        for i in 0..r.len() {
+            let kind = r.str("kind", i)?;
+            let wanted = match s.params.clouds {
+                CloudChoice::Both => true,
+                CloudChoice::Mv => kind == "mv",
+                CloudChoice::Sv => kind == "sv",
+            };
+            if !wanted || (kind == "sv" && s.params.max_sv_views > 0 && sv >= s.params.max_sv_views)
+            {
+                continue;
+            }
+            sv += (kind == "sv") as u32;
+            clouds.push((
+                r.u32("cloud_id", i)?,
+                kind,
+                PointCloud {
+                    points: r.f32_list("points", i)?,
+                    normals: r.f32_list("normals", i)?,
+                    instances: Some(r.u32_list("instance_ids", i)?),
+                },
+            ));
+        }
+    }
+    if clouds.is_empty() {
+        // `scenes` rejected the scene: it has no clouds to grasp from.
+        return Ok((Vec::new(), Vec::new()));
+    }
+    let world = trial_scene(ctx, scene)?;
+    ctx.progress
+        .items((clouds.len() * Method::ALL.len()) as u64);
+    let (mut grasps, mut rows) = (Vec::new(), Vec::new());
+    for (id, kind, cloud) in &clouds {
+        if cloud.check(&format!("clouds/{scene}/{id}")).is_err() {
+            continue; // an empty view: nothing to grasp from, and nothing to average
+        }
+        for m in Method::ALL {
+            let key = CloudKey {
+                scene: scene.to_string(),
+                task: "ap",
+                split: tag.to_string(),
+                method: m,
+                cloud_id: *id,
+                cloud_kind: kind.clone(),
+                round: 0,
+            };
+            let kept = s.grasps(m, cloud, Setup::seed(ctx, m, &id.to_string()));
+            let n = executed_count(kept.len(), s.params.max_executed as usize);
+            let mut successes = 0;
+            for (rank, g) in kept.iter().take(n).enumerate() {
+                let e = execute(
+                    &world,
+                    &s.model_gripper,
+                    &s.policy.boxes,
+                    g,
+                    cloud,
+                    &s.plan.simulate,
+                )
+                .map_err(|m| StageError::new(format!("scene {scene}: {m}")))?;
+                successes += e.success as u32;
+                grasps.push(GraspRow {
+                    key: key.clone(),
+                    rank: rank as u32,
+                    kept: kept.len() as u32,
+                    grasp: *g,
+                    target: e.target,
+                    outcome: e.outcome,
+                    success: e.success,
+                });
+            }
+            rows.push(CloudRow {
+                key,
+                points: cloud.len() as u32,
+                kept: kept.len() as u32,
+                executed: n as u32,
+                successes,
+                objects: world.bodies.len() as u32,
+            });
+            ctx.progress.done(1);
+        }
+    }
+    Ok((grasps, rows))
+}
