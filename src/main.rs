@@ -62,6 +62,13 @@ enum Command {
     /// The `train` stage's learning curves: loss terms on train and val per epoch, the
     /// centre Spearman and speed, as a table or JSON, and as a PNG with --out.
     TrainReport(cmd::analysis::TrainReportArgs),
+    /// Grasps from a trained model on one cloud (a PLY, Parquet or npz file, or a cloud of a
+    /// store): decoded, checked against the cloud, NMS, scores ≥ 0.2; optionally only on the
+    /// points inside a box prompt.
+    Infer(cmd::eval::InferArgs),
+    /// The `evaluate` stage's results: AP Top-1 and Top-k% per method, split and cloud kind,
+    /// and clutter removal, as a table or JSON, and as PNG charts with --out.
+    EvalReport(cmd::eval::EvalReportArgs),
 }
 
 fn main() -> ExitCode {
@@ -87,6 +94,8 @@ fn main() -> ExitCode {
         Command::Diff(a) => cmd::analysis::diff(a, registry()),
         Command::Export(a) => cmd::analysis::export(a, registry()),
         Command::TrainReport(a) => cmd::analysis::train_report(a, registry()),
+        Command::Infer(a) => cmd::eval::infer(a, registry()),
+        Command::EvalReport(a) => cmd::eval::eval_report(a, registry()),
     };
     match done {
         Ok(code) => code,

@@ -55,6 +55,9 @@ pub struct AuditReport {
     /// Fraction of flips above which an object is an anomaly.
     pub flip_threshold: f64,
     pub anomalies: Vec<String>,
+    /// The committed evaluation of a trained model (`evaluate`, `eval_summary`), if the recipe
+    /// has one.
+    pub evaluation: Option<crate::evaluation::EvalReport>,
 }
 
 /// How the audit checks label robustness.
@@ -498,6 +501,12 @@ pub fn audit(
         robustness,
         flip_threshold: check.threshold,
         anomalies,
+        evaluation: recipe
+            .stages
+            .iter()
+            .any(|s| s.name == graspforge_stages::names::EVAL_SUMMARY)
+            .then(|| crate::evaluation::report(engine, recipe).ok())
+            .flatten(),
     })
 }
 

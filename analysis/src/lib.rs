@@ -6,6 +6,7 @@ use graspforge_pipeline::Registry;
 
 pub mod audit;
 pub mod diff;
+pub mod evaluation;
 pub mod export;
 pub mod report;
 pub mod training;

@@ -256,6 +256,15 @@ pub fn write_html(a: &AuditReport, out: &Path) -> Result<PathBuf, String> {
             &a.ads_histogram,
         ),
     )?;
+    // The evaluation's charts (AP per method and split, the Top-k curve, clutter removal).
+    let mut evaluation = a.evaluation.clone();
+    if let Some(ev) = evaluation.as_mut() {
+        crate::evaluation::write_plots(ev, out)?;
+        plots.push((
+            "evaluation.png",
+            "Evaluation: AP Top-1, the Top-k curve and clutter removal per method".into(),
+        ));
+    }
     let mut html = String::from(
         "<!doctype html><html><head><meta charset=\"utf-8\"><title>graspforge audit</title>\
          <style>body{font-family:sans-serif;max-width:960px;margin:2em auto;color:#222}\
@@ -291,6 +300,12 @@ pub fn write_html(a: &AuditReport, out: &Path) -> Result<PathBuf, String> {
         "<h2>Summary</h2><pre>{}</pre>",
         escape(&render_text(a))
     ));
+    if let Some(ev) = &evaluation {
+        html.push_str(&format!(
+            "<h2>Evaluation</h2><pre>{}</pre>",
+            escape(&crate::evaluation::render_text(ev))
+        ));
+    }
     // Marks each plot that decoded, so a headless browser can check the report renders.
     html.push_str(
         "<script>window.addEventListener('load',()=>{const i=[...document.querySelectorAll('img.plot')];\

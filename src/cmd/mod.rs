@@ -10,16 +10,19 @@ use graspforge_pipeline::log::Log;
 use graspforge_pipeline::{PipelineError, Recipe, RecipeFile, Registry, Store};
 
 pub mod analysis;
+pub mod eval;
 pub mod look;
 pub mod run;
 pub mod store;
 
 const DEFAULT_STORE: &str = "graspforge-store";
 
-/// Every stage: the dataset's (`graspforge_stages`) and `train`.
+/// Every stage: the dataset's (`graspforge_stages`), `train`, `evaluate` and `eval_summary`.
 pub fn registry() -> Registry {
     let mut r = graspforge_analysis::registry();
     r.register(graspforge_pipeline::boxed(graspforge_train::Train));
+    r.register(graspforge_pipeline::boxed(graspforge_evaluate::Evaluate));
+    r.register(graspforge_pipeline::boxed(graspforge_evaluate::EvalSummary));
     r
 }
 

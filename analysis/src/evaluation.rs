@@ -1,0 +1,330 @@
+//! `graspforge eval-report`: the committed `evaluation_summary` as a table (the paper's
+//! Table III layout: AP Top-1 / 1% / 5% / 10% per method, split and cloud kind), as JSON, and
+//! as PNG charts: AP Top-1 per method and split, the Top-k curve, and clutter removal.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use graspforge_pipeline::{Engine, PipelineError, Recipe};
+use graspforge_schemas::evaluations as schema;
+use graspforge_stages::columns::Rows;
+use plotters::prelude::*;
+use serde::Serialize;
+
+/// One row of `evaluation_summary`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Metric {
+    pub task: String,
+    pub method: String,
+    pub split: String,
+    pub cloud_kind: String,
+    pub metric: String,
+    pub value: Option<f64>,
+    pub clouds: u32,
+    pub empty_clouds: u32,
+    pub grasps: u32,
+    pub mean_kept: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct EvalReport {
+    pub metrics: Vec<Metric>,
+    pub plots: Vec<PathBuf>,
+}
+
+/// The metric names of AP, in Top-k order.
+const AP: [&str; 4] = ["top1", "top1pct", "top5pct", "top10pct"];
+
+fn stage_err(e: graspforge_pipeline::StageError) -> PipelineError {
+    PipelineError::Usage(format!("{}: {e}", schema::EVALUATION_SUMMARY))
+}
+
+/// Read the committed summary of the recipe's `eval_summary` stage.
+pub fn report(engine: &Engine, recipe: &Recipe) -> Result<EvalReport, PipelineError> {
+    let batches = engine.read_table(
+        recipe,
+        graspforge_stages::names::EVAL_SUMMARY,
+        schema::EVALUATION_SUMMARY,
+    )?;
+    if batches.is_empty() {
+        return Err(PipelineError::Usage(
+            "no committed `eval_summary` shard in this store: run a recipe with [stages.evaluate] and [stages.eval_summary]".into(),
+        ));
+    }
+    let mut metrics = Vec::new();
+    for b in &batches {
+        let r = Rows::new(schema::EVALUATION_SUMMARY, b);
+        for i in 0..r.len() {
+            metrics.push(Metric {
+                task: r.str("task", i).map_err(stage_err)?,
+                method: r.str("method", i).map_err(stage_err)?,
+                split: r.str("split", i).map_err(stage_err)?,
+                cloud_kind: r.str("cloud_kind", i).map_err(stage_err)?,
+                metric: r.str("metric", i).map_err(stage_err)?,
+                value: r.opt_f64("value", i).map_err(stage_err)?,
+                clouds: r.u32("clouds", i).map_err(stage_err)?,
+                empty_clouds: r.u32("empty_clouds", i).map_err(stage_err)?,
+                grasps: r.u32("grasps", i).map_err(stage_err)?,
+                mean_kept: r.f64("mean_kept", i).map_err(stage_err)?,
+            });
+        }
+    }
+    Ok(EvalReport {
+        metrics,
+        plots: Vec::new(),
+    })
+}
+
+impl EvalReport {
+    pub fn value(
+        &self,
+        task: &str,
+        method: &str,
+        split: &str,
+        kind: &str,
+        metric: &str,
+    ) -> Option<f64> {
+        self.metrics
+            .iter()
+            .find(|m| {
+                m.task == task
+                    && m.method == method
+                    && m.split == split
+                    && m.cloud_kind == kind
+                    && m.metric == metric
+            })
+            .and_then(|m| m.value)
+    }
+    fn keys(&self, task: &str) -> Vec<(String, String)> {
+        let mut k: Vec<(String, String)> = self
+            .metrics
+            .iter()
+            .filter(|m| m.task == task)
+            .map(|m| (m.split.clone(), m.cloud_kind.clone()))
+            .collect();
+        k.sort();
+        k.dedup();
+        k
+    }
+}
+
+fn methods() -> [&'static str; 3] {
+    schema::METHODS
+}
+
+pub fn render_text(r: &EvalReport) -> String {
+    let o = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.2}"));
+    let mut s = String::from(
+        "AP (%): per cloud, successes ÷ executed among the top 1 / top k% of the kept grasps, averaged over clouds\n",
+    );
+    s += &format!(
+        "{:>8} {:>5} {:>7} {:>7} {:>7} {:>7} {:>7} {:>6} {:>8} {:>9}\n",
+        "split",
+        "cloud",
+        "method",
+        "Top-1",
+        "Top-1%",
+        "Top-5%",
+        "Top-10%",
+        "clouds",
+        "no grasp",
+        "kept/cloud"
+    );
+    for (split, kind) in r.keys("ap") {
+        for m in methods() {
+            let row: Vec<String> = AP
+                .iter()
+                .map(|k| o(r.value("ap", m, &split, &kind, k)))
+                .collect();
+            let info = r.metrics.iter().find(|x| {
+                x.task == "ap" && x.method == m && x.split == split && x.cloud_kind == kind
+            });
+            s += &format!(
+                "{:>8} {:>5} {:>7} {:>7} {:>7} {:>7} {:>7} {:>6} {:>8} {:>9.1}\n",
+                split,
+                kind,
+                m,
+                row[0],
+                row[1],
+                row[2],
+                row[3],
+                info.map_or(0, |x| x.clouds),
+                info.map_or(0, |x| x.empty_clouds),
+                info.map_or(0.0, |x| x.mean_kept)
+            );
+        }
+    }
+    let clutter = r.keys("clutter");
+    if !clutter.is_empty() {
+        s += "\nclutter removal: GSR = successes ÷ attempts, DR = objects removed ÷ objects (%)\n";
+        s += &format!(
+            "{:>8} {:>7} {:>7} {:>7} {:>7} {:>9}\n",
+            "split", "method", "GSR", "DR", "scenes", "attempts"
+        );
+        for (split, kind) in clutter {
+            for m in methods() {
+                let info = r.metrics.iter().find(|x| {
+                    x.task == "clutter" && x.method == m && x.split == split && x.metric == "gsr"
+                });
+                s += &format!(
+                    "{:>8} {:>7} {:>7} {:>7} {:>7} {:>9}\n",
+                    split,
+                    m,
+                    o(r.value("clutter", m, &split, &kind, "gsr")),
+                    o(r.value("clutter", m, &split, &kind, "dr")),
+                    info.map_or(0, |x| x.clouds),
+                    info.map_or(0, |x| x.grasps)
+                );
+            }
+        }
+    }
+    for p in &r.plots {
+        s += &format!("wrote {}\n", p.display());
+    }
+    s
+}
+
+fn e<E: std::fmt::Debug>(x: E) -> String {
+    format!("{x:?}")
+}
+
+const COLOURS: [RGBColor; 3] = [
+    RGBColor(70, 110, 190),
+    RGBColor(220, 120, 40),
+    RGBColor(150, 150, 150),
+];
+
+/// Grouped bars: per group (x), one bar per method, in percent.
+fn grouped(
+    area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
+    title: &str,
+    groups: &[String],
+    values: &[[Option<f64>; 3]],
+) -> Result<(), String> {
+    let n = groups.len().max(1);
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0.0..n as f64, 0.0..100.0)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_labels(0)
+        .y_desc("%")
+        .draw()
+        .map_err(e)?;
+    for (g, label) in groups.iter().enumerate() {
+        chart
+            .draw_series(std::iter::once(Text::new(
+                label.clone(),
+                (g as f64 + 0.2, -6.0),
+                ("sans-serif", 14),
+            )))
+            .map_err(e)?;
+    }
+    for (k, m) in methods().iter().enumerate() {
+        let c = COLOURS[k];
+        chart
+            .draw_series(values.iter().enumerate().filter_map(|(g, v)| {
+                let x0 = g as f64 + 0.15 + 0.23 * k as f64;
+                v[k].map(|y| Rectangle::new([(x0, 0.0), (x0 + 0.2, y)], c.filled()))
+            }))
+            .map_err(e)?
+            .label(*m)
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], c.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(e)
+}
+
+/// Write `evaluation.png` into `dir`: AP Top-1 per (split, cloud kind) and method; AP
+/// against k (Top-1 at 0, then 1, 5, 10%) per method and split; GSR and DR per method.
+pub fn write_plots(r: &mut EvalReport, dir: &Path) -> Result<(), String> {
+    crate::report::font()?;
+    std::fs::create_dir_all(dir).map_err(|x| format!("{}: {x}", dir.display()))?;
+    let path = dir.join("evaluation.png");
+    let root = BitMapBackend::new(&path, (1500, 460)).into_drawing_area();
+    root.fill(&WHITE).map_err(e)?;
+    let panels = root.split_evenly((1, 3));
+    let keys = r.keys("ap");
+    let groups: Vec<String> = keys.iter().map(|(s, k)| format!("{s} {k}")).collect();
+    let values: Vec<[Option<f64>; 3]> = keys
+        .iter()
+        .map(|(s, k)| methods().map(|m| r.value("ap", m, s, k, "top1")))
+        .collect();
+    grouped(&panels[0], "AP Top-1", &groups, &values)?;
+    // The Top-k curve.
+    let mut chart = ChartBuilder::on(&panels[1])
+        .caption("AP against k (Top-1 at k = 0)", ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0.0..10.5, 0.0..100.0)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("top k (% of kept grasps)")
+        .y_desc("AP, %")
+        .draw()
+        .map_err(e)?;
+    let xs = [0.0, 1.0, 5.0, 10.0];
+    let mut curves: BTreeMap<(usize, String), Vec<(f64, f64)>> = BTreeMap::new();
+    for (k, m) in methods().iter().enumerate() {
+        for (s, kind) in &keys {
+            for (x, metric) in xs.iter().zip(AP) {
+                if let Some(v) = r.value("ap", m, s, kind, metric) {
+                    curves
+                        .entry((k, format!("{m} {s} {kind}")))
+                        .or_default()
+                        .push((*x, v));
+                }
+            }
+        }
+    }
+    for ((k, name), pts) in curves {
+        let c = COLOURS[k];
+        let dashed = name.contains("novel");
+        let style = if dashed {
+            c.mix(0.6).stroke_width(2)
+        } else {
+            c.stroke_width(2)
+        };
+        chart
+            .draw_series(LineSeries::new(pts.clone(), style))
+            .map_err(e)?
+            .label(name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
+        chart
+            .draw_series(pts.iter().map(|&p| Circle::new(p, 3, c.filled())))
+            .map_err(e)?;
+    }
+    chart
+        .configure_series_labels()
+        .label_font(("sans-serif", 11))
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(e)?;
+    let ck = r.keys("clutter");
+    let groups: Vec<String> = ck
+        .iter()
+        .flat_map(|(s, _)| [format!("GSR {s}"), format!("DR {s}")])
+        .collect();
+    let values: Vec<[Option<f64>; 3]> = ck
+        .iter()
+        .flat_map(|(s, k)| {
+            ["gsr", "dr"].map(|metric| methods().map(|m| r.value("clutter", m, s, k, metric)))
+        })
+        .collect();
+    grouped(&panels[2], "clutter removal", &groups, &values)?;
+    root.present().map_err(e)?;
+    r.plots.push(path.clone());
+    Ok(())
+}
