@@ -124,7 +124,9 @@ fn stages_lists_every_parameter_of_every_stage_with_doc_default_and_unit() {
             "collision",
             "simulate",
             "scores",
-            "train"
+            "train",
+            "evaluate",
+            "eval_summary"
         ]
     );
     let mut total = 0;

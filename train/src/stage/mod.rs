@@ -650,6 +650,19 @@ mod tests {
     use super::*;
 
     #[test]
+    fn max_train_scenes_at_its_default_leaves_the_key_parameters_as_they_were() {
+        let p = TrainParams::default();
+        let v = Train.key_params(&p);
+        assert!(v.get("max_train_scenes").is_none(), "{v}");
+        assert!(v.get("epochs").is_some());
+        let q = TrainParams {
+            max_train_scenes: 12,
+            ..Default::default()
+        };
+        assert_eq!(Train.key_params(&q)["max_train_scenes"], 12);
+    }
+
+    #[test]
     fn the_learning_rate_steps_down_at_each_milestone() {
         let p = TrainParams {
             lr: 1e-3,
