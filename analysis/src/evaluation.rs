@@ -207,20 +207,28 @@ fn grouped(
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(50)
-        .build_cartesian_2d(0.0..n as f64, 0.0..100.0)
+        // Below 0: a band for the group labels, inside the plot so they line up with it.
+        .build_cartesian_2d(0.0..n as f64, -9.0..100.0)
         .map_err(e)?;
     chart
         .configure_mesh()
         .disable_x_mesh()
         .x_labels(0)
         .y_desc("%")
+        .y_label_formatter(&|v| {
+            if *v < 0.0 {
+                String::new()
+            } else {
+                format!("{v:.0}")
+            }
+        })
         .draw()
         .map_err(e)?;
     for (g, label) in groups.iter().enumerate() {
         chart
             .draw_series(std::iter::once(Text::new(
                 label.clone(),
-                (g as f64 + 0.2, -6.0),
+                (g as f64 + 0.15, -2.5),
                 ("sans-serif", 14),
             )))
             .map_err(e)?;

@@ -90,7 +90,7 @@ pub fn run(
                     &s.policy.boxes,
                     g,
                     cloud,
-                    &s.plan.simulate,
+                    &s.up.simulate,
                 )
                 .map_err(|m| StageError::new(format!("scene {scene}: {m}")))?;
                 successes += e.success as u32;

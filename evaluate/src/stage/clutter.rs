@@ -58,7 +58,7 @@ pub fn run(
         .map(|o| (o.clone(), bodies[o].clone()))
         .collect();
     let drop = match assemble(
-        &s.plan.scenes,
+        &s.up.scenes,
         derive_seed(ctx.seed, "drop", &scene_id),
         &instances,
     ) {
@@ -95,14 +95,14 @@ pub fn run(
         mesh_of.insert(instance, meshes.get(object)?);
     }
     let support = SceneSupport {
-        table_half: s.plan.scenes.table_half,
-        table_friction: s.plan.scenes.table_friction,
+        table_half: s.up.scenes.table_half,
+        table_friction: s.up.scenes.table_friction,
     };
     let c = s.params.clutter_camera;
     let cam = Camera::look_at(
         Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32),
         Vec3::ZERO,
-        s.plan.clouds.intrinsics(),
+        s.up.clouds.intrinsics(),
     );
     let max_rounds = match s.params.clutter_max_rounds {
         0 => 2 * start.len().max(1),
@@ -129,8 +129,8 @@ pub fn run(
                 table_half: support.table_half as f32,
             };
             let mut hits: Vec<Hit> = geometry.render(&cam).into_iter().flatten().collect();
-            if s.plan.clouds.voxel_size > 0.0 {
-                hits = voxel_downsample(hits, s.plan.clouds.voxel_size as f32);
+            if s.up.clouds.voxel_size > 0.0 {
+                hits = voxel_downsample(hits, s.up.clouds.voxel_size as f32);
             }
             let cloud = cloud_of(hits);
             let key = CloudKey {
@@ -165,7 +165,7 @@ pub fn run(
                 &s.policy.boxes,
                 best,
                 &cloud,
-                &s.plan.simulate,
+                &s.up.simulate,
             )
             .map_err(|m| StageError::new(format!("{scene_id}: {m}")))?;
             row.executed = 1;
@@ -192,7 +192,7 @@ pub fn run(
                         .collect(),
                     support,
                 };
-                world = settle(&left, &s.plan.simulate, s.params.clutter_settle as f32);
+                world = settle(&left, &s.up.simulate, s.params.clutter_settle as f32);
             } else {
                 failures += 1;
                 if failures >= s.params.clutter_failures {

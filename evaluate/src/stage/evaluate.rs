@@ -108,16 +108,24 @@ pub enum ShardKind {
     },
 }
 
-/// What `plan` hands every shard: its kind, and the upstream facts each one uses.
+/// The upstream facts every shard acts with: the gripper `collision` checked with,
+/// `simulate`'s physics, `scenes`' drop and table, `clouds`' camera intrinsics and
+/// `candidates`' depth grid.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EvalPlan {
-    pub kind: ShardKind,
+pub struct Upstream {
     pub gripper: String,
     pub simulate: SimulateParams,
     pub scenes: ScenesParams,
     pub clouds: CloudsParams,
     pub depth_min: f64,
     pub depth_step: f64,
+}
+
+/// What `plan` hands every shard.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalPlan {
+    pub kind: ShardKind,
+    pub upstream: Upstream,
 }
 
 pub struct Evaluate;
@@ -127,12 +135,12 @@ pub struct Setup {
     pub policy: Policy,
     pub model_gripper: GripperModel,
     pub baseline: BaselineOptions,
-    pub plan: EvalPlan,
+    pub up: Upstream,
     pub params: EvaluateParams,
 }
 
 impl Setup {
-    fn new(p: &EvaluateParams, plan: EvalPlan, ctx: &ShardContext) -> Result<Self, StageError> {
+    fn new(p: &EvaluateParams, up: Upstream, ctx: &ShardContext) -> Result<Self, StageError> {
         let read = |t: &str| ctx.inputs.read(names::TRAIN, "model", t);
         let model = graspforge_train::load_trained(
             &read(tschema::MODEL_CONFIG)?,
@@ -140,7 +148,7 @@ impl Setup {
             &burn::prelude::Device::flex(),
         )
         .map_err(StageError::caused_by)?;
-        let g = Gripper::load(&plan.gripper).map_err(StageError::caused_by)?;
+        let g = Gripper::load(&up.gripper).map_err(StageError::caused_by)?;
         let boxes = GripperBoxes::from_gripper(&g).map_err(StageError::caused_by)?;
         let opts = InferOptions {
             crop: match model.examples.crop_margin {
@@ -156,18 +164,18 @@ impl Setup {
             nms_translation: p.nms_translation as f32,
             nms_rotation_deg: p.nms_rotation_deg as f32,
             min_score: p.min_score as f32,
-            depth_min: plan.depth_min as f32,
-            depth_step: plan.depth_step as f32,
+            depth_min: up.depth_min as f32,
+            depth_step: up.depth_step as f32,
         };
         Ok(Setup {
             policy: Policy { model, boxes, opts },
-            model_gripper: gripper_model(&plan.gripper)?,
+            model_gripper: gripper_model(&up.gripper)?,
             baseline: BaselineOptions {
                 samples: p.baseline_samples as usize,
                 friction_deg: p.gpd_friction_deg as f32,
                 ..Default::default()
             },
-            plan,
+            up,
             params: p.clone(),
         })
     }
@@ -245,11 +253,7 @@ impl Stage for Evaluate {
                 StageError::new("collision has no shard: no gripper to evaluate with")
             })?;
         let cand: CandidatesParams = ctx.upstream_params(names::CANDIDATES)?;
-        let base = EvalPlan {
-            kind: ShardKind::Ap {
-                scene: String::new(),
-                tag: String::new(),
-            },
+        let up = Upstream {
             gripper,
             simulate: ctx.upstream_params(names::SIMULATE)?,
             scenes: ctx.upstream_params(names::SCENES)?,
@@ -261,10 +265,10 @@ impl Stage for Evaluate {
         // gripper, the trial's physics, the drop, the camera intrinsics, the depth grid).
         let fingerprint = blake3::hash(
             serde_json::to_string(&(
-                &base.gripper,
-                &base.simulate,
-                &base.scenes,
-                &base.clouds,
+                &up.gripper,
+                &up.simulate,
+                &up.scenes,
+                &up.clouds,
                 cand,
             ))
             .expect("parameters serialise")
@@ -298,7 +302,7 @@ impl Stage for Evaluate {
                     scene: s.id.clone(),
                     tag,
                 },
-                ..base.clone()
+                upstream: up.clone(),
             };
             let mut sh = ShardPlan::new(format!("ap-{}", s.id)).with_data(&plan);
             sh.reads = reads;
@@ -340,7 +344,7 @@ impl Stage for Evaluate {
                         objects,
                         tag: tag.to_string(),
                     },
-                    ..base.clone()
+                    upstream: up.clone(),
                 };
                 let mut sh = ShardPlan::new(id).with_data(&plan);
                 sh.reads = reads;
@@ -357,9 +361,8 @@ impl Stage for Evaluate {
         shard: &ShardPlan,
         ctx: &ShardContext,
     ) -> Result<ShardOutput, StageError> {
-        let plan: EvalPlan = shard.data()?;
-        let kind = plan.kind.clone();
-        let setup = Setup::new(p, plan, ctx)?;
+        let EvalPlan { kind, upstream } = shard.data()?;
+        let setup = Setup::new(p, upstream, ctx)?;
         let (grasps, clouds, rejects) = match &kind {
             ShardKind::Ap { scene, tag } => {
                 let (g, c) = super::ap::run(&setup, ctx, scene, tag)?;

@@ -8,6 +8,6 @@ mod evaluate;
 mod rows;
 mod summary;
 
-pub use evaluate::{EvalPlan, Evaluate, EvaluateParams, Method, Setup, ShardKind};
+pub use evaluate::{EvalPlan, Evaluate, EvaluateParams, Method, Setup, ShardKind, Upstream};
 pub use rows::{CloudRow, GraspRow};
 pub use summary::{EvalSummary, SummaryRow, summarise};
