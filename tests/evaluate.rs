@@ -79,7 +79,7 @@ fn evaluation_is_thread_count_deterministic_and_its_summary_adds_up() {
                 } else {
                     (kept[i] as f64 * 0.1).ceil().max(1.0) as u32
                 };
-                assert_eq!(executed[i], want.min(20), "{} {}", scene[i], method[i]);
+                assert_eq!(executed[i], want, "{} {}", scene[i], method[i]);
             } else {
                 clutter_rounds += 1;
                 assert!(executed[i] <= 1);

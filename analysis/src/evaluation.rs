@@ -6,25 +6,13 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use graspforge_pipeline::{Engine, PipelineError, Recipe};
-use graspforge_schemas::evaluations as schema;
+use graspforge_schemas::evaluations::{self as schema, SummaryRow};
 use graspforge_stages::columns::Rows;
 use plotters::prelude::*;
 use serde::Serialize;
 
 /// One row of `evaluation_summary`.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Metric {
-    pub task: String,
-    pub method: String,
-    pub split: String,
-    pub cloud_kind: String,
-    pub metric: String,
-    pub value: Option<f64>,
-    pub clouds: u32,
-    pub empty_clouds: u32,
-    pub grasps: u32,
-    pub mean_kept: f64,
-}
+pub type Metric = SummaryRow;
 
 #[derive(Debug, Clone, Serialize)]
 pub struct EvalReport {
@@ -32,8 +20,17 @@ pub struct EvalReport {
     pub plots: Vec<PathBuf>,
 }
 
-/// The metric names of AP, in Top-k order.
-const AP: [&str; 4] = ["top1", "top1pct", "top5pct", "top10pct"];
+/// The k of an AP metric name, in percent (`top1` is 0, `top5pct` 5).
+fn k_of(metric: &str) -> Option<f64> {
+    if metric == "top1" {
+        return Some(0.0);
+    }
+    metric
+        .strip_prefix("top")?
+        .strip_suffix("pct")?
+        .parse()
+        .ok()
+}
 
 fn stage_err(e: graspforge_pipeline::StageError) -> PipelineError {
     PipelineError::Usage(format!("{}: {e}", schema::EVALUATION_SUMMARY))
@@ -95,6 +92,18 @@ impl EvalReport {
             })
             .and_then(|m| m.value)
     }
+    /// The AP metrics the summary holds, Top-1 first, then by k.
+    fn ap_metrics(&self) -> Vec<(String, f64)> {
+        let mut m: Vec<(String, f64)> = self
+            .metrics
+            .iter()
+            .filter(|m| m.task == "ap")
+            .filter_map(|m| Some((m.metric.clone(), k_of(&m.metric)?)))
+            .collect();
+        m.sort_by(|a, b| a.1.total_cmp(&b.1));
+        m.dedup();
+        m
+    }
     fn keys(&self, task: &str) -> Vec<(String, String)> {
         let mut k: Vec<(String, String)> = self
             .metrics
@@ -117,37 +126,28 @@ pub fn render_text(r: &EvalReport) -> String {
     let mut s = String::from(
         "AP (%): per cloud, successes ÷ executed among the top 1 / top k% of the kept grasps, averaged over clouds\n",
     );
-    s += &format!(
-        "{:>8} {:>5} {:>7} {:>7} {:>7} {:>7} {:>7} {:>6} {:>8} {:>9}\n",
-        "split",
-        "cloud",
-        "method",
-        "Top-1",
-        "Top-1%",
-        "Top-5%",
-        "Top-10%",
-        "clouds",
-        "no grasp",
-        "kept/cloud"
-    );
+    let ap = r.ap_metrics();
+    s += &format!("{:>8} {:>5} {:>7}", "split", "cloud", "method");
+    for (_, k) in &ap {
+        let head = if *k == 0.0 {
+            "Top-1".to_string()
+        } else {
+            format!("Top-{k}%")
+        };
+        s += &format!(" {head:>7}");
+    }
+    s += &format!(" {:>6} {:>8} {:>10}\n", "clouds", "no grasp", "kept/cloud");
     for (split, kind) in r.keys("ap") {
         for m in methods() {
-            let row: Vec<String> = AP
-                .iter()
-                .map(|k| o(r.value("ap", m, &split, &kind, k)))
-                .collect();
+            s += &format!("{split:>8} {kind:>5} {m:>7}");
+            for (name, _) in &ap {
+                s += &format!(" {:>7}", o(r.value("ap", m, &split, &kind, name)));
+            }
             let info = r.metrics.iter().find(|x| {
                 x.task == "ap" && x.method == m && x.split == split && x.cloud_kind == kind
             });
             s += &format!(
-                "{:>8} {:>5} {:>7} {:>7} {:>7} {:>7} {:>7} {:>6} {:>8} {:>9.1}\n",
-                split,
-                kind,
-                m,
-                row[0],
-                row[1],
-                row[2],
-                row[3],
+                " {:>6} {:>8} {:>10.1}\n",
                 info.map_or(0, |x| x.clouds),
                 info.map_or(0, |x| x.empty_clouds),
                 info.map_or(0.0, |x| x.mean_kept)
@@ -269,12 +269,14 @@ pub fn write_plots(r: &mut EvalReport, dir: &Path) -> Result<(), String> {
         .collect();
     grouped(&panels[0], "AP Top-1", &groups, &values)?;
     // The Top-k curve.
+    let ap = r.ap_metrics();
+    let xmax = ap.last().map_or(10.0, |a| a.1).max(1.0) * 1.05;
     let mut chart = ChartBuilder::on(&panels[1])
         .caption("AP against k (Top-1 at k = 0)", ("sans-serif", 20))
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(50)
-        .build_cartesian_2d(0.0..10.5, 0.0..100.0)
+        .build_cartesian_2d(0.0..xmax, 0.0..100.0)
         .map_err(e)?;
     chart
         .configure_mesh()
@@ -282,11 +284,10 @@ pub fn write_plots(r: &mut EvalReport, dir: &Path) -> Result<(), String> {
         .y_desc("AP, %")
         .draw()
         .map_err(e)?;
-    let xs = [0.0, 1.0, 5.0, 10.0];
     let mut curves: BTreeMap<(usize, String), Vec<(f64, f64)>> = BTreeMap::new();
     for (k, m) in methods().iter().enumerate() {
         for (s, kind) in &keys {
-            for (x, metric) in xs.iter().zip(AP) {
+            for (metric, x) in &ap {
                 if let Some(v) = r.value("ap", m, s, kind, metric) {
                     curves
                         .entry((k, format!("{m} {s} {kind}")))

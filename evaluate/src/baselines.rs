@@ -86,108 +86,109 @@ pub fn gpd_score(
     Some(0.5 * antipodal + 0.5 * fill)
 }
 
-/// GPD-like grasps of `cloud`, before refinement (one per sampled point at most).
-pub fn gpd(
-    boxes: &GripperBoxes,
-    cloud: &PointCloud,
-    opts: &InferOptions,
-    o: &BaselineOptions,
-    angles: usize,
-    depths: usize,
-    seed: u64,
-) -> Vec<Grasp> {
-    let pool = pool(cloud, opts.crop);
-    if pool.is_empty() {
-        return Vec::new();
-    }
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let r2 = o.normal_radius * o.normal_radius;
-    let mut out = Vec::new();
-    for _ in 0..o.samples {
-        let i = pool[rng.random_range(0..pool.len())];
-        let p = Vec3::from(cloud.point(i));
-        let mut n = Vec3::ZERO;
-        for &j in &pool {
-            if (Vec3::from(cloud.point(j)) - p).length_squared() <= r2 {
-                n += Vec3::from(cloud.normal(j)).normalize();
-            }
-        }
-        if n.length() < 1e-6 {
-            continue;
-        }
-        // Every hypothesis at this point stays within the gripper's reach of it (plus the
-        // deepest standoff): check them against those points only.
-        let local = cloud.near(
-            p.into(),
-            boxes.reach + opts.depth_min + opts.depth_step * depths as f32,
-        );
-        let mut best: Option<Grasp> = None;
-        for a in 0..angles {
-            for d in 0..depths {
-                let mut g = Grasp::new(
-                    i as u32,
-                    p.into(),
-                    n.normalize().into(),
-                    std::f32::consts::PI * a as f32 / angles as f32,
-                    opts.depth_min + opts.depth_step * d as f32,
-                    0.0,
-                );
-                if boxes.collides(&g, &local, opts.collision_tolerance) {
-                    continue;
-                }
-                if let Some(s) = gpd_score(boxes, &g, &local, o) {
-                    g.score = s;
-                    if best.is_none_or(|b| s > b.score) {
-                        best = Some(g);
-                    }
-                }
-            }
-        }
-        out.extend(best);
-    }
-    out
+/// A baseline's fixed inputs: the gripper, the policy's options (crop, collision tolerance,
+/// depth grid), its own knobs and the grasp grid (angles × depths).
+pub struct Baseline<'a> {
+    pub boxes: &'a GripperBoxes,
+    pub opts: &'a InferOptions,
+    pub o: &'a BaselineOptions,
+    pub angles: usize,
+    pub depths: usize,
 }
 
-/// Random collision-free grasps of `cloud`, before refinement.
-pub fn random(
-    boxes: &GripperBoxes,
-    cloud: &PointCloud,
-    opts: &InferOptions,
-    o: &BaselineOptions,
-    angles: usize,
-    depths: usize,
-    seed: u64,
-) -> Vec<Grasp> {
-    let pool = pool(cloud, opts.crop);
-    if pool.is_empty() {
-        return Vec::new();
+impl Baseline<'_> {
+    /// The sample points' pool and the draws' generator (None: nothing to sample from).
+    fn start(&self, cloud: &PointCloud, seed: u64) -> Option<(Vec<usize>, ChaCha8Rng)> {
+        let pool = pool(cloud, self.opts.crop);
+        (!pool.is_empty()).then(|| (pool, ChaCha8Rng::seed_from_u64(seed)))
     }
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut out = Vec::new();
-    for _ in 0..o.samples {
-        let i = pool[rng.random_range(0..pool.len())];
-        let n = Vec3::from(cloud.normal(i)).normalize();
-        // Uniform on the sphere, flipped into the normal's hemisphere.
-        let z: f32 = rng.random_range(-1.0..=1.0);
-        let phi: f32 = rng.random_range(0.0..std::f32::consts::TAU);
-        let s = (1.0 - z * z).max(0.0).sqrt();
-        let mut v = Vec3::new(s * phi.cos(), s * phi.sin(), z);
-        if v.dot(n) < 0.0 {
-            v = -v;
-        }
-        let a = rng.random_range(0..angles);
-        let d = rng.random_range(0..depths);
-        let g = Grasp::new(
+
+    /// The grasp at cloud point `i` with approach `v` and grid cell (a, d), score 0.
+    fn at(&self, cloud: &PointCloud, i: usize, v: Vec3, a: usize, d: usize) -> Grasp {
+        Grasp::new(
             i as u32,
             cloud.point(i),
             v.into(),
-            std::f32::consts::PI * a as f32 / angles as f32,
-            opts.depth_min + opts.depth_step * d as f32,
-            rng.random(),
-        );
-        if !boxes.collides(&g, cloud, opts.collision_tolerance) {
-            out.push(g);
-        }
+            std::f32::consts::PI * a as f32 / self.angles as f32,
+            self.opts.depth_min + self.opts.depth_step * d as f32,
+            0.0,
+        )
     }
-    out
+
+    /// GPD-like grasps of `cloud`, before refinement (one per sampled point at most).
+    pub fn gpd(&self, cloud: &PointCloud, seed: u64) -> Vec<Grasp> {
+        let Some((pool, mut rng)) = self.start(cloud, seed) else {
+            return Vec::new();
+        };
+        let (o, opts) = (self.o, self.opts);
+        let r2 = o.normal_radius * o.normal_radius;
+        let mut out = Vec::new();
+        for _ in 0..o.samples {
+            let i = pool[rng.random_range(0..pool.len())];
+            let p = Vec3::from(cloud.point(i));
+            let mut n = Vec3::ZERO;
+            for &j in &pool {
+                if (Vec3::from(cloud.point(j)) - p).length_squared() <= r2 {
+                    n += Vec3::from(cloud.normal(j)).normalize();
+                }
+            }
+            if n.length() < 1e-6 {
+                continue;
+            }
+            // Every hypothesis at this point stays within the gripper's reach of it (plus the
+            // deepest standoff): check them against those points only.
+            let local = cloud.near(
+                p.into(),
+                self.boxes.reach + opts.depth_min + opts.depth_step * self.depths as f32,
+            );
+            let mut best: Option<Grasp> = None;
+            for a in 0..self.angles {
+                for d in 0..self.depths {
+                    let mut g = self.at(cloud, i, n.normalize(), a, d);
+                    if self.boxes.collides(&g, &local, opts.collision_tolerance) {
+                        continue;
+                    }
+                    if let Some(s) = gpd_score(self.boxes, &g, &local, o) {
+                        g.score = s;
+                        if best.is_none_or(|b| s > b.score) {
+                            best = Some(g);
+                        }
+                    }
+                }
+            }
+            out.extend(best);
+        }
+        out
+    }
+
+    /// Random collision-free grasps of `cloud`, before refinement.
+    pub fn random(&self, cloud: &PointCloud, seed: u64) -> Vec<Grasp> {
+        let Some((pool, mut rng)) = self.start(cloud, seed) else {
+            return Vec::new();
+        };
+        let mut out = Vec::new();
+        for _ in 0..self.o.samples {
+            let i = pool[rng.random_range(0..pool.len())];
+            let n = Vec3::from(cloud.normal(i)).normalize();
+            // Uniform on the sphere, flipped into the normal's hemisphere.
+            let z: f32 = rng.random_range(-1.0..=1.0);
+            let phi: f32 = rng.random_range(0.0..std::f32::consts::TAU);
+            let s = (1.0 - z * z).max(0.0).sqrt();
+            let mut v = Vec3::new(s * phi.cos(), s * phi.sin(), z);
+            if v.dot(n) < 0.0 {
+                v = -v;
+            }
+            let a = rng.random_range(0..self.angles);
+            let d = rng.random_range(0..self.depths);
+            let mut g = self.at(cloud, i, v, a, d);
+            g.score = rng.random();
+            if !self
+                .boxes
+                .collides(&g, cloud, self.opts.collision_tolerance)
+            {
+                out.push(g);
+            }
+        }
+        out
+    }
 }

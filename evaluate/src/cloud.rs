@@ -40,6 +40,15 @@ impl PointCloud {
         ]
     }
 
+    /// Scale every normal to unit length (training saw unit normals; an outside file may
+    /// not have them). Call after `check`, which refuses zero-length ones.
+    pub fn normalise_normals(&mut self) {
+        for n in self.normals.chunks_exact_mut(3) {
+            let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+            n.iter_mut().for_each(|x| *x /= l);
+        }
+    }
+
     /// The points within `radius` of `centre`, as a cloud of their own.
     pub fn near(&self, centre: [f32; 3], radius: f32) -> PointCloud {
         let r2 = radius * radius;
@@ -133,6 +142,8 @@ pub fn read_cloud(path: &Path, cloud_id: Option<u32>) -> Result<PointCloud, Eval
         }
     };
     cloud.check(&name)?;
+    let mut cloud = cloud;
+    cloud.normalise_normals();
     Ok(cloud)
 }
 
@@ -263,7 +274,11 @@ fn npy(name: &str, entry: &str, data: &[u8]) -> Result<(Vec<f32>, Vec<usize>), E
                 .map_err(|_| bad("shape is not a tuple of integers"))
         })
         .collect::<Result<_, _>>()?;
-    let n: usize = shape.iter().product();
+    let n = shape
+        .iter()
+        .try_fold(1usize, |a, &d| a.checked_mul(d))
+        .filter(|n| n.checked_mul(width).is_some())
+        .ok_or_else(|| bad("shape too large"))?;
     let body = &data[start + hlen..];
     if body.len() < n * width {
         return Err(bad("fewer values than its shape says"));

@@ -3,10 +3,11 @@
 //! ends `collided` there, a failure as it would be on a robot; a grasp with no object
 //! between its fingers is `no_target` and not simulated.
 
+use graspforge_stages::scenes::ScenesParams;
 use graspforge_stages::simulate::SimulateParams;
 use graspforge_stages::trial::{self, GripperModel, NoObserver, Procedure, TrialScene};
 use parry3d::math::Vector as Vec3;
-use rapier3d::prelude::{ColliderBuilder, MassProperties, PhysicsWorld, RigidBodyBuilder};
+use rapier3d::prelude::{ColliderBuilder, PhysicsWorld};
 
 use crate::cloud::PointCloud;
 use crate::grasp::{Grasp, GripperBoxes};
@@ -61,12 +62,18 @@ pub fn execute(
 const FELL_BELOW: f32 = -0.05;
 
 /// Let `scene` come to rest for `seconds` under gravity (after an object was taken out of
-/// it): the new poses, without the bodies that fell off the table.
-pub fn settle(scene: &TrialScene, sim: &SimulateParams, seconds: f32) -> TrialScene {
+/// it), stepped as `scenes` settles a drop (its time step and solver iterations; objects'
+/// friction as the trials take it): the new poses, without the bodies that fell off the table.
+pub fn settle(
+    scene: &TrialScene,
+    drop: &ScenesParams,
+    sim: &SimulateParams,
+    seconds: f32,
+) -> TrialScene {
     let mut w = PhysicsWorld::new();
     w.gravity = Vec3::new(0.0, 0.0, -9.81);
-    w.integration_parameters.dt = sim.dt as f32;
-    w.integration_parameters.num_solver_iterations = sim.solver_iterations as usize;
+    w.integration_parameters.dt = drop.dt as f32;
+    w.integration_parameters.num_solver_iterations = drop.solver_iterations as usize;
     let th = scene.support.table_half as f32;
     w.insert_collider(
         ColliderBuilder::cuboid(th, th, 0.05)
@@ -75,33 +82,12 @@ pub fn settle(scene: &TrialScene, sim: &SimulateParams, seconds: f32) -> TrialSc
             .build(),
         None,
     );
-    let mut handles = Vec::new();
-    for b in &scene.bodies {
-        let h = w.insert_body(
-            RigidBodyBuilder::dynamic()
-                .pose(b.pose)
-                .additional_mass_properties(MassProperties::with_inertia_matrix(
-                    Vec3::ZERO,
-                    b.mass,
-                    b.inertia,
-                )),
-        );
-        let friction = if sim.object_friction >= 0.0 {
-            sim.object_friction as f32
-        } else {
-            b.friction
-        };
-        for s in &b.shapes {
-            w.insert_collider(
-                ColliderBuilder::new(s.clone())
-                    .density(0.0)
-                    .friction(friction),
-                Some(h),
-            );
-        }
-        handles.push(h);
-    }
-    let steps = (seconds / sim.dt as f32).ceil() as u32;
+    let handles: Vec<_> = scene
+        .bodies
+        .iter()
+        .map(|b| trial::insert_object(&mut w, b, true, sim))
+        .collect();
+    let steps = (seconds / drop.dt as f32).ceil() as u32;
     for _ in 0..steps {
         w.step();
     }

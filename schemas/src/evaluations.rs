@@ -7,6 +7,22 @@ pub const EVALUATION_CLOUDS: &str = "evaluation_clouds";
 pub const EVALUATION_SUMMARY: &str = "evaluation_summary";
 pub const GRASPS: &str = "grasps";
 
+/// One row of `evaluation_summary`, as `eval_summary` writes it and `eval-report` reads it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SummaryRow {
+    pub task: String,
+    pub method: String,
+    pub split: String,
+    pub cloud_kind: String,
+    pub metric: String,
+    /// Percent; None when nothing was evaluated.
+    pub value: Option<f64>,
+    pub clouds: u32,
+    pub empty_clouds: u32,
+    pub grasps: u32,
+    pub mean_kept: f64,
+}
+
 /// The grasp policies an evaluation compares, in report order.
 pub const METHODS: [&str; 3] = ["model", "gpd", "random"];
 

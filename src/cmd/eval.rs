@@ -223,6 +223,15 @@ pub fn infer(a: InferArgs, registry: Registry) -> Result<ExitCode> {
         )
         .unwrap_or_else(|_| "fetch".into()),
     };
+    // The depth grid the model's labels were made on (`candidates`'), for decoding.
+    let grid: graspforge_stages::candidates::CandidatesParams = snap
+        .recipe
+        .stages
+        .get(names::CANDIDATES)
+        .map(|v| serde_json::from_value(v.clone()))
+        .transpose()
+        .map_err(|e| usage(format!("the model's recipe: candidates: {e}")))?
+        .unwrap_or_default();
     let out_kind = match a.out.extension().and_then(|e| e.to_str()) {
         Some("parquet") => "parquet",
         Some("json") => "json",
@@ -266,6 +275,8 @@ pub fn infer(a: InferArgs, registry: Registry) -> Result<ExitCode> {
         nms_translation: a.nms_translation,
         nms_rotation_deg: a.nms_rotation_deg,
         min_score: a.min_score,
+        depth_min: grid.depth_min as f32,
+        depth_step: grid.depth_step as f32,
         ..Default::default()
     };
     let boxes_px: Vec<[f32; 4]> = match (&a.bbox, &a.prompt) {

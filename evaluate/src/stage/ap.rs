@@ -16,12 +16,14 @@ use crate::execute::execute;
 /// The largest k of AP Top-k% (the others are prefixes of it).
 pub const TOP_FRACTION: f64 = 0.10;
 
-/// How many of `kept` grasps AP executes: the top 10%, at least one, at most `cap`.
+/// How many of `kept` grasps AP executes: the top 10%, at least one, at most `cap` (0: no
+/// cap).
 pub fn executed_count(kept: usize, cap: usize) -> usize {
     if kept == 0 {
         return 0;
     }
-    ((kept as f64 * TOP_FRACTION).ceil() as usize).clamp(1, cap.max(1))
+    let n = ((kept as f64 * TOP_FRACTION).ceil() as usize).max(1);
+    if cap == 0 { n } else { n.min(cap) }
 }
 
 pub fn run(
@@ -32,7 +34,6 @@ pub fn run(
 ) -> Result<(Vec<GraspRow>, Vec<CloudRow>), StageError> {
     let batches = ctx.inputs.read(names::CLOUDS, scene, cschema::CLOUDS)?;
     let mut clouds: Vec<(u32, String, PointCloud)> = Vec::new();
-    let mut sv = 0u32;
     for b in &batches {
         let r = Rows::new(cschema::CLOUDS, b);
         for i in 0..r.len() {
@@ -42,11 +43,9 @@ pub fn run(
                 CloudChoice::Mv => kind == "mv",
                 CloudChoice::Sv => kind == "sv",
             };
-            if !wanted || (kind == "sv" && s.params.max_sv_views > 0 && sv >= s.params.max_sv_views)
-            {
+            if !wanted {
                 continue;
             }
-            sv += (kind == "sv") as u32;
             clouds.push((
                 r.u32("cloud_id", i)?,
                 kind,
@@ -58,6 +57,14 @@ pub fn run(
             ));
         }
     }
+    // The first `max_sv_views` single views by cloud id.
+    clouds.sort_by_key(|c| c.0);
+    let mut sv = 0u32;
+    clouds.retain(|c| {
+        let keep = c.1 != "sv" || s.params.max_sv_views == 0 || sv < s.params.max_sv_views;
+        sv += (c.1 == "sv") as u32;
+        keep
+    });
     if clouds.is_empty() {
         // `scenes` rejected the scene: it has no clouds to grasp from.
         return Ok((Vec::new(), Vec::new()));
@@ -67,9 +74,8 @@ pub fn run(
         .items((clouds.len() * Method::ALL.len()) as u64);
     let (mut grasps, mut rows) = (Vec::new(), Vec::new());
     for (id, kind, cloud) in &clouds {
-        if cloud.check(&format!("clouds/{scene}/{id}")).is_err() {
-            continue; // an empty view: nothing to grasp from, and nothing to average
-        }
+        // A view that saw nothing gives no grasp: a failed pick for every method.
+        let usable = cloud.check(&format!("clouds/{scene}/{id}")).is_ok();
         for m in Method::ALL {
             let key = CloudKey {
                 scene: scene.to_string(),
@@ -80,7 +86,11 @@ pub fn run(
                 cloud_kind: kind.clone(),
                 round: 0,
             };
-            let kept = s.grasps(m, cloud, Setup::seed(ctx, m, &id.to_string()));
+            let kept = if usable {
+                s.grasps(m, cloud, Setup::seed(ctx, m, &id.to_string()))
+            } else {
+                Vec::new()
+            };
             let n = executed_count(kept.len(), s.params.max_executed as usize);
             let mut successes = 0;
             for (rank, g) in kept.iter().take(n).enumerate() {

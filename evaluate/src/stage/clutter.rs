@@ -5,14 +5,14 @@
 //! the table is empty, when the method keeps no grasp, or after `clutter_max_rounds` rounds.
 //!
 //! Between rounds the scene is the one before the grasp, without the removed object, settled
-//! again: a failed grasp's disturbance of the other objects is not carried over (each trial
+//! again with `scenes`' integrator: a failed grasp's disturbance of the other objects is not carried over (each trial
 //! builds its own world, as the labels' trials do).
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use graspforge_pipeline::{Reject, ShardContext, StageError, derive_seed};
-use graspforge_stages::clouds::voxel_downsample;
+use graspforge_stages::clouds::{add_noise, thin};
 use graspforge_stages::common::bodies::load_body;
 use graspforge_stages::common::camera::Camera;
 use graspforge_stages::common::geometry::{Hit, Instance, SceneGeometry};
@@ -128,10 +128,17 @@ pub fn run(
                     .collect(),
                 table_half: support.table_half as f32,
             };
+            // Rendered as `clouds` renders a single view: depth noise, then the voxel grid and
+            // the point cap, each drawn from this shard's seed.
             let mut hits: Vec<Hit> = geometry.render(&cam).into_iter().flatten().collect();
-            if s.up.clouds.voxel_size > 0.0 {
-                hits = voxel_downsample(hits, s.up.clouds.voxel_size as f32);
-            }
+            let item = format!("{}/round-{round}", m.name());
+            add_noise(
+                &s.up.clouds,
+                &cam,
+                &mut hits,
+                derive_seed(ctx.seed, "noise", &item),
+            );
+            let hits = thin(&s.up.clouds, hits, derive_seed(ctx.seed, "thin", &item));
             let cloud = cloud_of(hits);
             let key = CloudKey {
                 scene: scene_id.clone(),
@@ -192,7 +199,12 @@ pub fn run(
                         .collect(),
                     support,
                 };
-                world = settle(&left, &s.up.simulate, s.params.clutter_settle as f32);
+                world = settle(
+                    &left,
+                    &s.up.scenes,
+                    &s.up.simulate,
+                    s.params.clutter_settle as f32,
+                );
             } else {
                 failures += 1;
                 if failures >= s.params.clutter_failures {

@@ -24,7 +24,7 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::baselines::{self, BaselineOptions};
+use crate::baselines::{Baseline, BaselineOptions};
 use crate::cloud::PointCloud;
 use crate::grasp::{Grasp, GripperBoxes};
 use crate::infer::{Crop, InferOptions, Policy, refine};
@@ -52,8 +52,10 @@ graspforge_pipeline::params! {
         /// A grasp with more than this many cloud points inside a finger or the base collides
         /// (the released policy: 0).
         pub collision_tolerance: u32 = 0, unit "count";
-        /// AP executes the top 10% of each cloud's kept grasps (at least one), capped here.
-        pub max_executed: u32 = 20, unit "count", range 1..;
+        /// AP executes the top 10% of each cloud's kept grasps (at least one), at most this
+        /// many (0 = no cap). A cap below 10% of a cloud's kept grasps makes its Top-5% and
+        /// Top-10% precision over the capped count.
+        pub max_executed: u32 = 0, unit "count";
         /// Points sampled per cloud by each baseline.
         pub baseline_samples: u32 = 60, unit "count", range 1..;
         /// GPD-like baseline: friction cone half angle of its antipodal test.
@@ -183,24 +185,21 @@ impl Setup {
     /// `method`'s kept grasps of `cloud`, best first; `seed` draws its randomness.
     pub fn grasps(&self, method: Method, cloud: &PointCloud, seed: u64) -> Vec<Grasp> {
         let pol = &self.policy;
-        let (a, d) = (pol.model.cfg.angles, pol.model.cfg.depths);
-        match method {
-            Method::Model => pol.grasps(cloud, None, seed),
-            Method::Gpd => refine(
-                &pol.boxes,
-                cloud,
-                baselines::gpd(&pol.boxes, cloud, &pol.opts, &self.baseline, a, d, seed),
-                &pol.opts,
-                f32::MIN_POSITIVE,
-            ),
-            Method::Random => refine(
-                &pol.boxes,
-                cloud,
-                baselines::random(&pol.boxes, cloud, &pol.opts, &self.baseline, a, d, seed),
-                &pol.opts,
-                0.0,
-            ),
-        }
+        let b = Baseline {
+            boxes: &pol.boxes,
+            opts: &pol.opts,
+            o: &self.baseline,
+            angles: pol.model.cfg.angles,
+            depths: pol.model.cfg.depths,
+        };
+        // The baselines' hand scores and random scores have no 0.2 floor: GPD keeps any
+        // scored hypothesis, random all.
+        let (all, floor) = match method {
+            Method::Model => return pol.grasps(cloud, None, seed),
+            Method::Gpd => (b.gpd(cloud, seed), f32::MIN_POSITIVE),
+            Method::Random => (b.random(cloud, seed), 0.0),
+        };
+        refine(&pol.boxes, cloud, all, &pol.opts, floor)
     }
 
     /// The seed of `method` on item `item` of this shard.
@@ -264,15 +263,9 @@ impl Stage for Evaluate {
         // The upstream parameters a shard uses enter its key through the fingerprint (the
         // gripper, the trial's physics, the drop, the camera intrinsics, the depth grid).
         let fingerprint = blake3::hash(
-            serde_json::to_string(&(
-                &up.gripper,
-                &up.simulate,
-                &up.scenes,
-                &up.clouds,
-                cand,
-            ))
-            .expect("parameters serialise")
-            .as_bytes(),
+            serde_json::to_string(&(&up.gripper, &up.simulate, &up.scenes, &up.clouds, cand))
+                .expect("parameters serialise")
+                .as_bytes(),
         )
         .to_hex()
         .to_string();
@@ -312,7 +305,10 @@ impl Stage for Evaluate {
         // Clutter removal draws from the novel objects (all objects without a `splits` stage,
         // when the model has seen every object anyway).
         let (pool, tag): (Vec<String>, &str) = match ctx.upstream.get(names::SPLITS) {
-            Some(s) => (s[0].data::<SplitsPlan>()?.rule.novel, "novel"),
+            Some(s) => match s.first() {
+                Some(sh) => (sh.data::<SplitsPlan>()?.rule.novel, "novel"),
+                None => (Vec::new(), "novel"),
+            },
             None => (
                 ctx.upstream(names::OBJECTS)?
                     .iter()

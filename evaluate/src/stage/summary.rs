@@ -11,10 +11,10 @@ use arrow_array::{Float64Array, RecordBatch, StringArray, UInt32Array};
 use graspforge_pipeline::{
     ParamProblem, PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError, StageInfo,
 };
+pub use graspforge_schemas::evaluations::SummaryRow;
 use graspforge_schemas::{BatchBuilder, evaluations as schema};
 use graspforge_stages::columns::Rows;
 use graspforge_stages::names;
-use serde::Serialize;
 
 pub const NAME: &str = names::EVAL_SUMMARY;
 
@@ -23,22 +23,6 @@ graspforge_pipeline::params! {
         /// The fractions of AP Top-k% besides Top-1 (each at most the 10% `evaluate` executes).
         pub top_fractions: Vec<f64> = vec![0.01, 0.05, 0.10], unit "list";
     }
-}
-
-/// One row of `evaluation_summary`.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct SummaryRow {
-    pub task: String,
-    pub method: String,
-    pub split: String,
-    pub cloud_kind: String,
-    pub metric: String,
-    /// Percent; None when nothing was evaluated.
-    pub value: Option<f64>,
-    pub clouds: u32,
-    pub empty_clouds: u32,
-    pub grasps: u32,
-    pub mean_kept: f64,
 }
 
 /// The metric name of Top-k% for a fraction (0.05 → `top5pct`).

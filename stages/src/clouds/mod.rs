@@ -220,33 +220,18 @@ impl Stage for Clouds {
         let mut mv_hits = Vec::new();
         let mut mv_ids = Vec::new();
         let mut points = 0usize;
-        let mut finish = |kind: &'static str,
-                          ids: Vec<u32>,
-                          mut hits: Vec<Hit>,
-                          batches: &mut Vec<RecordBatch>| {
-            let k = batches.len() as u32;
-            if p.voxel_size > 0.0 {
-                hits = voxel_downsample(hits, p.voxel_size as f32);
-            }
-            if p.max_points > 0 && hits.len() > p.max_points as usize {
-                let mut r = ChaCha8Rng::seed_from_u64(ctx.seed ^ (0xC10D + k as u64));
-                hits = subsample(hits, p.max_points as usize, &mut r);
-            }
-            points += hits.len();
-            cloud_batch(&shard.id, k, kind, &ids, &hits)
-                .map(|b| batches.push(b))
-                .map_err(StageError::caused_by)
-        };
+        let mut finish =
+            |kind: &'static str, ids: Vec<u32>, hits: Vec<Hit>, batches: &mut Vec<RecordBatch>| {
+                let k = batches.len() as u32;
+                let hits = thin(p, hits, ctx.seed ^ (0xC10D + k as u64));
+                points += hits.len();
+                cloud_batch(&shard.id, k, kind, &ids, &hits)
+                    .map(|b| batches.push(b))
+                    .map_err(StageError::caused_by)
+            };
         for (i, (kind, cam)) in cams.iter().enumerate() {
             let mut hits: Vec<Hit> = geometry.render(cam).into_iter().flatten().collect();
-            if p.noise_k > 0.0 {
-                let mut r = ChaCha8Rng::seed_from_u64(ctx.seed ^ (0x9E37_79B9 + i as u64));
-                for h in hits.iter_mut() {
-                    let sigma = p.noise_k as f32 * h.depth * h.depth;
-                    let dir = (h.point - cam.position).normalize();
-                    h.point += dir * sigma * normal(&mut r) as f32;
-                }
-            }
+            add_noise(p, cam, &mut hits, ctx.seed ^ (0x9E37_79B9 + i as u64));
             view_rows.push((i as u32, *kind, *cam));
             if *kind == "mv" {
                 mv_hits.extend(hits);
@@ -303,6 +288,31 @@ pub fn cameras(p: &CloudsParams, seed: u64) -> Vec<(&'static str, Camera)> {
         out.push(("sv", Camera::look_at(pos, Vec3::ZERO, intr)));
     }
     out
+}
+
+/// Depth noise along each ray (σ = noise_k · depth²), drawn from `seed`; none at noise_k 0.
+pub fn add_noise(p: &CloudsParams, cam: &Camera, hits: &mut [Hit], seed: u64) {
+    if p.noise_k > 0.0 {
+        let mut r = ChaCha8Rng::seed_from_u64(seed);
+        for h in hits.iter_mut() {
+            let sigma = p.noise_k as f32 * h.depth * h.depth;
+            let dir = (h.point - cam.position).normalize();
+            h.point += dir * sigma * normal(&mut r) as f32;
+        }
+    }
+}
+
+/// A finished cloud's hits thinned as the parameters say: the voxel grid, then a seeded
+/// subsample to `max_points`.
+pub fn thin(p: &CloudsParams, mut hits: Vec<Hit>, seed: u64) -> Vec<Hit> {
+    if p.voxel_size > 0.0 {
+        hits = voxel_downsample(hits, p.voxel_size as f32);
+    }
+    if p.max_points > 0 && hits.len() > p.max_points as usize {
+        let mut r = ChaCha8Rng::seed_from_u64(seed);
+        hits = subsample(hits, p.max_points as usize, &mut r);
+    }
+    hits
 }
 
 fn subsample(hits: Vec<Hit>, n: usize, r: &mut ChaCha8Rng) -> Vec<Hit> {

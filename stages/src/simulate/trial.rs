@@ -191,6 +191,45 @@ struct World {
     memory_steps: u32,
 }
 
+/// Insert object `b` into `w` at its pose: dynamic with its mass properties (or fixed), one
+/// collider per convex part with the object's friction (or `object_friction` when set),
+/// colliding with everything. The trials and `evaluate`'s re-settling share it.
+pub fn insert_object(
+    w: &mut PhysicsWorld,
+    b: &TrialBody,
+    dynamic: bool,
+    p: &SimulateParams,
+) -> RigidBodyHandle {
+    let rb = if dynamic {
+        RigidBodyBuilder::dynamic()
+            .pose(b.pose)
+            .additional_mass_properties(MassProperties::with_inertia_matrix(
+                Vec3::ZERO,
+                b.mass,
+                b.inertia,
+            ))
+    } else {
+        RigidBodyBuilder::fixed().pose(b.pose)
+    };
+    let h = w.insert_body(rb);
+    let friction = if p.object_friction >= 0.0 {
+        p.object_friction as f32
+    } else {
+        b.friction
+    };
+    let groups = InteractionGroups::new(OBJECTS, Group::ALL, InteractionTestMode::And);
+    for s in &b.shapes {
+        w.insert_collider(
+            ColliderBuilder::new(s.clone())
+                .density(0.0)
+                .friction(friction)
+                .collision_groups(groups),
+            Some(h),
+        );
+    }
+    h
+}
+
 fn build(
     scene: &TrialScene,
     target: u32,
@@ -244,32 +283,7 @@ fn build(
                 .fold(f32::MAX, f32::min);
             d <= p.dynamic_radius as f32
         };
-        let rb = if near {
-            RigidBodyBuilder::dynamic()
-                .pose(b.pose)
-                .additional_mass_properties(MassProperties::with_inertia_matrix(
-                    Vec3::ZERO,
-                    b.mass,
-                    b.inertia,
-                ))
-        } else {
-            RigidBodyBuilder::fixed().pose(b.pose)
-        };
-        let h = w.insert_body(rb);
-        let friction = if p.object_friction >= 0.0 {
-            p.object_friction as f32
-        } else {
-            b.friction
-        };
-        for s in &b.shapes {
-            w.insert_collider(
-                ColliderBuilder::new(s.clone())
-                    .density(0.0)
-                    .friction(friction)
-                    .collision_groups(groups(OBJECTS, Group::ALL)),
-                Some(h),
-            );
-        }
+        let h = insert_object(&mut w, b, near, p);
         objects.push((b.instance, h, b.pose.translation));
     }
     let palm = w.insert_body(RigidBodyBuilder::kinematic_position_based().pose(*start));
