@@ -75,6 +75,12 @@ pub struct InferArgs {
     /// Approach classes decoded per seed.
     #[arg(long, default_value_t = 1)]
     pub approaches_per_seed: usize,
+    /// Angle × depth cells decoded per seed and class (the best ones).
+    #[arg(long, default_value_t = 1)]
+    pub cells_per_seed: usize,
+    /// Drop a grasp with more than this many cloud points inside its fingers or base.
+    #[arg(long, default_value_t = 0)]
+    pub collision_tolerance: usize,
     /// Height of the table plane in the cloud's frame (the crop keeps the clutter above it).
     #[arg(long, default_value_t = 0.0)]
     pub table_z: f32,
@@ -272,6 +278,8 @@ pub fn infer(a: InferArgs, registry: Registry) -> Result<ExitCode> {
         },
         seed_fraction: a.seed_fraction.clamp(0.0, 1.0),
         approaches_per_seed: a.approaches_per_seed.max(1),
+        cells_per_seed: a.cells_per_seed.max(1),
+        collision_tolerance: a.collision_tolerance,
         nms_translation: a.nms_translation,
         nms_rotation_deg: a.nms_rotation_deg,
         min_score: a.min_score,

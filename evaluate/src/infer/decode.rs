@@ -36,24 +36,42 @@ pub fn best_classes(logits: &[f32], k: usize) -> Vec<u16> {
 /// seed's `angles·depths` grasp logits (index a·depths + d): the best cell, scored by its
 /// sigmoid (the predicted IGS).
 pub fn decode_seed(point: u32, centre: [f32; 3], class: u16, logits: &[f32], grid: &Grid) -> Grasp {
+    decode_cells(point, centre, class, logits, grid, 1)[0]
+}
+
+/// The same for the `k` best cells, best first (ties to the lower cell).
+pub fn decode_cells(
+    point: u32,
+    centre: [f32; 3],
+    class: u16,
+    logits: &[f32],
+    grid: &Grid,
+    k: usize,
+) -> Vec<Grasp> {
     assert_eq!(
         logits.len(),
         grid.angles * grid.depths,
         "one logit per angle × depth"
     );
-    let cell = (0..logits.len())
-        .max_by(|&a, &b| logits[a].total_cmp(&logits[b]).then(b.cmp(&a)))
-        .expect("a non-empty grid");
-    let (a, d) = (cell / grid.depths, cell % grid.depths);
     let v = lattice::direction(class as usize, grid.classes);
-    Grasp::new(
-        point,
-        centre,
-        [v[0] as f32, v[1] as f32, v[2] as f32],
-        std::f32::consts::PI * a as f32 / grid.angles as f32,
-        grid.depth_min + grid.depth_step * d as f32,
-        sigmoid(logits[cell]),
-    )
+    let v = [v[0] as f32, v[1] as f32, v[2] as f32];
+    let mut cells: Vec<usize> = (0..logits.len()).collect();
+    cells.sort_by(|&a, &b| logits[b].total_cmp(&logits[a]).then(a.cmp(&b)));
+    cells
+        .into_iter()
+        .take(k.max(1))
+        .map(|cell| {
+            let (a, d) = (cell / grid.depths, cell % grid.depths);
+            Grasp::new(
+                point,
+                centre,
+                v,
+                std::f32::consts::PI * a as f32 / grid.angles as f32,
+                grid.depth_min + grid.depth_step * d as f32,
+                sigmoid(logits[cell]),
+            )
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -95,6 +113,10 @@ mod tests {
         assert!(grasp.rotation().dot(q).abs() > 1.0 - 1e-6, "{grasp:?}");
         assert!((grasp.score - sigmoid(1.0)).abs() < 1e-6);
         assert_eq!(grasp.point, 9);
+        // The two best cells, best first: (3, 4) then (0, 0).
+        let two = decode_cells(9, centre, 613, &g, &grid, 2);
+        assert_eq!(two[0], grasp);
+        assert!(two[1].angle.abs() < 1e-6 && (two[1].depth - 0.01).abs() < 1e-6);
         // The gripper's z is the approach, and its x (the closing axis) is perpendicular.
         let z = grasp.rotation() * Vec3::Z;
         assert!((z - v).length() < 1e-5);

@@ -4,7 +4,7 @@
 
 use graspforge_train::Trained;
 
-use super::decode::{Grid, decode_seed};
+use super::decode::{Grid, decode_cells};
 use super::predict::{Crop, predict};
 use crate::cloud::PointCloud;
 use crate::grasp::{Grasp, GripperBoxes, nms};
@@ -19,6 +19,9 @@ pub struct InferOptions {
     pub seed_fraction: f32,
     /// Approach classes decoded per seed (the best ones).
     pub approaches_per_seed: usize,
+    /// Angle × depth cells decoded per (seed, class), the best ones (the paper: 1). More
+    /// give the refinement collision-free alternatives to a seed's best cell.
+    pub cells_per_seed: usize,
     /// A grasp with more than this many cloud points inside its fingers or base is dropped.
     pub collision_tolerance: usize,
     /// NMS: grasps closer than this (m) and this rotation (degrees) are duplicates.
@@ -40,6 +43,7 @@ impl Default for InferOptions {
             },
             seed_fraction: 0.5,
             approaches_per_seed: 1,
+            cells_per_seed: 1,
             collision_tolerance: 0,
             nms_translation: 0.02,
             nms_rotation_deg: 30.0,
@@ -107,12 +111,13 @@ impl Policy {
                 continue;
             }
             for (class, logits) in heads {
-                out.push(decode_seed(
+                out.extend(decode_cells(
                     point,
                     cloud.point(point as usize),
                     *class,
                     logits,
                     &grid,
+                    self.opts.cells_per_seed,
                 ));
             }
         }

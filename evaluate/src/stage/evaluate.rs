@@ -42,6 +42,9 @@ graspforge_pipeline::params! {
         pub seed_fraction: f64 = 0.5, unit "1", range 0.0..=1.0;
         /// Approach classes decoded per seed (its best ones).
         pub approaches_per_seed: u32 = 1, unit "count", range 1..;
+        /// Angle × depth cells decoded per seed and class, the best ones (the paper: 1; up to
+        /// all 84, to let the refinement fall back on a seed's collision-free cells).
+        pub cells_per_seed: u32 = 1, unit "count", range 1..;
         /// The model's grasps scoring below this are dropped (the paper: 0.2).
         pub min_score: f64 = 0.2, unit "1", range 0.0..=1.0;
         /// NMS: two grasps closer than this (gripper origins) ...
@@ -162,6 +165,7 @@ impl Setup {
             },
             seed_fraction: p.seed_fraction as f32,
             approaches_per_seed: p.approaches_per_seed as usize,
+            cells_per_seed: p.cells_per_seed as usize,
             collision_tolerance: p.collision_tolerance as usize,
             nms_translation: p.nms_translation as f32,
             nms_rotation_deg: p.nms_rotation_deg as f32,
