@@ -209,6 +209,26 @@ fn evaluation_is_thread_count_deterministic_and_its_summary_adds_up() {
     assert_eq!(&png[1..4], b"PNG");
     let j = json(&gf(dir.path(), &["eval-report", "--store", "s1", "--json"]));
     assert!(j["metrics"].as_array().unwrap().len() >= 8, "{j}");
+    // The audit's HTML report carries the same chart and table.
+    let o = gf(
+        dir.path(),
+        &[
+            "audit",
+            "--store",
+            "s1",
+            "--robustness",
+            "0",
+            "--html",
+            "audit",
+        ],
+    );
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let html = std::fs::read_to_string(dir.path().join("audit/index.html")).unwrap();
+    assert!(html.contains("src=\"evaluation.png\"") && html.contains("<h2>Evaluation</h2>"));
+    assert_eq!(
+        &std::fs::read(dir.path().join("audit/evaluation.png")).unwrap()[1..4],
+        b"PNG"
+    );
 
     infer_reads_store_and_outside_clouds_and_refuses_broken_ones(dir.path());
 }
