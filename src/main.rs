@@ -61,14 +61,14 @@ enum Command {
     Export(cmd::analysis::ExportArgs),
     /// The `train` stage's learning curves: loss terms on train and val per epoch, the
     /// centre Spearman and speed, as a table or JSON, and as a PNG with --out.
-    TrainReport(cmd::analysis::TrainReportArgs),
+    TrainReport(cmd::ReportArgs),
     /// Grasps from a trained model on one cloud (a PLY, Parquet or npz file, or a cloud of a
     /// store): decoded, checked against the cloud, NMS, scores ≥ 0.2; optionally only on the
     /// points inside a box prompt.
     Infer(cmd::eval::InferArgs),
     /// The `evaluate` stage's results: AP Top-1 and Top-k% per method, split and cloud kind,
     /// and clutter removal, as a table or JSON, and as PNG charts with --out.
-    EvalReport(cmd::eval::EvalReportArgs),
+    EvalReport(cmd::ReportArgs),
 }
 
 fn main() -> ExitCode {

@@ -255,85 +255,81 @@ fn grouped(
 /// Write `evaluation.png` into `dir`: AP Top-1 per (split, cloud kind) and method; AP
 /// against k (Top-1 at 0, then 1, 5, 10%) per method and split; GSR and DR per method.
 pub fn write_plots(r: &mut EvalReport, dir: &Path) -> Result<(), String> {
-    crate::report::font()?;
-    std::fs::create_dir_all(dir).map_err(|x| format!("{}: {x}", dir.display()))?;
-    let path = dir.join("evaluation.png");
-    let root = BitMapBackend::new(&path, (1500, 460)).into_drawing_area();
-    root.fill(&WHITE).map_err(e)?;
-    let panels = root.split_evenly((1, 3));
-    let keys = r.keys("ap");
-    let groups: Vec<String> = keys.iter().map(|(s, k)| format!("{s} {k}")).collect();
-    let values: Vec<[Option<f64>; 3]> = keys
-        .iter()
-        .map(|(s, k)| methods().map(|m| r.value("ap", m, s, k, "top1")))
-        .collect();
-    grouped(&panels[0], "AP Top-1", &groups, &values)?;
-    // The Top-k curve.
-    let ap = r.ap_metrics();
-    let xmax = ap.last().map_or(10.0, |a| a.1).max(1.0) * 1.05;
-    let mut chart = ChartBuilder::on(&panels[1])
-        .caption("AP against k (Top-1 at k = 0)", ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(50)
-        .build_cartesian_2d(0.0..xmax, 0.0..100.0)
-        .map_err(e)?;
-    chart
-        .configure_mesh()
-        .x_desc("top k (% of kept grasps)")
-        .y_desc("AP, %")
-        .draw()
-        .map_err(e)?;
-    let mut curves: BTreeMap<(usize, String), Vec<(f64, f64)>> = BTreeMap::new();
-    for (k, m) in methods().iter().enumerate() {
-        for (s, kind) in &keys {
-            for (metric, x) in &ap {
-                if let Some(v) = r.value("ap", m, s, kind, metric) {
-                    curves
-                        .entry((k, format!("{m} {s} {kind}")))
-                        .or_default()
-                        .push((*x, v));
+    let path = crate::report::three_panels(dir, "evaluation.png", |panels| {
+        let keys = r.keys("ap");
+        let groups: Vec<String> = keys.iter().map(|(s, k)| format!("{s} {k}")).collect();
+        let values: Vec<[Option<f64>; 3]> = keys
+            .iter()
+            .map(|(s, k)| methods().map(|m| r.value("ap", m, s, k, "top1")))
+            .collect();
+        grouped(&panels[0], "AP Top-1", &groups, &values)?;
+        // The Top-k curve.
+        let ap = r.ap_metrics();
+        let xmax = ap.last().map_or(10.0, |a| a.1).max(1.0) * 1.05;
+        let mut chart = ChartBuilder::on(&panels[1])
+            .caption("AP against k (Top-1 at k = 0)", ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(50)
+            .build_cartesian_2d(0.0..xmax, 0.0..100.0)
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .x_desc("top k (% of kept grasps)")
+            .y_desc("AP, %")
+            .draw()
+            .map_err(e)?;
+        let mut curves: BTreeMap<(usize, String), Vec<(f64, f64)>> = BTreeMap::new();
+        for (k, m) in methods().iter().enumerate() {
+            for (s, kind) in &keys {
+                for (metric, x) in &ap {
+                    if let Some(v) = r.value("ap", m, s, kind, metric) {
+                        curves
+                            .entry((k, format!("{m} {s} {kind}")))
+                            .or_default()
+                            .push((*x, v));
+                    }
                 }
             }
         }
-    }
-    for ((k, name), pts) in curves {
-        let c = COLOURS[k];
-        let dashed = name.contains("novel");
-        let style = if dashed {
-            c.mix(0.6).stroke_width(2)
-        } else {
-            c.stroke_width(2)
-        };
+        for ((k, name), pts) in curves {
+            let c = COLOURS[k];
+            let dashed = name.contains("novel");
+            let style = if dashed {
+                c.mix(0.6).stroke_width(2)
+            } else {
+                c.stroke_width(2)
+            };
+            chart
+                .draw_series(LineSeries::new(pts.clone(), style))
+                .map_err(e)?
+                .label(name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
+            chart
+                .draw_series(pts.iter().map(|&p| Circle::new(p, 3, c.filled())))
+                .map_err(e)?;
+        }
         chart
-            .draw_series(LineSeries::new(pts.clone(), style))
-            .map_err(e)?
-            .label(name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
-        chart
-            .draw_series(pts.iter().map(|&p| Circle::new(p, 3, c.filled())))
+            .configure_series_labels()
+            .label_font(("sans-serif", 11))
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
             .map_err(e)?;
-    }
-    chart
-        .configure_series_labels()
-        .label_font(("sans-serif", 11))
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(e)?;
-    let ck = r.keys("clutter");
-    let groups: Vec<String> = ck
-        .iter()
-        .flat_map(|(s, _)| [format!("GSR {s}"), format!("DR {s}")])
-        .collect();
-    let values: Vec<[Option<f64>; 3]> = ck
-        .iter()
-        .flat_map(|(s, k)| {
-            ["gsr", "dr"].map(|metric| methods().map(|m| r.value("clutter", m, s, k, metric)))
-        })
-        .collect();
-    grouped(&panels[2], "clutter removal", &groups, &values)?;
-    root.present().map_err(e)?;
-    r.plots.push(path.clone());
+        let ck = r.keys("clutter");
+        let groups: Vec<String> = ck
+            .iter()
+            .flat_map(|(s, _)| [format!("GSR {s}"), format!("DR {s}")])
+            .collect();
+        let values: Vec<[Option<f64>; 3]> = ck
+            .iter()
+            .flat_map(|(s, k)| {
+                ["gsr", "dr"].map(|metric| methods().map(|m| r.value("clutter", m, s, k, metric)))
+            })
+            .collect();
+        grouped(&panels[2], "clutter removal", &groups, &values)?;
+        Ok(())
+    })?;
+    r.plots.push(path);
     Ok(())
 }

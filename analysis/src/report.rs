@@ -26,6 +26,28 @@ pub(crate) fn font() -> Result<(), String> {
 
 type Plot = Result<(), String>;
 
+/// One drawing area of a PNG.
+pub(crate) type Panel<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
+
+/// Write `dir/file`, a 1500 × 460 PNG of three panels side by side that `draw` fills (the
+/// learning curves, the evaluation); returns its path.
+pub(crate) fn three_panels(
+    dir: &Path,
+    file: &str,
+    draw: impl FnOnce(&[Panel]) -> Plot,
+) -> Result<PathBuf, String> {
+    font()?;
+    std::fs::create_dir_all(dir).map_err(|x| format!("{}: {x}", dir.display()))?;
+    let path = dir.join(file);
+    {
+        let root = BitMapBackend::new(&path, (1500, 460)).into_drawing_area();
+        root.fill(&WHITE).map_err(e)?;
+        draw(&root.split_evenly((1, 3)))?;
+        root.present().map_err(e)?;
+    }
+    Ok(path)
+}
+
 fn e<E: std::fmt::Debug>(x: E) -> String {
     format!("{x:?}")
 }

@@ -238,50 +238,46 @@ const GREEN_: RGBColor = RGBColor(60, 150, 80);
 /// Write `training-loss.png` (total loss on train and val; each val term relative to its
 /// first epoch; the centre Spearman) into `dir`.
 pub fn write_plots(r: &mut TrainingReport, dir: &Path) -> Result<(), String> {
-    crate::report::font()?;
-    std::fs::create_dir_all(dir).map_err(|x| format!("{}: {x}", dir.display()))?;
-    let path = dir.join("training-loss.png");
-    let root = BitMapBackend::new(&path, (1500, 460)).into_drawing_area();
-    root.fill(&WHITE).map_err(e)?;
-    let panels = root.split_evenly((1, 3));
-    let at = |f: &dyn Fn(&Epoch) -> Option<f64>| -> Vec<(f64, f64)> {
-        r.epochs
-            .iter()
-            .filter_map(|x| f(x).map(|v| (x.epoch as f64 + 1.0, v)))
-            .collect()
-    };
-    curves(
-        &panels[0],
-        "total loss",
-        "weighted loss",
-        true,
-        &[
-            ("train", BLUE_, at(&|x| Some(x.train.total))),
-            ("val", ORANGE, at(&|x| x.val.map(|v| v.total))),
-        ],
-    )?;
-    let first = r.epochs.iter().find_map(|x| x.val);
-    let rel =
-        |g: fn(&Terms) -> f64| at(&|x| x.val.zip(first).map(|(v, f)| g(&v) / g(&f).max(1e-12)));
-    curves(
-        &panels[1],
-        "val loss terms (÷ epoch 1)",
-        "relative loss",
-        false,
-        &[
-            ("affordance", BLUE_, rel(|t| t.affordance)),
-            ("approach", ORANGE, rel(|t| t.approach)),
-            ("grasp", GREEN_, rel(|t| t.grasp)),
-        ],
-    )?;
-    curves(
-        &panels[2],
-        "val: Spearman of affordance vs GCS at centres",
-        "Spearman ρ",
-        false,
-        &[("centre ρ", BLUE_, at(&|x| x.centre_spearman))],
-    )?;
-    root.present().map_err(e)?;
-    r.plots.push(path.clone());
+    let path = crate::report::three_panels(dir, "training-loss.png", |panels| {
+        let at = |f: &dyn Fn(&Epoch) -> Option<f64>| -> Vec<(f64, f64)> {
+            r.epochs
+                .iter()
+                .filter_map(|x| f(x).map(|v| (x.epoch as f64 + 1.0, v)))
+                .collect()
+        };
+        curves(
+            &panels[0],
+            "total loss",
+            "weighted loss",
+            true,
+            &[
+                ("train", BLUE_, at(&|x| Some(x.train.total))),
+                ("val", ORANGE, at(&|x| x.val.map(|v| v.total))),
+            ],
+        )?;
+        let first = r.epochs.iter().find_map(|x| x.val);
+        let rel =
+            |g: fn(&Terms) -> f64| at(&|x| x.val.zip(first).map(|(v, f)| g(&v) / g(&f).max(1e-12)));
+        curves(
+            &panels[1],
+            "val loss terms (÷ epoch 1)",
+            "relative loss",
+            false,
+            &[
+                ("affordance", BLUE_, rel(|t| t.affordance)),
+                ("approach", ORANGE, rel(|t| t.approach)),
+                ("grasp", GREEN_, rel(|t| t.grasp)),
+            ],
+        )?;
+        curves(
+            &panels[2],
+            "val: Spearman of affordance vs GCS at centres",
+            "Spearman ρ",
+            false,
+            &[("centre ρ", BLUE_, at(&|x| x.centre_spearman))],
+        )?;
+        Ok(())
+    })?;
+    r.plots.push(path);
     Ok(())
 }

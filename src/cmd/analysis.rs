@@ -252,32 +252,14 @@ pub fn export(a: ExportArgs, registry: Registry) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// The arguments of `graspforge train-report` (its help text is on `Command` in main.rs).
-#[derive(Args)]
-pub struct TrainReportArgs {
-    #[arg(long)]
-    pub store: Option<String>,
-    /// Recipe (default: the last run's).
-    #[arg(long)]
-    pub recipe: Option<PathBuf>,
-    /// Write the learning curves to OUT/training-loss.png.
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    #[arg(long)]
-    pub json: bool,
-}
-
-pub fn train_report(a: TrainReportArgs, registry: Registry) -> Result<ExitCode> {
-    let (engine, r) = engine_and_recipe(a.store, a.recipe.as_deref(), registry)?;
-    let mut rep = graspforge_analysis::training::report(&engine, &r)?;
-    if let Some(dir) = &a.out {
-        graspforge_analysis::training::write_plots(&mut rep, dir)
-            .map_err(|m| anyhow::anyhow!("writing the learning curves: {m}"))?;
-    }
-    if a.json {
-        print_json(&rep);
-    } else {
-        print!("{}", graspforge_analysis::training::render_text(&rep));
-    }
-    Ok(ExitCode::SUCCESS)
+pub fn train_report(a: ReportArgs, registry: Registry) -> Result<ExitCode> {
+    use graspforge_analysis::training;
+    report_command(
+        a,
+        registry,
+        training::report,
+        training::write_plots,
+        training::render_text,
+        "learning curves",
+    )
 }

@@ -386,31 +386,14 @@ fn burn_device() -> burn::prelude::Device {
     burn::prelude::Device::flex()
 }
 
-/// The arguments of `graspforge eval-report` (its help text is on `Command` in main.rs).
-#[derive(Args)]
-pub struct EvalReportArgs {
-    #[arg(long)]
-    pub store: Option<String>,
-    #[arg(long)]
-    pub recipe: Option<PathBuf>,
-    /// Write the charts (AP per method and split, the Top-k curve, clutter removal) here.
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    #[arg(long)]
-    pub json: bool,
-}
-
-pub fn eval_report(a: EvalReportArgs, registry: Registry) -> Result<ExitCode> {
-    let (engine, r) = engine_and_recipe(a.store, a.recipe.as_deref(), registry)?;
-    let mut rep = graspforge_analysis::evaluation::report(&engine, &r)?;
-    if let Some(dir) = &a.out {
-        graspforge_analysis::evaluation::write_plots(&mut rep, dir)
-            .map_err(|m| anyhow::anyhow!("writing the evaluation charts: {m}"))?;
-    }
-    if a.json {
-        print_json(&rep);
-    } else {
-        print!("{}", graspforge_analysis::evaluation::render_text(&rep));
-    }
-    Ok(ExitCode::SUCCESS)
+pub fn eval_report(a: ReportArgs, registry: Registry) -> Result<ExitCode> {
+    use graspforge_analysis::evaluation;
+    report_command(
+        a,
+        registry,
+        evaluation::report,
+        evaluation::write_plots,
+        evaluation::render_text,
+        "evaluation charts",
+    )
 }

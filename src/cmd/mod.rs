@@ -114,6 +114,44 @@ pub fn recipe_or_recorded(
     })
 }
 
+/// The arguments of a report command (`train-report`, `eval-report`).
+#[derive(clap::Args)]
+pub struct ReportArgs {
+    #[arg(long)]
+    pub store: Option<String>,
+    /// Recipe (default: the last run's).
+    #[arg(long)]
+    pub recipe: Option<std::path::PathBuf>,
+    /// Write the report's chart (training-loss.png, evaluation.png) into this folder.
+    #[arg(long)]
+    pub out: Option<std::path::PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The body of a report command: read the report from the store, draw its charts into
+/// `--out` if given, print it as text or JSON.
+pub fn report_command<R: serde::Serialize>(
+    a: ReportArgs,
+    registry: Registry,
+    read: impl FnOnce(&Engine, &graspforge_pipeline::Recipe) -> std::result::Result<R, PipelineError>,
+    draw: impl FnOnce(&mut R, &std::path::Path) -> std::result::Result<(), String>,
+    text: impl FnOnce(&R) -> String,
+    charts: &str,
+) -> Result<std::process::ExitCode> {
+    let (engine, r) = engine_and_recipe(a.store, a.recipe.as_deref(), registry)?;
+    let mut rep = read(&engine, &r)?;
+    if let Some(dir) = &a.out {
+        draw(&mut rep, dir).map_err(|m| anyhow::anyhow!("writing the {charts}: {m}"))?;
+    }
+    if a.json {
+        print_json(&rep);
+    } else {
+        print!("{}", text(&rep));
+    }
+    Ok(std::process::ExitCode::SUCCESS)
+}
+
 /// A metric total: whole numbers without decimals.
 pub fn count(v: f64) -> String {
     if v.fract() == 0.0 && v.abs() < 1e15 {
