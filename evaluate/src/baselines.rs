@@ -55,7 +55,7 @@ fn pool(cloud: &PointCloud, crop: Crop) -> Vec<usize> {
         Crop::None => f32::NEG_INFINITY,
     };
     (0..cloud.len())
-        .filter(|&i| cloud.points[3 * i + 2] > table_z + crate::infer::ABOVE_TABLE_M)
+        .filter(|&i| cloud.points[3 * i + 2] > table_z + crate::infer::ABOVE_TABLE)
         .collect()
 }
 

@@ -285,7 +285,6 @@ pub fn infer(a: InferArgs, registry: Registry) -> Result<ExitCode> {
         min_score: a.min_score,
         depth_min: grid.depth_min as f32,
         depth_step: grid.depth_step as f32,
-        ..Default::default()
     };
     let boxes_px: Vec<[f32; 4]> = match (&a.bbox, &a.prompt) {
         (Some(b), None) => vec![parse_box(b)?],
