@@ -16,7 +16,7 @@ use graspforge_stages::common::inputs::GripperPlan;
 use graspforge_stages::common::split_rule::SplitsPlan;
 use graspforge_stages::names;
 use graspforge_stages::scenes::{ScenePlan, ScenesParams};
-use graspforge_stages::simulate::{SimulateParams, gripper_model};
+use graspforge_stages::simulate::SimulateParams;
 use graspforge_stages::trial::GripperModel;
 use graspforge_train::stage::CloudChoice;
 use rand::SeedableRng;
@@ -175,7 +175,7 @@ impl Setup {
         };
         Ok(Setup {
             policy: Policy { model, boxes, opts },
-            model_gripper: gripper_model(&up.gripper)?,
+            model_gripper: GripperModel::from_gripper(&g).map_err(StageError::new)?,
             baseline: BaselineOptions {
                 samples: p.baseline_samples as usize,
                 friction_deg: p.gpd_friction_deg as f32,
