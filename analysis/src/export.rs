@@ -16,8 +16,9 @@ use arrow_array::{ArrayRef, StringArray, UInt32Array};
 use graspforge_pipeline::parquet_io::{FileMeta, Layout, encode};
 use graspforge_pipeline::{Engine, PipelineError, Recipe, StageError, derive_seed};
 use graspforge_schemas::BatchBuilder;
-use graspforge_schemas::{clouds as cl, export as schema, scenes as ss};
+use graspforge_schemas::{export as schema, scenes as ss};
 use graspforge_stages::arrays::lists;
+use graspforge_stages::clouds::{SceneClouds, Which};
 use graspforge_stages::columns::Rows;
 use graspforge_stages::targets::{dense_gcs, scene_targets, subsample};
 use serde::Serialize;
@@ -101,32 +102,25 @@ pub fn export_training(
             );
             let t = scene_targets(inputs, scene).map_err(&err)?;
             let mut rows: Vec<CloudRow> = Vec::new();
-            for b in inputs
-                .read(graspforge_stages::names::CLOUDS, scene, cl::CLOUDS)
-                .map_err(&err)?
-            {
-                let r = Rows::new(cl::CLOUDS, &b);
-                for i in 0..r.len() {
-                    let id = r.u32("cloud_id", i).map_err(&err)?;
-                    let pts = r.f32_list("points", i).map_err(&err)?;
-                    let nrm = r.f32_list("normals", i).map_err(&err)?;
-                    let ins = r.u32_list("instance_ids", i).map_err(&err)?;
-                    let n = ins.len();
-                    let keep = subsample(
-                        n,
-                        points,
-                        derive_seed(recipe.seed, "export", &format!("{scene}/{id}")),
-                    );
-                    let pick = |v: &[f32]| -> Vec<f32> {
-                        keep.iter()
-                            .flat_map(|&k| v[3 * k..3 * k + 3].to_vec())
-                            .collect()
-                    };
-                    let (p, nn) = (pick(&pts), pick(&nrm));
-                    let ids: Vec<u32> = keep.iter().map(|&k| ins[k]).collect();
-                    let g = dense_gcs(&p, &ids, &t);
-                    rows.push((id, r.str("kind", i).map_err(&err)?, p, nn, ids, g));
-                }
+            // One cloud rebuilt at a time; only its sampled points are kept.
+            let clouds = SceneClouds::open(inputs, scene, Which::All).map_err(&err)?;
+            for m in &clouds.clouds {
+                let id = m.cloud_id;
+                let c = clouds.points(id).map_err(&err)?;
+                let keep = subsample(
+                    c.len(),
+                    points,
+                    derive_seed(recipe.seed, "export", &format!("{scene}/{id}")),
+                );
+                let pick = |v: &[f32]| -> Vec<f32> {
+                    keep.iter()
+                        .flat_map(|&k| v[3 * k..3 * k + 3].to_vec())
+                        .collect()
+                };
+                let (p, nn) = (pick(&c.points), pick(&c.normals));
+                let ids: Vec<u32> = keep.iter().map(|&k| c.instance_ids[k]).collect();
+                let g = dense_gcs(&p, &ids, &t);
+                rows.push((id, m.kind.clone(), p, nn, ids, g));
             }
             let n = rows.len();
             let flat_c: Vec<f32> = t.centres.iter().flatten().copied().collect();

@@ -194,7 +194,7 @@ fn read_parquet(
         .map_err(|e| EvalError::input(name, e.to_string()))?;
     let field = |e: graspforge_pipeline::StageError| EvalError::input(name, e.to_string());
     for b in &batches {
-        let r = Rows::new(cschema::CLOUDS, b);
+        let r = Rows::new(cschema::CLOUD_POINTS, b);
         for i in 0..r.len() {
             if let Some(want) = cloud_id
                 && r.u32("cloud_id", i).map_err(field)? != want

@@ -117,6 +117,9 @@ pub fn catalog() -> Vec<TableSchema> {
         scenes::scene_objects(),
         clouds::views(),
         clouds::clouds(),
+        clouds::mv_images(),
+        clouds::sv_images(),
+        clouds::cloud_points(),
         centres::centres(),
         candidates::candidates(),
         collisions::collisions(),
@@ -202,6 +205,7 @@ fn type_name(dt: &DataType) -> String {
         DataType::Boolean => "bool".into(),
         DataType::UInt64 => "uint64".into(),
         DataType::UInt16 => "uint16".into(),
+        DataType::Binary => "binary".into(),
         other => format!("{other}").to_lowercase(),
     }
 }

@@ -8,9 +8,7 @@ use anyhow::{Context, Result, bail};
 use arrow_array::{Float32Array, RecordBatch, UInt32Array};
 use clap::Args;
 use graspforge_evaluate::cloud::{PointCloud, read_cloud};
-use graspforge_evaluate::infer::{
-    BoxesFile, Crop, Detector, InferOptions, Policy, camera_from_view, select_in_box,
-};
+use graspforge_evaluate::infer::{BoxesFile, Crop, Detector, InferOptions, Policy, select_in_box};
 use graspforge_evaluate::{EvalError, Grasp, GripperBoxes};
 use graspforge_pipeline::engine::Engine;
 use graspforge_pipeline::{InputReader, PipelineError, Registry};
@@ -18,6 +16,7 @@ use graspforge_schemas::{
     BatchBuilder, clouds as cschema, evaluations as eschema, train as tschema,
 };
 use graspforge_stages::arrays::fixed_f32;
+use graspforge_stages::clouds::{SceneClouds, Which, camera_from_view};
 use graspforge_stages::columns::Rows;
 use graspforge_stages::names;
 
@@ -137,19 +136,16 @@ fn model_source(
 }
 
 fn store_cloud(r: &dyn InputReader, scene: &str, id: u32) -> Result<PointCloud> {
-    for b in r.read(names::CLOUDS, scene, cschema::CLOUDS)? {
-        let rows = Rows::new(cschema::CLOUDS, &b);
-        for i in 0..rows.len() {
-            if rows.u32("cloud_id", i)? == id {
-                return Ok(PointCloud {
-                    points: rows.f32_list("points", i)?,
-                    normals: rows.f32_list("normals", i)?,
-                    instances: Some(rows.u32_list("instance_ids", i)?),
-                });
-            }
-        }
+    let clouds = SceneClouds::open(r, scene, Which::All)?;
+    if clouds.meta(id).is_none() {
+        bail!(usage(format!("clouds/{scene}: no cloud_id {id}")))
     }
-    bail!(usage(format!("clouds/{scene}: no cloud_id {id}")))
+    let c = clouds.points(id)?;
+    Ok(PointCloud {
+        points: c.points,
+        normals: c.normals,
+        instances: Some(c.instance_ids),
+    })
 }
 
 fn store_view(

@@ -5,6 +5,7 @@
 use std::collections::BTreeMap;
 
 use graspforge_pipeline::{Engine, Recipe, RecipeFile, RunOptions, Store};
+use graspforge_stages::clouds::{SceneClouds, Which};
 use graspforge_stages::columns::Rows;
 use parry3d::math::{Pose, Vector as Vec3};
 use parry3d::query::PointQuery;
@@ -240,17 +241,20 @@ fn centres_are_fps_picks_of_each_instances_cloud_points() {
     let engine = Engine::new(Store::memory(), graspforge_stages::registry());
     let rep = engine.run(&r, &RunOptions::default()).unwrap();
     assert!(!rep.failed(), "{rep:?}");
-    let clouds = engine.read_table(&r, "clouds", "clouds").unwrap();
     let centres = engine.read_table(&r, "centres", "centres").unwrap();
     let mut checked = 0;
-    for (cb, kb) in clouds.iter().zip(&centres) {
-        let c = Rows::new("clouds", cb);
-        assert_eq!(c.str("kind", 0).unwrap(), "mv");
-        let (pts, nrm, ids) = (
-            c.f32_list("points", 0).unwrap(),
-            c.f32_list("normals", 0).unwrap(),
-            c.u32_list("instance_ids", 0).unwrap(),
-        );
+    for kb in &centres {
+        let scene = Rows::new("centres", kb).str("scene_id", 0).unwrap();
+        let c = engine
+            .with_inputs(&r, |inputs| {
+                let clouds = SceneClouds::open(inputs, &scene, Which::All).unwrap();
+                assert_eq!(clouds.clouds.len(), 1);
+                assert_eq!(clouds.clouds[0].kind, "mv");
+                clouds.points(0)
+            })
+            .unwrap()
+            .unwrap();
+        let (pts, nrm, ids) = (c.points, c.normals, c.instance_ids);
         let k = Rows::new("centres", kb);
         let mut per: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
         for i in 0..k.len() {

@@ -228,15 +228,15 @@ fn two_scenes(variants: u64) -> (Vec<Vec<Example>>, NetConfig) {
                 .iter()
                 .map(|scene| {
                     let t = scene_targets(inputs, scene).unwrap();
-                    let b = inputs
-                        .read(graspforge_stages::names::CLOUDS, scene, "clouds")
-                        .unwrap();
-                    let r = graspforge_stages::columns::Rows::new("clouds", &b[0]);
-                    let (p, n, i) = (
-                        r.f32_list("points", 0).unwrap(),
-                        r.f32_list("normals", 0).unwrap(),
-                        r.u32_list("instance_ids", 0).unwrap(),
-                    );
+                    let c = graspforge_stages::clouds::SceneClouds::open(
+                        inputs,
+                        scene,
+                        graspforge_stages::clouds::Which::Mv,
+                    )
+                    .unwrap()
+                    .points(0)
+                    .unwrap();
+                    let (p, n, i) = (c.points, c.normals, c.instance_ids);
                     let cloud = Cloud {
                         points: &p,
                         normals: &n,

@@ -8,4 +8,4 @@ mod prompt;
 pub use decode::{Grid, best_classes, decode_cells, decode_seed, sigmoid};
 pub use policy::{InferOptions, Policy, refine};
 pub use predict::{ABOVE_TABLE, Crop, Prediction, predict, prepare};
-pub use prompt::{BoxesFile, Detector, camera_from_view, select_in_box};
+pub use prompt::{BoxesFile, Detector, select_in_box};

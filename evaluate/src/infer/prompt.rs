@@ -9,11 +9,8 @@
 
 use std::collections::HashMap;
 
-use graspforge_schemas::clouds as cschema;
-use graspforge_stages::columns::Rows;
 use graspforge_stages::common::camera::Camera;
 use parry3d::math::Vector as Vec3;
-use rapier3d::glamx::Quat;
 
 use crate::EvalError;
 use crate::cloud::PointCloud;
@@ -53,30 +50,6 @@ impl Detector for BoxesFile {
             EvalError::input(&self.path, format!("{prompt:?}: no boxes for this prompt"))
         })
     }
-}
-
-/// Row `i` of a `views` batch as a camera.
-pub fn camera_from_view(r: &Rows, i: usize) -> Result<Camera, graspforge_pipeline::StageError> {
-    let p = r.f64s("position", i)?.unwrap_or_default();
-    let q = r.f64s("orientation", i)?.unwrap_or_default();
-    if p.len() != 3 || q.len() != 4 {
-        return Err(graspforge_pipeline::StageError::new(format!(
-            "{}: row {i}: position / orientation have {} and {} values",
-            cschema::VIEWS,
-            p.len(),
-            q.len()
-        )));
-    }
-    Ok(Camera {
-        position: Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32),
-        rotation: Quat::from_xyzw(q[0] as f32, q[1] as f32, q[2] as f32, q[3] as f32),
-        width: r.u32("width", i)?,
-        height: r.u32("height", i)?,
-        fx: r.f64("fx", i)? as f32,
-        fy: r.f64("fy", i)? as f32,
-        cx: r.f64("cx", i)? as f32,
-        cy: r.f64("cy", i)? as f32,
-    })
 }
 
 /// Pixel coordinates and depth of `p` in `cam`, if in front of it.

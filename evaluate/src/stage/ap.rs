@@ -2,11 +2,8 @@
 //! top 10% of them (at least one) executed in the scene as `scenes` settled it.
 
 use graspforge_pipeline::{ShardContext, StageError};
-use graspforge_schemas::clouds as cschema;
-use graspforge_stages::columns::Rows;
-use graspforge_stages::names;
+use graspforge_stages::clouds::SceneClouds;
 use graspforge_stages::simulate::trial_scene;
-use graspforge_train::stage::CloudChoice;
 
 use super::evaluate::{Method, Setup};
 use super::rows::{CloudKey, CloudRow, GraspRow};
@@ -32,30 +29,19 @@ pub fn run(
     scene: &str,
     tag: &str,
 ) -> Result<(Vec<GraspRow>, Vec<CloudRow>), StageError> {
-    let batches = ctx.inputs.read(names::CLOUDS, scene, cschema::CLOUDS)?;
+    let opened = SceneClouds::open(ctx.inputs, scene, s.params.clouds.which())?;
     let mut clouds: Vec<(u32, String, PointCloud)> = Vec::new();
-    for b in &batches {
-        let r = Rows::new(cschema::CLOUDS, b);
-        for i in 0..r.len() {
-            let kind = r.str("kind", i)?;
-            let wanted = match s.params.clouds {
-                CloudChoice::Both => true,
-                CloudChoice::Mv => kind == "mv",
-                CloudChoice::Sv => kind == "sv",
-            };
-            if !wanted {
-                continue;
-            }
-            clouds.push((
-                r.u32("cloud_id", i)?,
-                kind,
-                PointCloud {
-                    points: r.f32_list("points", i)?,
-                    normals: r.f32_list("normals", i)?,
-                    instances: Some(r.u32_list("instance_ids", i)?),
-                },
-            ));
-        }
+    for m in &opened.clouds {
+        let c = opened.points(m.cloud_id)?;
+        clouds.push((
+            m.cloud_id,
+            m.kind.clone(),
+            PointCloud {
+                points: c.points,
+                normals: c.normals,
+                instances: Some(c.instance_ids),
+            },
+        ));
     }
     // The first `max_sv_views` single views by cloud id.
     clouds.sort_by_key(|c| c.0);

@@ -12,7 +12,8 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use graspforge_pipeline::{Reject, ShardContext, StageError, derive_seed};
-use graspforge_stages::clouds::{add_noise, thin};
+use graspforge_stages::clouds::images::decode;
+use graspforge_stages::clouds::{render_view, thin};
 use graspforge_stages::common::bodies::load_body;
 use graspforge_stages::common::camera::Camera;
 use graspforge_stages::common::geometry::{Hit, Instance, SceneGeometry};
@@ -128,17 +129,24 @@ pub fn run(
                     .collect(),
                 table_half: support.table_half as f32,
             };
-            // Rendered as `clouds` renders a single view: depth noise, then the voxel grid and
-            // the point cap, each drawn from this shard's seed.
-            let mut hits: Vec<Hit> = geometry.render(&cam).into_iter().flatten().collect();
+            // Rendered and stored as `clouds` renders a single view: depth noise, the
+            // compressed images and their rebuilt points, then the voxel grid and the point
+            // cap, each drawn from this shard's seed.
             let item = format!("{}/round-{round}", m.name());
-            add_noise(
+            let img = render_view(
                 &s.up.clouds,
+                &geometry,
                 &cam,
-                &mut hits,
                 derive_seed(ctx.seed, "noise", &item),
             );
-            let hits = thin(&s.up.clouds, hits, derive_seed(ctx.seed, "thin", &item));
+            let hits = decode(&cam, &img).map_err(StageError::caused_by)?;
+            let c = &s.up.clouds;
+            let hits = thin(
+                c.voxel_size,
+                c.max_points,
+                hits,
+                derive_seed(ctx.seed, "thin", &item),
+            );
             let cloud = cloud_of(hits);
             let key = CloudKey {
                 scene: scene_id.clone(),

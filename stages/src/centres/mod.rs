@@ -16,8 +16,8 @@ use graspforge_pipeline::{
 };
 use graspforge_schemas::{BatchBuilder, centres as schema, clouds as cschema};
 
+use crate::clouds::{SceneClouds, Which};
 use crate::common::arrays::fixed_f64;
-use crate::common::columns::Rows;
 
 pub const NAME: &str = names::CENTRES;
 
@@ -163,25 +163,22 @@ impl Stage for Centres {
         ctx: &ShardContext,
     ) -> Result<ShardOutput, StageError> {
         let mut out = ShardOutput::default();
-        let batches = ctx
-            .inputs
-            .read(crate::names::CLOUDS, &shard.id, cschema::CLOUDS)?;
-        // The merged multi-view cloud is cloud 0 of kind `mv`.
-        let mut mv = None;
-        for b in &batches {
-            let r = Rows::new(cschema::CLOUDS, b);
-            for i in 0..r.len() {
-                if r.u32("cloud_id", i)? == 0 && r.str("kind", i)? == "mv" {
-                    mv = Some((
-                        r.f32_list("points", i)?,
-                        r.f32_list("normals", i)?,
-                        r.u32_list("instance_ids", i)?,
-                    ));
-                }
+        // The merged multi-view cloud is cloud 0 of kind `mv`; no single view is read.
+        let clouds = SceneClouds::open(ctx.inputs, &shard.id, Which::Mv)?;
+        let mv = match clouds.meta(0) {
+            Some(_) => {
+                let c = clouds.points(0)?;
+                Some((c.points, c.normals, c.instance_ids))
             }
-        }
+            None => None,
+        };
         let Some((pts, nrm, ids)) = mv else {
-            if batches.iter().all(|b| b.num_rows() == 0) {
+            if ctx
+                .inputs
+                .read(crate::names::CLOUDS, &shard.id, cschema::CLOUDS)?
+                .iter()
+                .all(|b| b.num_rows() == 0)
+            {
                 // The scene or its clouds were rejected upstream; nothing to sample.
                 out.rejects.push(graspforge_pipeline::Reject {
                     item: shard.id.clone(),

@@ -11,8 +11,10 @@ use crate::common::choices::Preset;
 use crate::names;
 use std::sync::Arc;
 
-use arrow_array::types::{Float32Type, UInt32Type};
-use arrow_array::{ArrayRef, Float64Array, RecordBatch, StringArray, UInt32Array};
+use arrow_array::types::UInt32Type;
+use arrow_array::{
+    ArrayRef, BinaryArray, Float64Array, RecordBatch, StringArray, UInt32Array, UInt64Array,
+};
 use graspforge_pipeline::{
     ParamProblem, PlanContext, Reject, ShardContext, ShardOutput, ShardPlan, Stage, StageError,
     StageInfo,
@@ -26,7 +28,13 @@ use rand_distr_free::normal;
 
 use crate::common::arrays::{fixed_f64, lists};
 use crate::common::camera::Camera;
-use crate::common::geometry::{Hit, scene_geometry};
+use crate::common::geometry::{Hit, SceneGeometry, scene_geometry};
+
+pub mod images;
+pub mod read;
+
+pub use images::ViewImages;
+pub use read::{CloudMeta, CloudPoints, SceneClouds, Which, camera_from_view};
 
 use crate::common::inputs::MeshCache;
 use crate::common::inputs::scene_support;
@@ -76,6 +84,9 @@ graspforge_pipeline::params! {
         pub voxel_size: f64 = 0.0, unit "m";
         /// Random (seeded) subsample to at most this many points per cloud; 0 = all.
         pub max_points: u32 = 0, unit "count";
+        /// Depth step of the stored images: a rebuilt point is within half of it of the
+        /// rendered one, along its ray (0.1 mm: below the 0.5 mm of a good depth sensor).
+        pub depth_quantum: f64 = 0.0001, unit "m";
     }
 }
 
@@ -125,11 +136,16 @@ impl Stage for Clouds {
     /// The stage's static facts, in one place.
     const INFO: StageInfo = StageInfo {
         name: NAME,
-        version: 1,
+        version: 2,
         description: "Render each scene with virtual depth cameras (ray casting): a merged multi-view cloud and random single views, with normals and instance ids.",
         inputs: &[names::SCENES, names::OBJECTS],
         optional_inputs: &[],
-        tables: &[schema::views, schema::clouds],
+        tables: &[
+            schema::views,
+            schema::clouds,
+            schema::mv_images,
+            schema::sv_images,
+        ],
         item_unit: None,
     };
 
@@ -154,6 +170,12 @@ impl Stage for Clouds {
         }
         if p.sv_min_height >= p.sv_radius[1] {
             return ParamProblem::err("sv_min_height", "must be below the largest radius");
+        }
+        if !(p.depth_quantum > 0.0 && p.depth_quantum <= 0.01) {
+            return ParamProblem::err(
+                "depth_quantum",
+                format!("{} must be in (0, 0.01] m", p.depth_quantum),
+            );
         }
         if p.noise_k < 0.0 || p.voxel_size < 0.0 {
             return ParamProblem::err("noise_k", "noise_k and voxel_size must be ≥ 0");
@@ -212,50 +234,91 @@ impl Stage for Clouds {
             meshes.get_scaled(object, scale)
         })?;
         let cams = cameras(p, ctx.seed);
-        // Each cloud becomes a record batch as soon as it is rendered and its hits are
-        // dropped, so a shard holds one view's hits plus the compact columns of the finished
-        // clouds. The MV cameras come first, so the merged cloud is cloud 0.
+        // Each view is compressed as soon as it is rendered and its hits are dropped, so a
+        // shard holds one view's hits plus the compressed images of the views before it. The
+        // MV cameras come first, so the merged cloud is cloud 0.
         let mut view_rows = Vec::new();
-        let mut batches = Vec::new();
-        let mut mv_hits = Vec::new();
+        let (mut mv_images, mut sv_images) = (Vec::new(), Vec::new());
+        let mut clouds: Vec<CloudMeta> = Vec::new();
         let mut mv_ids = Vec::new();
-        let mut points = 0usize;
-        let mut finish =
-            |kind: &'static str, ids: Vec<u32>, hits: Vec<Hit>, batches: &mut Vec<RecordBatch>| {
-                let k = batches.len() as u32;
-                let hits = thin(p, hits, ctx.seed ^ (0xC10D + k as u64));
-                points += hits.len();
-                cloud_batch(&shard.id, k, kind, &ids, &hits)
-                    .map(|b| batches.push(b))
-                    .map_err(StageError::caused_by)
-            };
+        let (mut points, mut stored) = (0usize, 0usize);
         for (i, (kind, cam)) in cams.iter().enumerate() {
-            let mut hits: Vec<Hit> = geometry.render(cam).into_iter().flatten().collect();
-            add_noise(p, cam, &mut hits, ctx.seed ^ (0x9E37_79B9 + i as u64));
+            let img = render_view(p, &geometry, cam, ctx.seed ^ (0x9E37_79B9 + i as u64));
+            stored += img.stored_bytes();
             view_rows.push((i as u32, *kind, *cam));
+            let k = clouds.len() as u32;
+            let mut meta = CloudMeta {
+                cloud_id: k,
+                kind: kind.to_string(),
+                view_ids: vec![i as u32],
+                num_points: img.num_hits,
+                voxel_size: p.voxel_size,
+                max_points: p.max_points,
+                thin_seed: ctx.seed ^ (0xC10D + k as u64),
+            };
             if *kind == "mv" {
-                mv_hits.extend(hits);
                 mv_ids.push(i as u32);
+                mv_images.push((i as u32, img));
                 let last_mv = cams.get(i + 1).is_none_or(|c| c.0 != "mv");
-                if last_mv {
-                    finish(
-                        "mv",
-                        std::mem::take(&mut mv_ids),
-                        std::mem::take(&mut mv_hits),
-                        &mut batches,
-                    )?;
+                if !last_mv {
+                    continue;
                 }
+                meta.view_ids = std::mem::take(&mut mv_ids);
+                meta.num_points = mv_images.iter().map(|(_, m)| m.num_hits).sum();
             } else {
-                finish("sv", vec![i as u32], hits, &mut batches)?;
+                sv_images.push((i as u32, img));
+            }
+            clouds.push(meta);
+        }
+        // The thinned size of each cloud is what a reader rebuilds: counted by rebuilding.
+        if p.voxel_size > 0.0 || p.max_points > 0 {
+            let cams_by_id: std::collections::BTreeMap<u32, Camera> =
+                view_rows.iter().map(|v| (v.0, v.2)).collect();
+            let imgs: std::collections::BTreeMap<u32, &ViewImages> = mv_images
+                .iter()
+                .chain(&sv_images)
+                .map(|(v, m)| (*v, m))
+                .collect();
+            for c in &mut clouds {
+                let mut hits = Vec::new();
+                for v in &c.view_ids {
+                    hits.extend(
+                        images::decode(&cams_by_id[v], imgs[v]).map_err(StageError::caused_by)?,
+                    );
+                }
+                c.num_points = thin(c.voxel_size, c.max_points, hits, c.thin_seed).len() as u32;
             }
         }
+        points += clouds.iter().map(|c| c.num_points as usize).sum::<usize>();
         out.metrics.insert("views".into(), view_rows.len() as f64);
         out.metrics.insert("points".into(), points as f64);
+        out.metrics.insert("image_bytes".into(), stored as f64);
         let v = views_batch(&shard.id, &view_rows).map_err(StageError::caused_by)?;
         out.tables.insert(schema::VIEWS.into(), vec![v]);
-        out.tables.insert(schema::CLOUDS.into(), batches);
+        let c = clouds_batch(&shard.id, &clouds).map_err(StageError::caused_by)?;
+        out.tables.insert(schema::CLOUDS.into(), vec![c]);
+        for (table, imgs) in [
+            (schema::MV_IMAGES, mv_images),
+            (schema::SV_IMAGES, sv_images),
+        ] {
+            let b = images_batch(table, &shard.id, &imgs).map_err(StageError::caused_by)?;
+            out.tables.insert(table.into(), vec![b]);
+        }
         Ok(out)
     }
+}
+
+/// Render one view, add its depth noise (drawn from `noise_seed`) and compress it: what
+/// `clouds` stores for every view, and what clutter removal sees.
+pub fn render_view(
+    p: &CloudsParams,
+    geometry: &SceneGeometry,
+    cam: &Camera,
+    noise_seed: u64,
+) -> ViewImages {
+    let mut pixels = geometry.render(cam);
+    add_noise(p, cam, &mut pixels, noise_seed);
+    images::encode(cam, &pixels, p.depth_quantum)
 }
 
 /// The cameras of a scene: the MV rig (if on), then the seeded single views.
@@ -291,10 +354,10 @@ pub fn cameras(p: &CloudsParams, seed: u64) -> Vec<(&'static str, Camera)> {
 }
 
 /// Depth noise along each ray (σ = noise_k · depth²), drawn from `seed`; none at noise_k 0.
-pub fn add_noise(p: &CloudsParams, cam: &Camera, hits: &mut [Hit], seed: u64) {
+pub fn add_noise(p: &CloudsParams, cam: &Camera, pixels: &mut [Option<Hit>], seed: u64) {
     if p.noise_k > 0.0 {
         let mut r = ChaCha8Rng::seed_from_u64(seed);
-        for h in hits.iter_mut() {
+        for h in pixels.iter_mut().flatten() {
             let sigma = p.noise_k as f32 * h.depth * h.depth;
             let dir = (h.point - cam.position).normalize();
             h.point += dir * sigma * normal(&mut r) as f32;
@@ -302,15 +365,15 @@ pub fn add_noise(p: &CloudsParams, cam: &Camera, hits: &mut [Hit], seed: u64) {
     }
 }
 
-/// A finished cloud's hits thinned as the parameters say: the voxel grid, then a seeded
-/// subsample to `max_points`.
-pub fn thin(p: &CloudsParams, mut hits: Vec<Hit>, seed: u64) -> Vec<Hit> {
-    if p.voxel_size > 0.0 {
-        hits = voxel_downsample(hits, p.voxel_size as f32);
+/// A cloud's hits thinned: the voxel grid (`voxel_size` > 0), then a subsample to
+/// `max_points` (> 0) drawn from `seed`.
+pub fn thin(voxel_size: f64, max_points: u32, mut hits: Vec<Hit>, seed: u64) -> Vec<Hit> {
+    if voxel_size > 0.0 {
+        hits = voxel_downsample(hits, voxel_size as f32);
     }
-    if p.max_points > 0 && hits.len() > p.max_points as usize {
+    if max_points > 0 && hits.len() > max_points as usize {
         let mut r = ChaCha8Rng::seed_from_u64(seed);
-        hits = subsample(hits, p.max_points as usize, &mut r);
+        hits = subsample(hits, max_points as usize, &mut r);
     }
     hits
 }
@@ -379,38 +442,89 @@ fn views_batch(
         .finish()
 }
 
-/// One row of `clouds`.
-fn cloud_batch(
+/// The `clouds` rows of a scene.
+fn clouds_batch(
     scene: &str,
-    cloud_id: u32,
-    kind: &str,
-    view_ids: &[u32],
-    hits: &[Hit],
+    clouds: &[CloudMeta],
 ) -> Result<RecordBatch, graspforge_schemas::BatchError> {
-    let pts: Vec<f32> = hits.iter().flat_map(|h| h.point.to_array()).collect();
-    let nrm: Vec<f32> = hits.iter().flat_map(|h| h.normal.to_array()).collect();
-    let ins: Vec<u32> = hits.iter().map(|h| h.instance).collect();
+    let u32s = |f: &dyn Fn(&CloudMeta) -> u32| {
+        Arc::new(UInt32Array::from_iter_values(clouds.iter().map(f))) as ArrayRef
+    };
     BatchBuilder::new(&schema::clouds())
-        .array("scene_id", Arc::new(StringArray::from(vec![scene])))?
-        .array("cloud_id", Arc::new(UInt32Array::from(vec![cloud_id])))?
-        .array("kind", Arc::new(StringArray::from(vec![kind])))?
-        .array("view_ids", lists::<UInt32Type>(std::iter::once(view_ids)))?
         .array(
-            "num_points",
-            Arc::new(UInt32Array::from(vec![hits.len() as u32])),
+            "scene_id",
+            Arc::new(StringArray::from(vec![scene; clouds.len()])),
+        )?
+        .array("cloud_id", u32s(&|c| c.cloud_id))?
+        .array(
+            "kind",
+            Arc::new(StringArray::from_iter_values(
+                clouds.iter().map(|c| c.kind.as_str()),
+            )),
         )?
         .array(
-            "points",
-            lists::<Float32Type>(std::iter::once(pts.as_slice())),
+            "view_ids",
+            lists::<UInt32Type>(clouds.iter().map(|c| c.view_ids.as_slice())),
+        )?
+        .array("num_points", u32s(&|c| c.num_points))?
+        .array(
+            "voxel_size",
+            Arc::new(Float64Array::from_iter_values(
+                clouds.iter().map(|c| c.voxel_size),
+            )),
+        )?
+        .array("max_points", u32s(&|c| c.max_points))?
+        .array(
+            "thin_seed",
+            Arc::new(UInt64Array::from_iter_values(
+                clouds.iter().map(|c| c.thin_seed),
+            )),
+        )?
+        .finish()
+}
+
+/// The `mv_images` or `sv_images` rows of a scene.
+fn images_batch(
+    table: &str,
+    scene: &str,
+    imgs: &[(u32, ViewImages)],
+) -> Result<RecordBatch, graspforge_schemas::BatchError> {
+    let schema = if table == schema::MV_IMAGES {
+        schema::mv_images()
+    } else {
+        schema::sv_images()
+    };
+    let n = imgs.len();
+    let bin = |f: &dyn Fn(&ViewImages) -> &[u8]| {
+        Arc::new(BinaryArray::from_iter_values(
+            imgs.iter().map(|(_, m)| f(m)),
+        )) as ArrayRef
+    };
+    BatchBuilder::new(&schema)
+        .array("scene_id", Arc::new(StringArray::from(vec![scene; n])))?
+        .array(
+            "view_id",
+            Arc::new(UInt32Array::from_iter_values(imgs.iter().map(|v| v.0))),
         )?
         .array(
-            "normals",
-            lists::<Float32Type>(std::iter::once(nrm.as_slice())),
+            "encoding",
+            Arc::new(StringArray::from(vec![images::ENCODING; n])),
         )?
         .array(
-            "instance_ids",
-            lists::<UInt32Type>(std::iter::once(ins.as_slice())),
+            "num_hits",
+            Arc::new(UInt32Array::from_iter_values(
+                imgs.iter().map(|v| v.1.num_hits),
+            )),
         )?
+        .array(
+            "depth_quantum",
+            Arc::new(Float64Array::from_iter_values(
+                imgs.iter().map(|v| v.1.depth_quantum),
+            )),
+        )?
+        .array("depth", bin(&|m| &m.depth))?
+        .array("normals", bin(&|m| &m.normals))?
+        .array("instances", bin(&|m| &m.instances))?
         .finish()
 }
 
@@ -507,6 +621,70 @@ mod tests {
         for x in hits.iter().filter(|x| x.instance == 0) {
             assert!(x.point.z.abs() < 1e-5 && (x.normal - Vec3::Z).length() < 1e-6);
         }
+    }
+
+    /// A view stored and rebuilt: the same pixels hit the same instances, every point lies
+    /// within half a depth quantum of the rendered one along its ray, normals within 0.006°,
+    /// and a damaged stream is an error, not a wrong cloud.
+    #[test]
+    fn stored_views_rebuild_within_the_quantum() {
+        let scene = SceneGeometry {
+            instances: vec![
+                Instance::new(
+                    3,
+                    box_mesh([0.05, 0.04, 0.03]),
+                    Pose::from_translation(Vec3::new(0.0, 0.0, 0.03)),
+                ),
+                Instance::new(
+                    9,
+                    box_mesh([0.02, 0.06, 0.02]),
+                    Pose::new(Vec3::new(0.12, -0.05, 0.02), Vec3::new(0.0, 0.0, 0.6)),
+                ),
+            ],
+            table_half: 0.3,
+        };
+        let cam = Camera::look_at(Vec3::new(0.6, 0.4, 0.7), Vec3::ZERO, intr(320, 180));
+        let mut pixels = scene.render(&cam);
+        let p = CloudsParams {
+            noise_k: 0.002,
+            ..Default::default()
+        };
+        add_noise(&p, &cam, &mut pixels, 5);
+        let hits: Vec<Hit> = pixels.iter().flatten().copied().collect();
+        for q in [0.0001, 0.001] {
+            let img = images::encode(&cam, &pixels, q);
+            assert_eq!(img.num_hits as usize, hits.len());
+            let back = images::decode(&cam, &img).unwrap();
+            assert_eq!(back.len(), hits.len());
+            let mut worst = 0.0f32;
+            for (a, b) in hits.iter().zip(&back) {
+                assert_eq!(a.instance, b.instance);
+                worst = worst.max((a.point - b.point).length());
+                let angle = images::tests::angle_deg(a.normal, b.normal);
+                assert!(angle < 0.006, "normal {angle}° off");
+            }
+            assert!(
+                worst <= q as f32 / 2.0 + 2e-6,
+                "{worst} m off at quantum {q}"
+            );
+            // The bound is met by quantising, not by storing more: the error reaches it.
+            assert!(
+                worst > q as f32 / 4.0,
+                "{worst} m: the depth is not quantised?"
+            );
+        }
+        let img = images::encode(&cam, &pixels, 0.0001);
+        // Under 4 bytes a hit: 28 as f32 points, normals and ids.
+        let per_hit = img.stored_bytes() as f64 / hits.len() as f64;
+        assert!(per_hit < 4.0, "{per_hit} B per hit");
+        let mut bad = img.clone();
+        bad.depth.truncate(bad.depth.len() / 2);
+        assert!(images::decode(&cam, &bad).is_err());
+        let mut bad = img.clone();
+        bad.num_hits += 1;
+        assert!(images::decode(&cam, &bad).is_err());
+        let small = Camera { width: 160, ..cam };
+        assert!(images::decode(&small, &img).is_err(), "wrong camera size");
     }
 
     #[test]

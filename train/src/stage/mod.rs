@@ -15,9 +15,9 @@ use graspforge_pipeline::{
     ParamProblem, PlanContext, ShardContext, ShardOutput, ShardPlan, Stage, StageError, StageInfo,
     derive_seed,
 };
-use graspforge_schemas::{BatchBuilder, clouds as cschema, train as schema};
+use graspforge_schemas::{BatchBuilder, train as schema};
 use graspforge_stages::arrays::lists;
-use graspforge_stages::columns::Rows;
+use graspforge_stages::clouds::{SceneClouds, Which};
 use graspforge_stages::names;
 use graspforge_stages::targets::scene_targets;
 use rand::SeedableRng;
@@ -85,6 +85,17 @@ pub enum CloudChoice {
     /// The merged multi-view cloud.
     Mv,
     Both,
+}
+
+impl CloudChoice {
+    /// The clouds this choice reads.
+    pub fn which(self) -> Which {
+        match self {
+            CloudChoice::Sv => Which::Sv,
+            CloudChoice::Mv => Which::Mv,
+            CloudChoice::Both => Which::All,
+        }
+    }
 }
 
 /// Which burn backend trains.
@@ -235,35 +246,19 @@ impl Train {
     ) -> Result<Vec<Example>, StageError> {
         let t = scene_targets(ctx.inputs, scene)?;
         let mut out = Vec::new();
-        for b in ctx.inputs.read(names::CLOUDS, scene, cschema::CLOUDS)? {
-            let r = Rows::new(cschema::CLOUDS, &b);
-            for i in 0..r.len() {
-                let kind = r.str("kind", i)?;
-                let wanted = match p.clouds {
-                    CloudChoice::Both => true,
-                    CloudChoice::Mv => kind == "mv",
-                    CloudChoice::Sv => kind == "sv",
-                };
-                if !wanted {
-                    continue;
-                }
-                let id = r.u32("cloud_id", i)?;
-                let (pts, nrm, ins) = (
-                    r.f32_list("points", i)?,
-                    r.f32_list("normals", i)?,
-                    r.u32_list("instance_ids", i)?,
-                );
-                let cloud = Cloud {
-                    points: &pts,
-                    normals: &nrm,
-                    instances: &ins,
-                };
-                let seed = derive_seed(ctx.seed, draw, &format!("{scene}/{id}"));
-                out.push(
-                    build_example(scene, &cloud, &t, cfg, opts, seed)
-                        .map_err(StageError::caused_by)?,
-                );
-            }
+        // Only the images of the chosen kind are read, and one cloud is rebuilt at a time.
+        let clouds = SceneClouds::open(ctx.inputs, scene, p.clouds.which())?;
+        for m in &clouds.clouds {
+            let c = clouds.points(m.cloud_id)?;
+            let cloud = Cloud {
+                points: &c.points,
+                normals: &c.normals,
+                instances: &c.instance_ids,
+            };
+            let seed = derive_seed(ctx.seed, draw, &format!("{scene}/{}", m.cloud_id));
+            out.push(
+                build_example(scene, &cloud, &t, cfg, opts, seed).map_err(StageError::caused_by)?,
+            );
         }
         Ok(out)
     }
