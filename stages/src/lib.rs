@@ -10,6 +10,7 @@ pub mod centres;
 pub mod clouds;
 pub mod collision;
 pub mod common;
+pub mod fixtures;
 pub mod names;
 pub mod objects;
 pub mod scenes;

@@ -1,0 +1,28 @@
+"""Shared by the peer benchmarks: read the inputs `peer_bench` wrote, time a call."""
+import json
+import os
+import time
+
+import numpy as np
+
+
+def inputs(d):
+    """The manifest and a loader for its arrays (raw little-endian, `inputs.json`)."""
+    meta = json.load(open(os.path.join(d, "inputs.json")))
+
+    def arr(name):
+        a = meta["arrays"][name]
+        return np.fromfile(os.path.join(d, a["file"]), dtype=a["dtype"]).reshape(a["shape"])
+
+    return meta, arr
+
+
+def median_secs(reps, f):
+    """The median of `reps` timings of `f()` in seconds, as peer_bench times ours."""
+    t = []
+    for _ in range(reps):
+        s = time.perf_counter()
+        f()
+        t.append(time.perf_counter() - s)
+    t.sort()
+    return t[len(t) // 2]

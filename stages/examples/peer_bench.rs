@@ -1,0 +1,341 @@
+//! The side-by-side benchmark's Rust half: writes the inputs of `graspforge_stages::fixtures`
+//! to DIR (raw little-endian arrays listed in `inputs.json`, which `bench/peers/*.py` read),
+//! times graspforge on them and writes `ours.json`. `scripts/bench.sh` runs it, then the peers
+//! on the same files, and prints the table.
+//!
+//!   cargo run --release -p graspforge-stages --example peer_bench -- DIR [--quick]
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use graspforge_stages::centres::fps;
+use graspforge_stages::collision::{Scene, Solid, check};
+use graspforge_stages::common::camera::Camera;
+use graspforge_stages::common::geometry::SceneGeometry;
+use graspforge_stages::fixtures;
+use graspforge_stages::simulate::SimulateParams;
+use graspforge_stages::trial::{GripperModel, NoObserver, Procedure, run};
+use parry3d::math::Vector as Vec3;
+use serde_json::{Value, json};
+
+struct Out {
+    dir: PathBuf,
+    manifest: BTreeMap<String, Value>,
+}
+
+impl Out {
+    fn put<T: Copy>(&mut self, name: &str, dtype: &str, shape: &[usize], data: &[T]) {
+        assert_eq!(shape.iter().product::<usize>(), data.len(), "{name}");
+        let bytes = unsafe {
+            std::slice::from_raw_parts(data.as_ptr() as *const u8, std::mem::size_of_val(data))
+        };
+        let file = format!("{name}.bin");
+        std::fs::write(self.dir.join(&file), bytes).expect("write an input");
+        self.manifest.insert(
+            name.to_string(),
+            json!({"file": file, "dtype": dtype, "shape": shape}),
+        );
+    }
+}
+
+/// The median of `reps` timings of `f`, in seconds.
+fn median_secs(reps: usize, mut f: impl FnMut()) -> f64 {
+    let mut t: Vec<f64> = (0..reps)
+        .map(|_| {
+            let s = Instant::now();
+            f();
+            s.elapsed().as_secs_f64()
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[reps / 2]
+}
+
+fn pool(threads: usize) -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("a thread pool")
+}
+
+/// Every pixel's ray (origin, direction), row-major, as `render` casts them.
+fn rays(cam: &Camera) -> Vec<f32> {
+    let mut out = Vec::with_capacity((cam.width * cam.height * 6) as usize);
+    for v in 0..cam.height {
+        for u in 0..cam.width {
+            let r = cam.ray(u, v);
+            out.extend(r.origin.to_array());
+            out.extend(r.dir.to_array());
+        }
+    }
+    out
+}
+
+fn put_mesh(o: &mut Out, name: &str, scene: &SceneGeometry) {
+    // Each instance's triangles in the world frame, with (first vertex, vertices, first
+    // triangle, triangles) per instance.
+    let (mut v, mut t, mut ranges) = (Vec::new(), Vec::new(), Vec::new());
+    for inst in &scene.instances {
+        let v0 = v.len() / 3;
+        let t0 = t.len() / 3;
+        for p in inst.mesh.vertices() {
+            v.extend((inst.pose * *p).to_array());
+        }
+        for tri in inst.mesh.indices() {
+            t.extend(tri.iter().map(|i| i + v0 as u32));
+        }
+        let n_v = inst.mesh.vertices().len();
+        let n_t = inst.mesh.indices().len();
+        ranges.extend([v0 as u32, n_v as u32, t0 as u32, n_t as u32, inst.id]);
+    }
+    o.put(&format!("{name}_vertices"), "<f4", &[v.len() / 3, 3], &v);
+    o.put(&format!("{name}_triangles"), "<u4", &[t.len() / 3, 3], &t);
+    o.put(
+        &format!("{name}_instances"),
+        "<u4",
+        &[ranges.len() / 5, 5],
+        &ranges,
+    );
+}
+
+fn ray_figures(scene: &SceneGeometry, cam: &Camera, reps: usize) -> Value {
+    let n = (cam.width * cam.height) as f64;
+    let hits = scene.render(cam);
+    let on_mesh = hits.iter().flatten().filter(|h| h.instance != 0).count();
+    let on_table = hits.iter().flatten().filter(|h| h.instance == 0).count();
+    let mut out = json!({"rays": n, "hits_mesh": on_mesh, "hits_table": on_table});
+    for threads in [1, 2] {
+        let p = pool(threads);
+        let s = median_secs(reps, || {
+            std::hint::black_box(p.install(|| scene.render(cam)));
+        });
+        out[format!("mrays_per_s_{threads}t")] = json!(n / s / 1e6);
+    }
+    out
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let dir = PathBuf::from(args.first().expect("usage: peer_bench DIR [--quick]"));
+    let quick = args.iter().any(|a| a == "--quick");
+    let reps = if quick { 1 } else { 5 };
+    std::fs::create_dir_all(&dir).expect("create DIR");
+    let mut o = Out {
+        dir: dir.clone(),
+        manifest: BTreeMap::new(),
+    };
+    let mut ours = serde_json::Map::new();
+    let one = pool(1);
+
+    // Ray casting: the torus, and the clutter scene from the released top camera.
+    eprintln!("rays…");
+    let (torus, cam) = fixtures::torus_view();
+    put_mesh(&mut o, "torus", &torus);
+    o.put(
+        "torus_rays",
+        "<f4",
+        &[(cam.width * cam.height) as usize, 6],
+        &rays(&cam),
+    );
+    ours.insert("rays_torus".into(), ray_figures(&torus, &cam, reps));
+    let clutter = fixtures::clutter();
+    let geometry = clutter.geometry();
+    let top = fixtures::Clutter::top_camera();
+    put_mesh(&mut o, "clutter", &geometry);
+    o.put(
+        "clutter_rays",
+        "<f4",
+        &[(top.width * top.height) as usize, 6],
+        &rays(&top),
+    );
+    ours.insert("rays_clutter".into(), ray_figures(&geometry, &top, reps));
+
+    // Exact FPS: 1,024 picks from 100k points, starting at point 0.
+    eprintln!("fps…");
+    let (x, y, z) = fixtures::fps_points(100_000);
+    let xyz: Vec<f32> = (0..x.len()).flat_map(|i| [x[i], y[i], z[i]]).collect();
+    o.put("fps_points", "<f4", &[x.len(), 3], &xyz);
+    let picks = fps(&x, &y, &z, 1024, 0);
+    let s = median_secs(reps, || {
+        std::hint::black_box(one.install(|| fps(&x, &y, &z, 1024, 0)));
+    });
+    let pu: Vec<u32> = picks.iter().map(|&i| i as u32).collect();
+    o.put("fps_ours", "<u4", &[pu.len()], &pu);
+    ours.insert("fps_exact".into(), json!({"k": 1024, "ms": s * 1e3}));
+
+    // Four-box gripper checks against the torus.
+    eprintln!("collision…");
+    let gripper = fixtures::fetch();
+    let mesh = graspforge_stages::inputs::trimesh(&fixtures::torus_mesh()).unwrap();
+    let cscene = Scene {
+        solids: vec![Solid::new(
+            1,
+            std::sync::Arc::new(mesh),
+            fixtures::collision_torus_pose(),
+        )],
+        table_half: 0.6,
+    };
+    let poses = fixtures::collision_poses();
+    // Translation, then the rotation as a quaternion x, y, z, w (gripper to world).
+    let pq: Vec<f32> = poses
+        .iter()
+        .flat_map(|p| {
+            let mut v = p.translation.to_array().to_vec();
+            v.extend(p.rotation.to_array());
+            v
+        })
+        .collect();
+    o.put("collision_poses", "<f4", &[poses.len(), 7], &pq);
+    let cv: Vec<f32> = fixtures::torus_mesh()
+        .vertices
+        .iter()
+        .flat_map(|v| {
+            (fixtures::collision_torus_pose() * Vec3::new(v[0] as f32, v[1] as f32, v[2] as f32))
+                .to_array()
+        })
+        .collect();
+    let ct: Vec<u32> = fixtures::torus_mesh()
+        .triangles
+        .iter()
+        .flat_map(|t| t.map(|i| i as u32))
+        .collect();
+    o.put("collision_vertices", "<f4", &[cv.len() / 3, 3], &cv);
+    o.put("collision_triangles", "<u4", &[ct.len() / 3, 3], &ct);
+    let verdicts: Vec<u8> = poses
+        .iter()
+        .map(|p| check(&cscene, 1, &gripper, p, 4).pass as u8)
+        .collect();
+    o.put("collision_ours", "|u1", &[verdicts.len()], &verdicts);
+    let s = median_secs(reps, || {
+        std::hint::black_box(
+            poses
+                .iter()
+                .filter(|p| check(&cscene, 1, &gripper, p, 4).pass)
+                .count(),
+        );
+    });
+    ours.insert(
+        "collision".into(),
+        json!({"checks": poses.len(), "checks_per_s": poses.len() as f64 / s,
+               "passes": verdicts.iter().filter(|v| **v == 1).count()}),
+    );
+    let boxes: Vec<Value> = gripper
+        .boxes
+        .iter()
+        .map(|b| json!({"name": b.name, "role": format!("{:?}", b.role).to_lowercase(), "size": b.size, "centre": b.centre}))
+        .collect();
+
+    // Grasp trials: the full single-cube trial and one top-down grasp per clutter object.
+    eprintln!("trials…");
+    let g = GripperModel::from_gripper(&gripper).unwrap();
+    let tp = SimulateParams::default();
+    let (tscene, grasps) = clutter.trials();
+    let mut outcomes = BTreeMap::new();
+    let mut steps = 0u64;
+    for (t, p) in &grasps {
+        let r = run(&tscene, *t, &g, p, Procedure::Tug, &tp, &mut NoObserver).unwrap();
+        steps += r.steps as u64;
+        *outcomes.entry(r.outcome.name().to_string()).or_insert(0u32) += 1;
+    }
+    let s = median_secs(reps.min(3), || {
+        for (t, p) in &grasps {
+            std::hint::black_box(run(
+                &tscene,
+                *t,
+                &g,
+                p,
+                Procedure::Tug,
+                &tp,
+                &mut NoObserver,
+            ));
+        }
+    });
+    let single = fixtures::single_cube();
+    let cube_pose = fixtures::top_down(0.0, 0.0, 0.05);
+    let r1 = run(
+        &single,
+        1,
+        &g,
+        &cube_pose,
+        Procedure::Tug,
+        &tp,
+        &mut NoObserver,
+    )
+    .unwrap();
+    let s1 = median_secs(reps, || {
+        std::hint::black_box(run(
+            &single,
+            1,
+            &g,
+            &cube_pose,
+            Procedure::Tug,
+            &tp,
+            &mut NoObserver,
+        ));
+    });
+    ours.insert(
+        "trials".into(),
+        json!({"clutter_trials": grasps.len(), "clutter_ms_per_trial": s * 1e3 / grasps.len() as f64,
+               "clutter_steps_per_trial": steps as f64 / grasps.len() as f64,
+               "clutter_outcomes": outcomes,
+               "single_ms": s1 * 1e3, "single_steps": r1.steps, "single_outcome": r1.outcome.name()}),
+    );
+    // The trial scene for PyBullet: convex parts per body (object frame), poses, masses.
+    let (mut hv, mut hr, mut bodies) = (Vec::new(), Vec::new(), Vec::new());
+    for (id, i, pose) in &clutter.placed {
+        let b = &clutter.objects[*i].body;
+        for h in &b.hulls {
+            hr.extend([
+                bodies.len() as u32 / 9,
+                (hv.len() / 3) as u32,
+                h.len() as u32,
+            ]);
+            for p in h {
+                hv.extend(p.to_array());
+            }
+        }
+        bodies.extend(pose.translation.to_array());
+        bodies.extend(pose.rotation.to_array());
+        bodies.extend([b.mass as f32, *id as f32]);
+    }
+    o.put("trial_hull_vertices", "<f4", &[hv.len() / 3, 3], &hv);
+    o.put("trial_hull_ranges", "<u4", &[hr.len() / 3, 3], &hr);
+    o.put("trial_bodies", "<f4", &[bodies.len() / 9, 9], &bodies);
+    let gp: Vec<f32> = grasps
+        .iter()
+        .flat_map(|(t, p)| {
+            let mut v = vec![*t as f32];
+            v.extend(p.translation.to_array());
+            v.extend(p.rotation.to_array());
+            v
+        })
+        .collect();
+    o.put("trial_grasps", "<f4", &[grasps.len(), 8], &gp);
+    let v3 = |v: Vec3| v.to_array();
+    let trial = json!({
+        "dt": tp.dt, "settle_time": tp.settle_time, "pregrasp_offset": tp.pregrasp_offset,
+        "approach_speed": tp.approach_speed, "close_timeout": tp.close_timeout,
+        "lift_height": tp.lift_height, "lift_speed": tp.lift_speed,
+        "tug_duration": tp.tug_duration, "tug_g": tp.tug_g, "rise_tolerance": tp.rise_tolerance,
+        "friction": 0.5, "table_half": 0.6, "table_friction": 0.5,
+        "palm": g.palm.iter().map(|(h, c)| json!({"half": v3(*h), "centre": v3(*c)})).collect::<Vec<_>>(),
+        "fingers": g.fingers.iter().map(|(h, c, d)| json!({"half": v3(*h), "centre": v3(*c), "closing": v3(*d)})).collect::<Vec<_>>(),
+        "finger_force": g.finger_force, "closing_speed": g.closing_speed,
+        "finger_mass": g.finger_mass, "finger_friction": g.finger_friction, "stroke": g.stroke,
+        "grip_force_per_weight": tp.grip_force_per_weight,
+        "single": {"half": 0.025, "mass": 0.1, "friction": 1.0, "grasp": [0.0, 0.0, 0.02]},
+    });
+    let inputs = json!({"arrays": o.manifest, "gripper_boxes": boxes, "trial": trial,
+                        "table_half": 0.6, "fps_k": 1024});
+    write_json(&dir.join("inputs.json"), &inputs);
+    write_json(&dir.join("ours.json"), &Value::Object(ours));
+    eprintln!("wrote {}", dir.display());
+}
+
+fn write_json(p: &Path, v: &Value) {
+    let mut f = std::fs::File::create(p).expect("create a JSON file");
+    f.write_all(serde_json::to_string_pretty(v).unwrap().as_bytes())
+        .unwrap();
+}
