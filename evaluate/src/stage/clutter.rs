@@ -138,6 +138,7 @@ pub fn run(
                 &geometry,
                 &cam,
                 derive_seed(ctx.seed, "noise", &item),
+                &mut Vec::new(),
             );
             let hits = decode(&cam, &img).map_err(StageError::caused_by)?;
             let c = &s.up.clouds;

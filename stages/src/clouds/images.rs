@@ -60,27 +60,37 @@ pub fn encode(cam: &Camera, pixels: &[Option<Hit>], depth_quantum: f64) -> ViewI
     let mut inst = Vec::with_capacity(pixels.len());
     let mut depth = Vec::new();
     let mut nrm = Vec::new();
-    // Quantised depth and octahedral normal of each pixel (None: no hit), for the predictors.
-    let mut q: Vec<Option<(i64, [u16; 2])>> = Vec::with_capacity(pixels.len());
+    // The quantised depth and octahedral normal of this row and the one above (None: no
+    // hit), for the predictors.
+    let mut rows = Rows::new(w);
     let mut hits = 0u32;
-    for (i, p) in pixels.iter().enumerate() {
-        let Some(h) = p else {
-            put_varint(&mut inst, 0);
-            q.push(None);
-            continue;
-        };
-        hits += 1;
-        put_varint(&mut inst, h.instance as u64 + 1);
-        let t = (h.point - cam.position).length() as f64;
-        let d = (t / depth_quantum).round() as i64;
-        let o = oct_encode(h.normal);
-        let (pd, po) = predict(&q, i, w);
-        put_varint(&mut depth, zigzag(d - pd));
-        put_varint(&mut nrm, zigzag(o[0] as i64 - po[0] as i64));
-        put_varint(&mut nrm, zigzag(o[1] as i64 - po[1] as i64));
-        q.push(Some((d, o)));
+    for (v, row) in pixels.chunks(w).enumerate() {
+        rows.next_row(v);
+        for (u, p) in row.iter().enumerate() {
+            let Some(h) = p else {
+                put_varint(&mut inst, 0);
+                rows.cur[u] = None;
+                continue;
+            };
+            hits += 1;
+            put_varint(&mut inst, h.instance as u64 + 1);
+            let t = (h.point - cam.position).length() as f64;
+            let d = (t / depth_quantum).round() as i64;
+            let o = oct_encode(h.normal);
+            let (pd, po) = rows.predict(u);
+            put_varint(&mut depth, zigzag(d - pd));
+            put_varint(&mut nrm, zigzag(o[0] as i64 - po[0] as i64));
+            put_varint(&mut nrm, zigzag(o[1] as i64 - po[1] as i64));
+            rows.cur[u] = Some((d, o));
+        }
     }
-    let z = |v: Vec<u8>| zstd::bulk::compress(&v, LEVEL).expect("zstd compresses any input");
+    // zstd's buffer has room for the worst case (the raw size); a shard keeps a hundred of
+    // these, so each keeps only what it uses.
+    let z = |v: Vec<u8>| {
+        let mut c = zstd::bulk::compress(&v, LEVEL).expect("zstd compresses any input");
+        c.shrink_to_fit();
+        c
+    };
     ViewImages {
         num_hits: hits,
         depth_quantum,
@@ -104,15 +114,19 @@ pub fn decode(cam: &Camera, img: &ViewImages) -> Result<Vec<Hit>, ImageError> {
         return Err(corrupt("depth_quantum", format!("{}", img.depth_quantum)));
     }
     let (mut ri, mut rd, mut rn) = (Reader::new(&inst), Reader::new(&depth), Reader::new(&nrm));
-    let mut q: Vec<Option<(i64, [u16; 2])>> = Vec::with_capacity(n);
+    let mut rows = Rows::new(w);
     let mut out = Vec::with_capacity(img.num_hits as usize);
     for i in 0..n {
+        let (u, v) = (i % w, i / w);
+        if u == 0 {
+            rows.next_row(v);
+        }
         let id = ri.varint("instances")?;
         if id == 0 {
-            q.push(None);
+            rows.cur[u] = None;
             continue;
         }
-        let (pd, po) = predict(&q, i, w);
+        let (pd, po) = rows.predict(u);
         let d = pd + unzigzag(rd.varint("depth")?);
         let o0 = po[0] as i64 + unzigzag(rn.varint("normals")?);
         let o1 = po[1] as i64 + unzigzag(rn.varint("normals")?);
@@ -123,9 +137,8 @@ pub fn decode(cam: &Camera, img: &ViewImages) -> Result<Vec<Hit>, ImageError> {
             return Err(corrupt("depth", format!("pixel {i}: negative depth")));
         }
         let o = [o0 as u16, o1 as u16];
-        q.push(Some((d, o)));
-        let (u, v) = ((i % w) as u32, (i / w) as u32);
-        let ray = cam.ray(u, v);
+        rows.cur[u] = Some((d, o));
+        let ray = cam.ray(u as u32, v as u32);
         let t = (d as f64 * img.depth_quantum) as f32;
         out.push(Hit {
             point: ray.point_at(t),
@@ -149,18 +162,38 @@ pub fn decode(cam: &Camera, img: &ViewImages) -> Result<Vec<Hit>, ImageError> {
     Ok(out)
 }
 
-/// The prediction for pixel `i` from the pixels before it: depth linear in the two to its
-/// left, else the one to its left, else the one above; the normal from the left, else above.
-fn predict(q: &[Option<(i64, [u16; 2])>], i: usize, w: usize) -> (i64, [u16; 2]) {
-    let u = i % w;
-    let left = if u >= 1 { q[i - 1] } else { None };
-    let left2 = if u >= 2 { q[i - 2] } else { None };
-    let up = if i >= w { q[i - w] } else { None };
-    match (left, left2, up) {
-        (Some(a), Some(b), _) => (2 * a.0 - b.0, a.1),
-        (Some(a), None, _) => a,
-        (None, _, Some(a)) => a,
-        _ => (0, [32768, 32768]),
+/// The quantised depth and normal code of the current row and the row above.
+struct Rows {
+    cur: Vec<Option<(i64, [u16; 2])>>,
+    up: Vec<Option<(i64, [u16; 2])>>,
+}
+
+impl Rows {
+    fn new(w: usize) -> Self {
+        Rows {
+            cur: vec![None; w],
+            up: vec![None; w],
+        }
+    }
+    /// Start row `v`: the finished row becomes the one above (none above row 0).
+    fn next_row(&mut self, v: usize) {
+        std::mem::swap(&mut self.cur, &mut self.up);
+        if v == 0 {
+            self.up.fill(None);
+        }
+        self.cur.fill(None);
+    }
+    /// The prediction for column `u`: depth linear in the two pixels to its left, else the
+    /// one to its left, else the one above; the normal from the left, else above.
+    fn predict(&self, u: usize) -> (i64, [u16; 2]) {
+        let left = if u >= 1 { self.cur[u - 1] } else { None };
+        let left2 = if u >= 2 { self.cur[u - 2] } else { None };
+        match (left, left2, self.up[u]) {
+            (Some(a), Some(b), _) => (2 * a.0 - b.0, a.1),
+            (Some(a), None, _) => a,
+            (None, _, Some(a)) => a,
+            _ => (0, [32768, 32768]),
+        }
     }
 }
 

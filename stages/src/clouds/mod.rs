@@ -241,9 +241,11 @@ impl Stage for Clouds {
         let (mut mv_images, mut sv_images) = (Vec::new(), Vec::new());
         let mut clouds: Vec<CloudMeta> = Vec::new();
         let mut mv_ids = Vec::new();
-        let (mut points, mut stored) = (0usize, 0usize);
+        let mut stored = 0usize;
+        let mut pixels = Vec::new();
         for (i, (kind, cam)) in cams.iter().enumerate() {
-            let img = render_view(p, &geometry, cam, ctx.seed ^ (0x9E37_79B9 + i as u64));
+            let seed = ctx.seed ^ (0x9E37_79B9 + i as u64);
+            let img = render_view(p, &geometry, cam, seed, &mut pixels);
             stored += img.stored_bytes();
             view_rows.push((i as u32, *kind, *cam));
             let k = clouds.len() as u32;
@@ -289,7 +291,7 @@ impl Stage for Clouds {
                 c.num_points = thin(c.voxel_size, c.max_points, hits, c.thin_seed).len() as u32;
             }
         }
-        points += clouds.iter().map(|c| c.num_points as usize).sum::<usize>();
+        let points: usize = clouds.iter().map(|c| c.num_points as usize).sum();
         out.metrics.insert("views".into(), view_rows.len() as f64);
         out.metrics.insert("points".into(), points as f64);
         out.metrics.insert("image_bytes".into(), stored as f64);
@@ -308,17 +310,19 @@ impl Stage for Clouds {
     }
 }
 
-/// Render one view, add its depth noise (drawn from `noise_seed`) and compress it: what
-/// `clouds` stores for every view, and what clutter removal sees.
+/// Render one view into `pixels` (a buffer reused across views), add its depth noise (drawn
+/// from `noise_seed`) and compress it: what `clouds` stores for every view, and what clutter
+/// removal sees.
 pub fn render_view(
     p: &CloudsParams,
     geometry: &SceneGeometry,
     cam: &Camera,
     noise_seed: u64,
+    pixels: &mut Vec<Option<Hit>>,
 ) -> ViewImages {
-    let mut pixels = geometry.render(cam);
-    add_noise(p, cam, &mut pixels, noise_seed);
-    images::encode(cam, &pixels, p.depth_quantum)
+    geometry.render_into(cam, pixels);
+    add_noise(p, cam, pixels, noise_seed);
+    images::encode(cam, pixels, p.depth_quantum)
 }
 
 /// The cameras of a scene: the MV rig (if on), then the seeded single views.

@@ -94,10 +94,22 @@ impl SceneGeometry {
 
     /// Every pixel of `cam`, row-major; rows are cast in parallel.
     pub fn render(&self, cam: &Camera) -> Vec<Option<Hit>> {
-        (0..cam.height)
-            .into_par_iter()
-            .flat_map_iter(|v| (0..cam.width).map(move |u| self.cast(&cam.ray(u, v))))
-            .collect()
+        let mut out = Vec::new();
+        self.render_into(cam, &mut out);
+        out
+    }
+
+    /// `render` into `out`, reusing its allocation: a shard that renders a hundred views
+    /// holds one image's pixels, not a hundred freed ones the allocator cannot give back.
+    pub fn render_into(&self, cam: &Camera, out: &mut Vec<Option<Hit>>) {
+        let w = cam.width as usize;
+        out.clear();
+        out.resize(w * cam.height as usize, None);
+        out.par_chunks_mut(w).enumerate().for_each(|(v, row)| {
+            for (u, px) in row.iter_mut().enumerate() {
+                *px = self.cast(&cam.ray(u as u32, v as u32));
+            }
+        });
     }
 }
 
