@@ -1,10 +1,15 @@
-//! Folder object sets: every OBJ / STL / PLY file below a folder, with an optional metadata
-//! file (`objects.toml` by default) at its root:
+//! Folder object sets: every OBJ / STL / PLY file below a folder, with optional metadata files
+//! (`objects.toml` by default). A metadata file applies to the files in its folder and below,
+//! so a folder of sets can give each set its own; its keys are object ids relative to its
+//! folder. Deeper files override shallower ones, field by field, and an object's own entry
+//! overrides every `[defaults]`:
 //!
 //! ```toml
-//! [defaults]             # applies to every object
+//! [defaults]             # applies to every object below this folder
 //! units = "mm"           # m, cm, mm, in
 //! level = 2
+//! set = "ycb"            # the object set's name (reports count per set)
+//! licence = "CC-BY-4.0"  # recorded per object in `objects`
 //! [objects."002_master_chef_can"]   # key: the object id (path without extension)
 //! name = "master chef can"
 //! level = 1
@@ -32,6 +37,10 @@ pub struct MetaEntry {
     pub scale: Option<f64>,
     pub density: Option<f64>,
     pub friction: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub set: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub licence: Option<String>,
 }
 
 impl MetaEntry {
@@ -44,6 +53,8 @@ impl MetaEntry {
             scale: self.scale.or(base.scale),
             density: self.density.or(base.density),
             friction: self.friction.or(base.friction),
+            set: self.set.clone().or_else(|| base.set.clone()),
+            licence: self.licence.clone().or_else(|| base.licence.clone()),
         }
     }
 }
@@ -113,7 +124,18 @@ pub fn scan(
     // Depth first, in name order, real entries before links, so that a real path claims a
     // folder or a file before any link to it, the same way on every run.
     let mut dirs = vec![(root.to_path_buf(), false)];
+    // (folder relative to root with a trailing '/', "" for the root; its metadata file)
+    let mut meta_files: Vec<(String, PathBuf)> = Vec::new();
     while let Some((d, via_link)) = dirs.pop() {
+        let mf = d.join(metadata_file);
+        if mf.is_file() {
+            let rel = d
+                .strip_prefix(root)
+                .expect("below root")
+                .to_string_lossy()
+                .replace('\\', "/");
+            meta_files.push((if rel.is_empty() { rel } else { rel + "/" }, mf));
+        }
         let rd = std::fs::read_dir(&d).map_err(|e| folder_err(&d, e.to_string()))?;
         let mut entries = Vec::new();
         for ent in rd {
@@ -175,19 +197,19 @@ pub fn scan(
     for (rel, _) in &files {
         *count.entry(stem(rel)).or_default() += 1;
     }
-    let meta_path = root.join(metadata_file);
-    let meta: MetaFile = if meta_path.is_file() {
-        let text = std::fs::read_to_string(&meta_path)
-            .map_err(|e| folder_err(&meta_path, e.to_string()))?;
+    let mut metas: Vec<(String, PathBuf, MetaFile)> = Vec::new();
+    for (prefix, path) in meta_files {
+        let text = std::fs::read_to_string(&path).map_err(|e| folder_err(&path, e.to_string()))?;
         let de = toml::Deserializer::parse(&text).map_err(|e| SetError::Metadata {
-            file: meta_path.display().to_string(),
+            file: path.display().to_string(),
             field: "(syntax)".into(),
             message: e.to_string(),
         })?;
-        serde_path_to_error_like(de, &meta_path)?
-    } else {
-        MetaFile::default()
-    };
+        let m = serde_path_to_error_like(de, &path)?;
+        metas.push((prefix, path, m));
+    }
+    // Shallow to deep, so deeper files are applied later and win.
+    metas.sort_by(|a, b| a.0.len().cmp(&b.0.len()).then(a.0.cmp(&b.0)));
     let id_of = |rel: &str| {
         let s = stem(rel);
         if count[&s] > 1 { rel.to_string() } else { s }
@@ -195,25 +217,36 @@ pub fn scan(
     let mut out = Vec::new();
     for (rel, path) in files {
         let id = id_of(&rel);
-        let own = meta.objects.get(&id).cloned().unwrap_or_default();
+        let mut meta = MetaEntry::default();
+        for (_, _, m) in metas.iter().filter(|m| id.starts_with(&m.0)) {
+            meta = m.defaults.over(&meta);
+        }
+        for (prefix, _, m) in metas.iter().filter(|m| id.starts_with(&m.0)) {
+            if let Some(own) = m.objects.get(&id[prefix.len()..]) {
+                meta = own.over(&meta);
+            }
+        }
         let duplicate_of = duplicate
             .get(&rel)
             .map(|first| id_of(&first.to_string_lossy()));
         out.push(FolderObject {
-            meta: own.over(&meta.defaults),
+            meta,
             id,
             rel_path: rel,
             path,
             duplicate_of,
         });
     }
-    for key in meta.objects.keys() {
-        if !out.iter().any(|o| &o.id == key) {
-            return Err(SetError::Metadata {
-                file: meta_path.display().to_string(),
-                field: format!("objects.{key}"),
-                message: "no mesh file in the folder has this id".into(),
-            });
+    for (prefix, path, m) in &metas {
+        for key in m.objects.keys() {
+            let full = format!("{prefix}{key}");
+            if !out.iter().any(|o| o.id == full) {
+                return Err(SetError::Metadata {
+                    file: path.display().to_string(),
+                    field: format!("objects.{key}"),
+                    message: "no mesh file in the folder has this id".into(),
+                });
+            }
         }
     }
     Ok(out)
@@ -269,5 +302,55 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("objects.zzz"), "{e}");
+    }
+
+    #[test]
+    fn each_set_folder_can_carry_its_own_metadata() {
+        let d = tempfile::tempdir().unwrap();
+        let ycb = d.path().join("ycb");
+        std::fs::create_dir(&ycb).unwrap();
+        std::fs::write(ycb.join("a.stl"), "solid a\nendsolid a\n").unwrap();
+        std::fs::write(d.path().join("b.stl"), "solid b\nendsolid b\n").unwrap();
+        std::fs::write(
+            d.path().join("objects.toml"),
+            "[defaults]\nunits = \"mm\"\nlevel = 2\n[objects.b]\nname = \"B\"\n",
+        )
+        .unwrap();
+        std::fs::write(
+            ycb.join("objects.toml"),
+            "[defaults]\nunits = \"m\"\nset = \"ycb\"\nlicence = \"CC-BY-4.0\"\n[objects.a]\nlevel = 3\n",
+        )
+        .unwrap();
+        let objs = scan(d.path(), "objects.toml", true).unwrap();
+        let ids: Vec<&str> = objs.iter().map(|o| o.id.as_str()).collect();
+        assert_eq!(ids, ["b", "ycb/a"]);
+        let (b, a) = (&objs[0].meta, &objs[1].meta);
+        assert_eq!(
+            (
+                b.units.as_deref(),
+                b.level,
+                b.set.as_deref(),
+                b.name.as_deref()
+            ),
+            (Some("mm"), Some(2), None, Some("B"))
+        );
+        assert_eq!(
+            (
+                a.units.as_deref(),
+                a.level,
+                a.set.as_deref(),
+                a.licence.as_deref()
+            ),
+            (Some("m"), Some(3), Some("ycb"), Some("CC-BY-4.0"))
+        );
+        // A key of the set's file is relative to the set's folder; a stray one names that file.
+        std::fs::write(ycb.join("objects.toml"), "[objects.b]\nlevel = 1\n").unwrap();
+        let e = scan(d.path(), "objects.toml", true)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("ycb/objects.toml") && e.contains("objects.b"),
+            "{e}"
+        );
     }
 }

@@ -9,13 +9,15 @@ pub const OBJECT_HULLS: &str = "object_hulls";
 table! {
     pub fn objects() {
         name: OBJECTS,
-        version: 2,
+        version: 3,
         doc: "One row per accepted object. Key: object_id. The object frame has its origin at the centre of mass, axes as in the source file, metres.",
         let f64v = |n| fixed_list_of(DataType::Float64, n);
         fields: vec![
             field("object_id", DataType::Utf8, false, "", "stable id: the file's path in its folder without extension, or `builtin/<kind>-<n>`"),
             field("name", DataType::Utf8, false, "", "display name (metadata `name`, else the id)"),
             field("source", DataType::Utf8, false, "", "`folder` or `builtin`"),
+            field("set", DataType::Utf8, true, "", "object set (metadata `set`; `builtin` for the generator); null where the metadata does not say"),
+            field("licence", DataType::Utf8, true, "", "licence of the mesh (metadata `licence`, an SPDX id where one exists); null where the metadata does not say"),
             field("file", DataType::Utf8, true, "", "path of the mesh file relative to the folder (null for builtin)"),
             field("kind", DataType::Utf8, false, "", "`mesh` for files; the primitive kind for builtin objects"),
             field("level", DataType::UInt8, false, "", "grasp difficulty level 1 (easy) to 4 (adversarial)"),
