@@ -59,6 +59,51 @@ pub struct Hull {
     pub volume: f64,
 }
 
+/// The Dex-Net 4.0 difficulty rubric the paper uses, from geometry alone, for objects whose
+/// metadata gives no level (docs/reference.md, "Objects"):
+/// - 3, complex geometry or adversarial parts: solidity (the object's volume over its convex
+///   hull's) below `COMPLEX_SOLIDITY`, or a thin part: smallest extent under `THIN_EXTENT`, or
+///   under `THIN_RATIO` of the largest;
+/// - 1, prismatic and circular solids: solidity at least `SOLID_SOLIDITY`;
+/// - 2, common items of varied geometry: the rest.
+///
+/// Level 4 (deformable, transparent or moving parts) is not a property of a rigid mesh: only
+/// metadata gives it. For a mesh that is not closed the volume is its convex hull's, so the
+/// solidity is taken from its convex parts instead (their summed volume over the hull's).
+pub fn level_from_geometry(p: &Processed) -> (u8, &'static str) {
+    let parts: f64 = p.hulls.iter().map(|h| h.volume).sum();
+    let vol = if p.watertight {
+        p.volume
+    } else {
+        parts.min(p.volume)
+    };
+    let solidity = if p.convex_hull_volume > 0.0 {
+        (vol / p.convex_hull_volume).min(1.0)
+    } else {
+        1.0
+    };
+    let mut e = p.extents;
+    e.sort_by(f64::total_cmp);
+    if e[0] < THIN_EXTENT || e[0] < THIN_RATIO * e[2] {
+        (3, "thin_part")
+    } else if solidity < COMPLEX_SOLIDITY {
+        (3, "low_solidity")
+    } else if solidity >= SOLID_SOLIDITY {
+        (1, "solid")
+    } else {
+        (2, "varied")
+    }
+}
+
+/// Solidity at or above which an object is a level-1 solid.
+pub const SOLID_SOLIDITY: f64 = 0.9;
+/// Solidity below which an object's geometry is complex (level 3).
+pub const COMPLEX_SOLIDITY: f64 = 0.6;
+/// A smallest extent below this (m) is a thin part (level 3).
+pub const THIN_EXTENT: f64 = 0.004;
+/// A smallest extent below this fraction of the largest is a thin part (level 3).
+pub const THIN_RATIO: f64 = 0.08;
+
 impl Processed {
     /// Why the mesh is not a closed manifold, as a reason code: `closed` (watertight),
     /// `open` (manifold, with boundary edges) or `non_manifold` (some edge is used by three or
@@ -92,6 +137,8 @@ pub struct Processed {
     pub flipped: bool,
     pub convex: bool,
     pub volume: f64,
+    /// Volume of the whole mesh's convex hull.
+    pub convex_hull_volume: f64,
     /// "mesh" or "convex_hull".
     pub mass_source: &'static str,
     pub mass: f64,
@@ -346,6 +393,7 @@ pub fn process(
         flipped,
         convex,
         volume,
+        convex_hull_volume: hull_volume_total as f64,
         mass_source,
         mass: mp.mass() as f64,
         com_in_source: com,
@@ -428,6 +476,26 @@ mod tests {
             scale: 1.0,
             density: 1000.0,
         }
+    }
+
+    /// The rubric from geometry: a box is a solid (1), a thick ring varied (2), a thin ring's
+    /// low solidity and a plate's thinness make them 3, whatever the order of the tests.
+    #[test]
+    fn levels_follow_solidity_and_thin_parts() {
+        let level = |m: &RawMesh| {
+            let p = process("t", m, mat(), &ProcessOptions::default()).unwrap();
+            let l = level_from_geometry(&p);
+            (l.0, l.1, (p.volume / p.convex_hull_volume * 100.0).round() / 100.0)
+        };
+        assert_eq!(level(&boxed(0.05, 0.04, 0.03)).0, 1);
+        let thick = level(&crate::builtin::torus(0.04, 0.025, 64, 32));
+        assert_eq!((thick.0, thick.1), (2, "varied"), "{thick:?}");
+        let thin = level(&crate::builtin::torus(0.06, 0.01, 64, 32));
+        assert_eq!((thin.0, thin.1), (3, "low_solidity"), "{thin:?}");
+        let plate = level(&boxed(0.1, 0.1, 0.003));
+        assert_eq!((plate.0, plate.1), (3, "thin_part"), "{plate:?}");
+        let blade = level(&boxed(0.2, 0.02, 0.012));
+        assert_eq!((blade.0, blade.1), (3, "thin_part"), "{blade:?}");
     }
 
     #[test]

@@ -14,7 +14,9 @@ use arrow_array::{
 use graspforge_datasets::builtin::{self, Spec};
 use graspforge_datasets::folder::{self, MetaEntry};
 use graspforge_datasets::mesh::read_mesh;
-use graspforge_datasets::process::{Material, ProcessOptions, Processed, process};
+use graspforge_datasets::process::{
+    Material, ProcessOptions, Processed, level_from_geometry, process,
+};
 use graspforge_datasets::{MeshError, unit_scale};
 use graspforge_pipeline::key::{KeyEncoder, canonical_json};
 use graspforge_pipeline::{
@@ -44,8 +46,9 @@ graspforge_pipeline::params! {
         pub follow_links: bool = true, unit "flag";
         /// Length unit of folder meshes without metadata: m, cm, mm, in.
         pub units: String = "m".into(), unit "choice";
-        /// Difficulty level (1-4) of folder meshes without metadata.
-        pub level: i64 = 2, unit "count";
+        /// Difficulty level (1-4) of folder meshes without metadata; 0: from their geometry
+        /// (`level_from_geometry`: solidity and thin parts, the Dex-Net 4.0 rubric).
+        pub level: i64 = 0, unit "count";
         /// Density of objects without metadata (released Sim-Grasp code: 50).
         pub density: f64 = 50.0, unit "kg/m^3";
         /// Friction coefficient of objects without metadata.
@@ -137,8 +140,11 @@ impl Stage for Objects {
                 format!("unknown unit {:?} (m, cm, mm, in)", p.units),
             );
         }
-        if !(1..=4).contains(&p.level) {
-            return ParamProblem::err("level", format!("{} is not a level 1-4", p.level));
+        if !(0..=4).contains(&p.level) {
+            return ParamProblem::err(
+                "level",
+                format!("{} is not a level 1-4 (or 0: from geometry)", p.level),
+            );
         }
         for (name, v, strict) in [
             ("density", p.density, true),
@@ -269,6 +275,8 @@ impl Stage for Objects {
                     file: None,
                     kind: spec.kind.clone(),
                     level: spec.level,
+                    level_source: "generator",
+                    level_rule: None,
                     units: "m".into(),
                     scale: 1.0,
                     mesh_blake3: shard.fingerprint.clone().unwrap_or_default(),
@@ -338,6 +346,9 @@ struct Info {
     file: Option<String>,
     kind: String,
     level: u8,
+    /// `metadata`, `recipe`, `generator` or `geometry` (with the rule that decided).
+    level_source: &'static str,
+    level_rule: Option<&'static str>,
     units: String,
     scale: f64,
     mesh_blake3: String,
@@ -408,8 +419,15 @@ fn ingest_file(p: &ObjectsParams, shard: &ShardPlan) -> Result<Ingested, StageEr
             format!("{scale} must be a positive number"),
         )));
     }
-    let level = meta.level.unwrap_or(p.level);
-    if !(1..=4).contains(&level) {
+    // The metadata's level, else the recipe's, else (level 0) the geometry's, after processing.
+    let given = match (meta.level, p.level) {
+        (Some(l), _) => Some((l, "metadata")),
+        (None, l) if l > 0 => Some((l, "recipe")),
+        _ => None,
+    };
+    if let Some((level, _)) = given
+        && !(1..=4).contains(&level)
+    {
         return Ok(Err(bad_meta(
             "level",
             format!("{level} is not a level 1-4"),
@@ -443,12 +461,21 @@ fn ingest_file(p: &ObjectsParams, shard: &ShardPlan) -> Result<Ingested, StageEr
         &p.process_options(),
     )
     .map(|proc_| {
+        let (level, level_source, level_rule) = match given {
+            Some((l, src)) => (l as u8, src, None),
+            None => {
+                let (l, rule) = level_from_geometry(&proc_);
+                (l, "geometry", Some(rule))
+            }
+        };
         let info = Info {
             name: meta.name.clone().unwrap_or_else(|| shard.id.clone()),
             source: "folder",
             file: Some(file.clone()),
             kind: "mesh".into(),
-            level: level as u8,
+            level,
+            level_source,
+            level_rule,
             units,
             scale: unit * scale,
             mesh_blake3: h,
@@ -483,6 +510,8 @@ fn tables(
         .array("file", Arc::new(StringArray::from(vec![i.file.as_deref()])))?
         .array("kind", s(&i.kind))?
         .array("level", Arc::new(UInt8Array::from(vec![i.level])))?
+        .array("level_source", s(i.level_source))?
+        .array("level_rule", Arc::new(StringArray::from(vec![i.level_rule])))?
         .array("units", s(&i.units))?
         .array("scale", f(i.scale))?
         .array("mesh_blake3", s(&i.mesh_blake3))?
