@@ -69,6 +69,10 @@ enum Command {
     /// The `evaluate` stage's results: AP Top-1 and Top-k% per method, split and cloud kind,
     /// and clutter removal, as a table or JSON, and as PNG charts with --out.
     EvalReport(cmd::ReportArgs),
+    /// Where the run's time went: each stage's time and share, per scene, and the recipe's
+    /// projected wall time from the measured per-scene costs, as a table or JSON, and as a
+    /// stacked bar PNG (timing.png) with --out.
+    TimingReport(cmd::analysis::TimingArgs),
 }
 
 fn main() -> ExitCode {
@@ -96,6 +100,7 @@ fn main() -> ExitCode {
         Command::TrainReport(a) => cmd::analysis::train_report(a, registry()),
         Command::Infer(a) => cmd::eval::infer(a, registry()),
         Command::EvalReport(a) => cmd::eval::eval_report(a, registry()),
+        Command::TimingReport(a) => cmd::analysis::timing_report(a, registry()),
     };
     match done {
         Ok(code) => code,

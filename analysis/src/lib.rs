@@ -9,6 +9,7 @@ pub mod diff;
 pub mod evaluation;
 pub mod export;
 pub mod report;
+pub mod timing;
 pub mod training;
 
 /// Every stage this build knows (this crate adds none).

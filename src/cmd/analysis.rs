@@ -263,3 +263,28 @@ pub fn train_report(a: ReportArgs, registry: Registry) -> Result<ExitCode> {
         "learning curves",
     )
 }
+
+#[derive(clap::Args)]
+pub struct TimingArgs {
+    #[command(flatten)]
+    pub report: ReportArgs,
+    /// Project the recipe to this many scenes.
+    #[arg(long, default_value_t = 500)]
+    pub scenes: usize,
+    /// ... on this many cores (workers).
+    #[arg(long, default_value_t = 2)]
+    pub cores: usize,
+}
+
+pub fn timing_report(a: TimingArgs, registry: Registry) -> Result<ExitCode> {
+    use graspforge_analysis::timing;
+    let (scenes, cores) = (a.scenes, a.cores.max(1));
+    report_command(
+        a.report,
+        registry,
+        |e, r| timing::timing(e, r, scenes, cores),
+        |rep, dir| timing::draw(rep, dir).map(|_| ()),
+        timing::render_text,
+        "timing chart",
+    )
+}

@@ -51,6 +51,17 @@ pub struct StatusReport {
     pub stages: Vec<StageStatus>,
 }
 
+/// What one committed shard cost, from its log entry.
+#[derive(Debug, Clone, Serialize)]
+pub struct ShardCost {
+    pub stage: String,
+    pub shard_id: String,
+    /// Time spent computing and writing the shard, s.
+    pub seconds: f64,
+    pub committed_unix: u64,
+    pub metrics: BTreeMap<String, f64>,
+}
+
 /// Why a planned shard's key differs from its last committed version.
 pub(super) fn why_stale(old: &CommitEntry, new: &KeyInputs) -> Vec<String> {
     let mut r = Vec::new();
@@ -161,6 +172,27 @@ impl Engine {
                 Recipe::from_record(&rec, &self.registry, &rec.origin).map(Some)
             }
         }
+    }
+
+    /// Every planned shard committed under its current key, with what it cost, in plan order.
+    pub fn shard_costs(&self, recipe: &Recipe) -> Result<Vec<ShardCost>> {
+        let plans = self.planned(recipe)?;
+        let log = Log::load(&self.store)?;
+        let mut out = Vec::new();
+        for sp in plans.iter() {
+            for s in &sp.shards {
+                if let Some(e) = log.get(&s.key) {
+                    out.push(ShardCost {
+                        stage: sp.name().to_string(),
+                        shard_id: s.plan.id.clone(),
+                        seconds: e.provenance.wall_seconds,
+                        committed_unix: e.provenance.committed_unix,
+                        metrics: e.metrics.clone(),
+                    });
+                }
+            }
+        }
+        Ok(out)
     }
 
     /// Per stage: planned, committed, stale (and why), missing, orphaned.

@@ -1,0 +1,281 @@
+//! Where a run's time went: each stage's share, per scene, and the projection of the whole
+//! recipe from the measured per-scene costs (`graspforge timing-report`).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use graspforge_pipeline::{Engine, PipelineError, Recipe};
+use plotters::prelude::*;
+use serde::Serialize;
+
+use crate::report::font;
+
+/// One stage's time over its committed shards.
+#[derive(Debug, Clone, Serialize)]
+pub struct StageTime {
+    pub stage: String,
+    pub shards: usize,
+    /// Summed over shards (over workers), s.
+    pub seconds: f64,
+    /// Its share of the run's summed shard time.
+    pub share: f64,
+    /// One shard per scene (its cost grows with scenes), or a fixed cost (objects, splits).
+    pub per_scene: bool,
+}
+
+/// The whole recipe's time, projected from the measured scenes.
+#[derive(Debug, Clone, Serialize)]
+pub struct Projection {
+    pub scenes: usize,
+    pub cores: usize,
+    /// Mean and standard deviation of one scene's summed per-scene stage time, s.
+    pub scene_mean_s: f64,
+    pub scene_sd_s: f64,
+    /// Stages that do not grow with scenes, s (objects, splits...).
+    pub fixed_s: f64,
+    pub hours: f64,
+    /// 95% range of `hours` from the scene-to-scene variation (the mean's standard error).
+    pub hours_lo: f64,
+    pub hours_hi: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct TimingReport {
+    pub stages: Vec<StageTime>,
+    /// Per measured scene (every per-scene stage committed): seconds per per-scene stage.
+    pub scenes: Vec<(String, BTreeMap<String, f64>)>,
+    pub projection: Projection,
+    /// Labelled trials (simulate's `trials` metric, one per procedure) per second of simulate.
+    pub trials_per_s: Option<f64>,
+}
+
+/// The committed shards of `recipe`, by stage and scene, projected to `scenes` scenes on
+/// `cores` cores. A stage is per-scene when its shard ids are the scene ids.
+pub fn timing(
+    engine: &Engine,
+    recipe: &Recipe,
+    scenes: usize,
+    cores: usize,
+) -> Result<TimingReport, PipelineError> {
+    let costs = engine.shard_costs(recipe)?;
+    let scene_ids: std::collections::BTreeSet<&str> = costs
+        .iter()
+        .filter(|c| c.stage == "scenes")
+        .map(|c| c.shard_id.as_str())
+        .collect();
+    let mut order: Vec<String> = Vec::new();
+    let mut by_stage: BTreeMap<String, (usize, f64, bool)> = BTreeMap::new();
+    let mut per_scene: BTreeMap<String, BTreeMap<String, f64>> = BTreeMap::new();
+    let (mut trials, mut sim_s) = (0.0, 0.0);
+    for c in &costs {
+        if !by_stage.contains_key(&c.stage) {
+            order.push(c.stage.clone());
+        }
+        let e = by_stage.entry(c.stage.clone()).or_insert((0, 0.0, true));
+        e.0 += 1;
+        e.1 += c.seconds;
+        if scene_ids.contains(c.shard_id.as_str()) {
+            *per_scene
+                .entry(c.shard_id.clone())
+                .or_default()
+                .entry(c.stage.clone())
+                .or_default() += c.seconds;
+        } else {
+            e.2 = false;
+        }
+        if c.stage == "simulate" {
+            // One `<procedure>.<outcome>` count per labelled trial.
+            trials += c
+                .metrics
+                .iter()
+                .filter(|(k, _)| k.contains('.') && !k.starts_with("rejects."))
+                .map(|(_, v)| v)
+                .sum::<f64>();
+            sim_s += c.seconds;
+        }
+    }
+    let total: f64 = by_stage.values().map(|v| v.1).sum::<f64>().max(1e-9);
+    let stages: Vec<StageTime> = order
+        .iter()
+        .map(|s| {
+            let (n, sec, ps) = by_stage[s];
+            StageTime {
+                stage: s.clone(),
+                shards: n,
+                seconds: sec,
+                share: sec / total,
+                per_scene: ps,
+            }
+        })
+        .collect();
+    let fixed_s: f64 = stages
+        .iter()
+        .filter(|s| !s.per_scene)
+        .map(|s| s.seconds)
+        .sum();
+    let per_stage_scene: std::collections::BTreeSet<&str> = stages
+        .iter()
+        .filter(|s| s.per_scene)
+        .map(|s| s.stage.as_str())
+        .collect();
+    // Only scenes every per-scene stage has committed: a scene still simulating would pull
+    // the mean down.
+    let scenes_v: Vec<(String, BTreeMap<String, f64>)> = per_scene
+        .into_iter()
+        .map(|(k, mut v)| {
+            v.retain(|s, _| per_stage_scene.contains(s.as_str()));
+            (k, v)
+        })
+        .filter(|(_, v)| v.len() == per_stage_scene.len())
+        .collect();
+    let totals: Vec<f64> = scenes_v.iter().map(|(_, v)| v.values().sum()).collect();
+    let n = totals.len().max(1) as f64;
+    let mean = totals.iter().sum::<f64>() / n;
+    let sd = (totals.iter().map(|t| (t - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
+    let hours = |m: f64| (fixed_s + scenes as f64 * m) / cores as f64 / 3600.0;
+    let se = 1.96 * sd / n.sqrt();
+    Ok(TimingReport {
+        stages,
+        scenes: scenes_v,
+        projection: Projection {
+            scenes,
+            cores,
+            scene_mean_s: mean,
+            scene_sd_s: sd,
+            fixed_s,
+            hours: hours(mean),
+            hours_lo: hours((mean - se).max(0.0)),
+            hours_hi: hours(mean + se),
+        },
+        trials_per_s: (sim_s > 0.0).then(|| trials / sim_s),
+    })
+}
+
+/// The report as text: the stage table, then the projection.
+pub fn render_text(r: &TimingReport) -> String {
+    let mut s = String::from("| stage | shards | time (s, summed over workers) | share |\n|---|---|---|---|\n");
+    for t in &r.stages {
+        s.push_str(&format!(
+            "| {}{} | {} | {:.0} | {:.1}% |\n",
+            t.stage,
+            if t.per_scene { "" } else { " (fixed)" },
+            t.shards,
+            t.seconds,
+            100.0 * t.share
+        ));
+    }
+    let p = &r.projection;
+    s.push_str(&format!(
+        "\nper scene: {:.0} ± {:.0} s (mean ± sd over {} scenes); fixed: {:.0} s\n\
+         projected: {} scenes on {} cores: {:.1} h (95% range {:.1}–{:.1} h)\n",
+        p.scene_mean_s,
+        p.scene_sd_s,
+        r.scenes.len(),
+        p.fixed_s,
+        p.scenes,
+        p.cores,
+        p.hours,
+        p.hours_lo,
+        p.hours_hi
+    ));
+    if let Some(t) = r.trials_per_s {
+        s.push_str(&format!(
+            "simulate: {t:.1} labelled trials/s per worker\n"
+        ));
+    }
+    s
+}
+
+/// `dir/timing.png`: one stacked bar per measured scene (time per per-scene stage) and the
+/// share of each stage over the run.
+pub fn draw(r: &TimingReport, dir: &Path) -> Result<PathBuf, String> {
+    font()?;
+    std::fs::create_dir_all(dir).map_err(|x| format!("{}: {x}", dir.display()))?;
+    let path = dir.join("timing.png");
+    let stages: Vec<&str> = r
+        .stages
+        .iter()
+        .filter(|s| s.per_scene)
+        .map(|s| s.stage.as_str())
+        .collect();
+    let e = |x: &dyn std::fmt::Debug| format!("{x:?}");
+    {
+        let root = BitMapBackend::new(&path, (1200, 520)).into_drawing_area();
+        root.fill(&WHITE).map_err(|x| e(&x))?;
+        let n = r.scenes.len().max(1);
+        let max = r
+            .scenes
+            .iter()
+            .map(|(_, v)| v.values().sum::<f64>())
+            .fold(0.0, f64::max)
+            .max(1e-9)
+            * 1.1;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                format!(
+                    "Time per scene by stage (projected {} scenes on {} cores: {:.1} h)",
+                    r.projection.scenes, r.projection.cores, r.projection.hours
+                ),
+                ("sans-serif", 22),
+            )
+            .margin(14)
+            .x_label_area_size(if n > 20 { 70 } else { 40 })
+            .y_label_area_size(70)
+            .build_cartesian_2d(-0.5f64..n as f64 - 0.5, 0.0..max)
+            .map_err(|x| e(&x))?;
+        let labels: Vec<String> = r.scenes.iter().map(|(k, _)| k.clone()).collect();
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .y_desc("seconds (one worker)")
+            .x_desc("scene")
+            .x_labels(n + 1)
+            .x_label_formatter(&|v| {
+                let i = v.round();
+                if (v - i).abs() > 1e-6 || i < 0.0 {
+                    return String::new();
+                }
+                labels.get(i as usize).cloned().unwrap_or_default()
+            })
+            .draw()
+            .map_err(|x| e(&x))?;
+        for (si, st) in stages.iter().enumerate() {
+            let colour = Palette99::pick(si).mix(0.9);
+            let rects: Vec<Rectangle<(f64, f64)>> = r
+                .scenes
+                .iter()
+                .enumerate()
+                .map(|(i, (_, v))| {
+                    let below: f64 = stages[..si].iter().map(|s| v.get(*s).copied().unwrap_or(0.0)).sum();
+                    let h = v.get(*st).copied().unwrap_or(0.0);
+                    Rectangle::new(
+                        [(i as f64 - 0.4, below), (i as f64 + 0.4, below + h)],
+                        colour.filled(),
+                    )
+                })
+                .collect();
+            let share = r
+                .stages
+                .iter()
+                .find(|s| s.stage == *st)
+                .map_or(0.0, |s| s.share);
+            chart
+                .draw_series(rects)
+                .map_err(|x| e(&x))?
+                .label(format!("{st} ({:.1}%)", 100.0 * share))
+                .legend(move |(x, y)| {
+                    Rectangle::new([(x, y - 5), (x + 12, y + 5)], colour.filled())
+                });
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 15))
+            .draw()
+            .map_err(|x| e(&x))?;
+        root.present().map_err(|x| e(&x))?;
+    }
+    Ok(path)
+}
