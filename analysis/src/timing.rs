@@ -153,7 +153,9 @@ pub fn timing(
 
 /// The report as text: the stage table, then the projection.
 pub fn render_text(r: &TimingReport) -> String {
-    let mut s = String::from("| stage | shards | time (s, summed over workers) | share |\n|---|---|---|---|\n");
+    let mut s = String::from(
+        "| stage | shards | time (s, summed over workers) | share |\n|---|---|---|---|\n",
+    );
     for t in &r.stages {
         s.push_str(&format!(
             "| {}{} | {} | {:.0} | {:.1}% |\n",
@@ -179,9 +181,7 @@ pub fn render_text(r: &TimingReport) -> String {
         p.hours_hi
     ));
     if let Some(t) = r.trials_per_s {
-        s.push_str(&format!(
-            "simulate: {t:.1} labelled trials/s per worker\n"
-        ));
+        s.push_str(&format!("simulate: {t:.1} labelled trials/s per worker\n"));
     }
     s
 }
@@ -246,7 +246,10 @@ pub fn draw(r: &TimingReport, dir: &Path) -> Result<PathBuf, String> {
                 .iter()
                 .enumerate()
                 .map(|(i, (_, v))| {
-                    let below: f64 = stages[..si].iter().map(|s| v.get(*s).copied().unwrap_or(0.0)).sum();
+                    let below: f64 = stages[..si]
+                        .iter()
+                        .map(|s| v.get(*s).copied().unwrap_or(0.0))
+                        .sum();
                     let h = v.get(*st).copied().unwrap_or(0.0);
                     Rectangle::new(
                         [(i as f64 - 0.4, below), (i as f64 + 0.4, below + h)],

@@ -485,7 +485,11 @@ mod tests {
         let level = |m: &RawMesh| {
             let p = process("t", m, mat(), &ProcessOptions::default()).unwrap();
             let l = level_from_geometry(&p);
-            (l.0, l.1, (p.volume / p.convex_hull_volume * 100.0).round() / 100.0)
+            (
+                l.0,
+                l.1,
+                (p.volume / p.convex_hull_volume * 100.0).round() / 100.0,
+            )
         };
         assert_eq!(level(&boxed(0.05, 0.04, 0.03)).0, 1);
         let thick = level(&crate::builtin::torus(0.04, 0.025, 64, 32));

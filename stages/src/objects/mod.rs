@@ -511,7 +511,10 @@ fn tables(
         .array("kind", s(&i.kind))?
         .array("level", Arc::new(UInt8Array::from(vec![i.level])))?
         .array("level_source", s(i.level_source))?
-        .array("level_rule", Arc::new(StringArray::from(vec![i.level_rule])))?
+        .array(
+            "level_rule",
+            Arc::new(StringArray::from(vec![i.level_rule])),
+        )?
         .array("units", s(&i.units))?
         .array("scale", f(i.scale))?
         .array("mesh_blake3", s(&i.mesh_blake3))?
