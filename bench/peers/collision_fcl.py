@@ -7,13 +7,12 @@ Prints JSON: checks/s on 1 thread and how many verdicts agree with ours.
 
     python bench/peers/collision_fcl.py DIR [--reps 5]
 """
-import argparse
 import json
 
 import fcl
 import numpy as np
 
-from common import inputs, median_secs
+from common import args, median_secs
 
 
 def quat_to_mat(q):
@@ -26,11 +25,7 @@ def quat_to_mat(q):
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("dir")
-    ap.add_argument("--reps", type=int, default=5)
-    a = ap.parse_args()
-    meta, arr = inputs(a.dir)
+    a, meta, arr = args(5)
     v = arr("collision_vertices").astype(np.float64)
     t = arr("collision_triangles").astype(np.int32)
     m = fcl.BVHModel()

@@ -1,4 +1,5 @@
 """Shared by the peer benchmarks: read the inputs `peer_bench` wrote, time a call."""
+import argparse
 import json
 import os
 import time
@@ -26,3 +27,12 @@ def median_secs(reps, f):
         t.append(time.perf_counter() - s)
     t.sort()
     return t[len(t) // 2]
+
+
+def args(reps):
+    """The peer's arguments (DIR, --reps), then the manifest and the array loader of DIR."""
+    ap = argparse.ArgumentParser()
+    ap.add_argument("dir")
+    ap.add_argument("--reps", type=int, default=reps)
+    a = ap.parse_args()
+    return (a,) + inputs(a.dir)

@@ -5,13 +5,12 @@ the largest distance from any point to its nearest pick, against the exact metho
 
     python bench/peers/fps_fpsample.py DIR [--reps 5]
 """
-import argparse
 import json
 
 import fpsample
 import numpy as np
 
-from common import inputs, median_secs
+from common import args, median_secs
 
 
 def coverage(points, picks):
@@ -24,11 +23,7 @@ def coverage(points, picks):
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("dir")
-    ap.add_argument("--reps", type=int, default=5)
-    a = ap.parse_args()
-    meta, arr = inputs(a.dir)
+    a, meta, arr = args(5)
     pts = np.ascontiguousarray(arr("fps_points"))
     k = meta["fps_k"]
     exact = fpsample.fps_sampling(pts, k, start_idx=0)

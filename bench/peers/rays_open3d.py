@@ -5,13 +5,12 @@ threads, and the hit counts, which should match ours).
 
     python bench/peers/rays_open3d.py DIR [--reps 5]
 """
-import argparse
 import json
 
 import numpy as np
 import open3d as o3d
 
-from common import inputs, median_secs
+from common import args, median_secs
 
 
 def scene_of(arr, name, table_half):
@@ -49,11 +48,7 @@ def figures(s, table, rays, reps):
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("dir")
-    ap.add_argument("--reps", type=int, default=5)
-    a = ap.parse_args()
-    meta, arr = inputs(a.dir)
+    a, meta, arr = args(5)
     out = {"peer": f"open3d {o3d.__version__} RaycastingScene.cast_rays (Embree)"}
     for name in ("torus", "clutter"):
         s, table = scene_of(arr, name, meta["table_half"])

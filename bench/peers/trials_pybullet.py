@@ -9,7 +9,6 @@ each trial starts from restoreState, as a careful PyBullet user would. Prints JS
 
     python bench/peers/trials_pybullet.py DIR [--reps 3]
 """
-import argparse
 import json
 import os
 import tempfile
@@ -17,7 +16,7 @@ import tempfile
 import numpy as np
 import pybullet as pb
 
-from common import inputs, median_secs
+from common import args, median_secs
 
 
 def rotate(q, v):
@@ -161,11 +160,7 @@ class World:
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("dir")
-    ap.add_argument("--reps", type=int, default=3)
-    a = ap.parse_args()
-    meta, arr = inputs(a.dir)
+    a, meta, arr = args(3)
     clutter = World(meta, arr, "clutter")
     grasps = arr("trial_grasps")
     outcomes, steps = {}, 0

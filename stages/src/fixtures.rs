@@ -27,15 +27,9 @@ pub fn torus_mesh() -> RawMesh {
     builtin::torus(0.06, 0.02, 100, 50)
 }
 
+/// A built-in mesh as parry3d's (`inputs::trimesh`, with the pseudo-normals containment needs).
 pub fn parry_mesh(m: &RawMesh) -> TriMesh {
-    TriMesh::new(
-        m.vertices
-            .iter()
-            .map(|v| Vec3::new(v[0] as f32, v[1] as f32, v[2] as f32))
-            .collect(),
-        m.triangles.iter().map(|t| t.map(|i| i as u32)).collect(),
-    )
-    .expect("a valid built-in mesh")
+    crate::inputs::trimesh(m).expect("a valid built-in mesh")
 }
 
 /// The torus 3 cm above the table and a 640×480 camera close over it, so most rays hit the

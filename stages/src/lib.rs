@@ -53,32 +53,16 @@ pub fn render_scene_png(
         let r = Rows::new(cs::VIEWS, b);
         for i in 0..r.len() {
             if r.u32("view_id", i).map_err(stage_err)? == view {
-                let p = r
-                    .f64s("position", i)
-                    .map_err(stage_err)?
-                    .unwrap_or_default();
-                let q = r
-                    .f64s("orientation", i)
-                    .map_err(stage_err)?
-                    .unwrap_or_default();
-                let f = |n: &str| r.f64(n, i).map(|x| x as f32 * scale).map_err(stage_err);
+                let c = clouds::camera_from_view(&r, i).map_err(stage_err)?;
+                let px = |v: u32| ((v as f32 * scale).round() as u32).max(1);
                 cam = Some(common::camera::Camera {
-                    position: parry3d::math::Vector::new(p[0] as f32, p[1] as f32, p[2] as f32),
-                    rotation: rapier3d::glamx::Quat::from_xyzw(
-                        q[0] as f32,
-                        q[1] as f32,
-                        q[2] as f32,
-                        q[3] as f32,
-                    ),
-                    width: ((r.u32("width", i).map_err(stage_err)? as f32 * scale).round() as u32)
-                        .max(1),
-                    height: ((r.u32("height", i).map_err(stage_err)? as f32 * scale).round()
-                        as u32)
-                        .max(1),
-                    fx: f("fx")?,
-                    fy: f("fy")?,
-                    cx: f("cx")?,
-                    cy: f("cy")?,
+                    width: px(c.width),
+                    height: px(c.height),
+                    fx: c.fx * scale,
+                    fy: c.fy * scale,
+                    cx: c.cx * scale,
+                    cy: c.cy * scale,
+                    ..c
                 });
             }
         }

@@ -371,7 +371,6 @@ mod tests {
     use super::*;
     use crate::common::geometry::Instance;
     use parry3d::math::Pose;
-    use parry3d::shape::TriMesh;
     use std::sync::Arc;
 
     #[test]
@@ -464,16 +463,7 @@ mod tests {
     #[test]
     fn blocked_line_of_sight_drops_the_centre() {
         let m = graspforge_datasets::builtin::cuboid(0.05, 0.05, 0.01);
-        let mesh = Arc::new(
-            TriMesh::new(
-                m.vertices
-                    .iter()
-                    .map(|v| Vec3::new(v[0] as f32, v[1] as f32, v[2] as f32))
-                    .collect(),
-                m.triangles.iter().map(|t| t.map(|i| i as u32)).collect(),
-            )
-            .unwrap(),
-        );
+        let mesh = Arc::new(crate::fixtures::parry_mesh(&m));
         // A slab 0.2 m above a point on the table-level object.
         let scene = SceneGeometry {
             instances: vec![Instance::new(

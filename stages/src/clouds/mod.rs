@@ -551,16 +551,7 @@ mod tests {
 
     fn box_mesh(h: [f32; 3]) -> Arc<TriMesh> {
         let m = graspforge_datasets::builtin::cuboid(h[0] as f64, h[1] as f64, h[2] as f64);
-        Arc::new(
-            TriMesh::new(
-                m.vertices
-                    .iter()
-                    .map(|v| Vec3::new(v[0] as f32, v[1] as f32, v[2] as f32))
-                    .collect(),
-                m.triangles.iter().map(|t| t.map(|i| i as u32)).collect(),
-            )
-            .unwrap(),
-        )
+        Arc::new(crate::fixtures::parry_mesh(&m))
     }
 
     fn intr(w: u32, h: u32) -> (u32, u32, f32, f32, f32, f32) {
