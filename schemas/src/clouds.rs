@@ -29,15 +29,14 @@ table! {
 
 pub const MV_IMAGES: &str = "mv_images";
 pub const SV_IMAGES: &str = "sv_images";
-/// The decoded form of a cloud (not stored): what `graspforge_stages::clouds::SceneClouds`
-/// returns and what `infer` reads from a Parquet file.
+/// The points form of a cloud (not stored by `clouds`): what `infer` reads from a Parquet file.
 pub const CLOUD_POINTS: &str = "cloud_points";
 
 table! {
     pub fn clouds() {
         name: CLOUDS,
         version: 2,
-        doc: "One row per point cloud: the merged multi-view cloud (kind `mv`) and each single view (kind `sv`). Key: (scene_id, cloud_id). The points are not stored here: a cloud is its views' pixels (`mv_images` / `sv_images`) rebuilt into points in `view_ids` order, then thinned by the row's voxel_size and max_points (`graspforge_stages::clouds::SceneClouds` does both; its result has the `cloud_points` layout).",
+        doc: "One row per point cloud: the merged multi-view cloud (kind `mv`) and each single view (kind `sv`). Key: (scene_id, cloud_id). The points are not stored here: a cloud is its views' pixels (`mv_images` / `sv_images`) rebuilt into points in `view_ids` order, then thinned by the row's voxel_size and max_points (`graspforge_stages::clouds::SceneClouds` does both).",
         fields: vec![
             field("scene_id", DataType::Utf8, false, "", "joins scenes.scene_id"),
             field("cloud_id", DataType::UInt32, false, "", "0 is the merged multi-view cloud; then one per single view"),
@@ -129,7 +128,7 @@ table! {
     pub fn cloud_points() {
         name: CLOUD_POINTS,
         version: 1,
-        doc: "A rebuilt cloud (not stored by `clouds`; the layout `SceneClouds::batch` returns and `graspforge infer` reads from a Parquet file). Key: (scene_id, cloud_id).",
+        doc: "A cloud as points (not stored by `clouds`): the layout `graspforge infer` reads from a Parquet file, as the float-point form of a rebuilt cloud. Key: (scene_id, cloud_id).",
         fields: vec![
             field("scene_id", DataType::Utf8, false, "", "joins scenes.scene_id"),
             field("cloud_id", DataType::UInt32, false, "", "clouds.cloud_id"),

@@ -132,25 +132,15 @@ fn main() {
     // Ray casting: the torus, and the clutter scene from the released top camera.
     eprintln!("rays…");
     let (torus, cam) = fixtures::torus_view();
-    put_mesh(&mut o, "torus", &torus);
-    o.put(
-        "torus_rays",
-        "<f4",
-        &[(cam.width * cam.height) as usize, 6],
-        &rays(&cam),
-    );
-    ours.insert("rays_torus".into(), ray_figures(&torus, &cam, reps));
     let clutter = fixtures::clutter();
     let geometry = clutter.geometry();
     let top = fixtures::Clutter::top_camera();
-    put_mesh(&mut o, "clutter", &geometry);
-    o.put(
-        "clutter_rays",
-        "<f4",
-        &[(top.width * top.height) as usize, 6],
-        &rays(&top),
-    );
-    ours.insert("rays_clutter".into(), ray_figures(&geometry, &top, reps));
+    for (name, scene, cam) in [("torus", &torus, &cam), ("clutter", &geometry, &top)] {
+        put_mesh(&mut o, name, scene);
+        let n = (cam.width * cam.height) as usize;
+        o.put(&format!("{name}_rays"), "<f4", &[n, 6], &rays(cam));
+        ours.insert(format!("rays_{name}"), ray_figures(scene, cam, reps));
+    }
 
     // Exact FPS: 1,024 picks from 100k points, starting at point 0.
     eprintln!("fps…");

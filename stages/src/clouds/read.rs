@@ -3,17 +3,13 @@
 //! through here, so they all see the same points.
 
 use std::collections::BTreeMap;
-use std::sync::Arc;
 
-use arrow_array::types::{Float32Type, UInt32Type};
 use arrow_array::{Array, cast::AsArray};
-use arrow_array::{BinaryArray, RecordBatch, StringArray, UInt32Array};
+use arrow_array::{BinaryArray, RecordBatch};
 use graspforge_pipeline::{InputReader, StageError};
-use graspforge_schemas::BatchBuilder;
 use graspforge_schemas::clouds as schema;
 
 use super::images::{self, ViewImages};
-use crate::common::arrays::lists;
 use crate::common::camera::Camera;
 use crate::common::columns::Rows;
 use crate::common::geometry::Hit;
@@ -164,46 +160,6 @@ impl SceneClouds {
         }
         Ok(CloudPoints::from_hits(&hits))
     }
-
-    /// Cloud `cloud_id` as a one-row batch in the `cloud_points` layout.
-    pub fn batch(&self, cloud_id: u32) -> Result<RecordBatch, StageError> {
-        let m = self.meta(cloud_id).expect("points() checked the id");
-        let c = self.points(cloud_id)?;
-        points_batch(&self.scene, m, &c).map_err(StageError::caused_by)
-    }
-}
-
-/// The `cloud_points` row of one cloud.
-pub fn points_batch(
-    scene: &str,
-    m: &CloudMeta,
-    c: &CloudPoints,
-) -> Result<RecordBatch, graspforge_schemas::BatchError> {
-    BatchBuilder::new(&schema::cloud_points())
-        .array("scene_id", Arc::new(StringArray::from(vec![scene])))?
-        .array("cloud_id", Arc::new(UInt32Array::from(vec![m.cloud_id])))?
-        .array("kind", Arc::new(StringArray::from(vec![m.kind.as_str()])))?
-        .array(
-            "view_ids",
-            lists::<UInt32Type>(std::iter::once(m.view_ids.as_slice())),
-        )?
-        .array(
-            "num_points",
-            Arc::new(UInt32Array::from(vec![c.len() as u32])),
-        )?
-        .array(
-            "points",
-            lists::<Float32Type>(std::iter::once(c.points.as_slice())),
-        )?
-        .array(
-            "normals",
-            lists::<Float32Type>(std::iter::once(c.normals.as_slice())),
-        )?
-        .array(
-            "instance_ids",
-            lists::<UInt32Type>(std::iter::once(c.instance_ids.as_slice())),
-        )?
-        .finish()
 }
 
 fn read_images(
