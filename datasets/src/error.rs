@@ -45,6 +45,18 @@ pub enum MeshError {
         min: f64,
         max: f64,
     },
+    /// Not closed, and its holes are wider than the widest voxel-fill seal: it bounds no
+    /// solid to take a mass from or to test containment in.
+    #[error(
+        "{file}: {topology} mesh ({boundary_edges} boundary edges) bounds no solid: its voxel fill leaks at every seal up to {seal} cells of 1/{resolution} of its largest extent"
+    )]
+    OpenUnfillable {
+        file: String,
+        topology: &'static str,
+        boundary_edges: usize,
+        seal: usize,
+        resolution: u32,
+    },
     #[error("{file}: metadata {field}: {message}")]
     BadMetadata {
         file: String,
@@ -75,6 +87,7 @@ impl MeshError {
             MeshError::IndexOutOfRange { .. } => "index_out_of_range",
             MeshError::ZeroVolume { .. } => "zero_volume",
             MeshError::AbsurdSize { .. } => "absurd_size",
+            MeshError::OpenUnfillable { .. } => "open_unfillable",
             MeshError::BadMetadata { .. } => "bad_metadata",
         }
     }
@@ -90,6 +103,7 @@ impl MeshError {
             | MeshError::IndexOutOfRange { file, .. }
             | MeshError::ZeroVolume { file, .. }
             | MeshError::AbsurdSize { file, .. }
+            | MeshError::OpenUnfillable { file, .. }
             | MeshError::BadMetadata { file, .. } => file,
         }
     }
@@ -103,6 +117,7 @@ impl MeshError {
             } => Some(format!("triangle {t}")),
             MeshError::ZeroVolume { .. } => Some("volume".into()),
             MeshError::AbsurdSize { .. } => Some("extents".into()),
+            MeshError::OpenUnfillable { .. } => Some("triangles".into()),
             MeshError::BadMetadata { field, .. } => Some(field.clone()),
             MeshError::Empty { what, .. } => Some(what.clone()),
             _ => None,

@@ -4,6 +4,7 @@
 
 pub mod builtin;
 pub mod error;
+pub mod fill;
 pub mod folder;
 pub mod gripper;
 pub mod mesh;

@@ -12,6 +12,7 @@ use parry3d::transformation::vhacd::{VHACD, VHACDParameters};
 use serde::{Deserialize, Serialize};
 
 use crate::error::MeshError;
+use crate::fill::{Fill, Grid};
 use crate::mesh::RawMesh;
 
 /// Processing parameters (from the `objects` stage's recipe table).
@@ -27,7 +28,12 @@ pub struct ProcessOptions {
     pub hull_resolution: u32,
     pub hull_max_parts: u32,
     pub hull_concavity: f64,
+    /// Voxel-fill cells along the largest extent, for meshes that are not closed.
+    pub fill_resolution: u32,
 }
+
+/// Seals (cells) tried in turn on a mesh that is not closed; past the last it is refused.
+pub const FILL_SEALS: [usize; 3] = [2, 4, 8];
 
 impl Default for ProcessOptions {
     fn default() -> Self {
@@ -40,6 +46,7 @@ impl Default for ProcessOptions {
             hull_resolution: 64,
             hull_max_parts: 16,
             hull_concavity: 0.01,
+            fill_resolution: 128,
         }
     }
 }
@@ -68,15 +75,9 @@ pub struct Hull {
 /// - 2, common items of varied geometry: the rest.
 ///
 /// Level 4 (deformable, transparent or moving parts) is not a property of a rigid mesh: only
-/// metadata gives it. For a mesh that is not closed the volume is its convex hull's, so the
-/// solidity is taken from its convex parts instead (their summed volume over the hull's).
+/// metadata gives it. For a mesh that is not closed the volume is its voxel fill's.
 pub fn level_from_geometry(p: &Processed) -> (u8, &'static str) {
-    let parts: f64 = p.hulls.iter().map(|h| h.volume).sum();
-    let vol = if p.watertight {
-        p.volume
-    } else {
-        parts.min(p.volume)
-    };
+    let vol = p.volume;
     let solidity = if p.convex_hull_volume > 0.0 {
         (vol / p.convex_hull_volume).min(1.0)
     } else {
@@ -107,8 +108,8 @@ pub const THIN_RATIO: f64 = 0.08;
 impl Processed {
     /// Why the mesh is not a closed manifold, as a reason code: `closed` (watertight),
     /// `open` (manifold, with boundary edges) or `non_manifold` (some edge is used by three or
-    /// more triangles or twice in the same direction). Anything but `closed` takes its mass
-    /// from the convex hull.
+    /// more triangles or twice in the same direction). Anything but `closed` takes its volume
+    /// and mass from its voxel fill (`crate::fill`), or is refused if no seal closes it.
     pub fn topology(&self) -> &'static str {
         if !self.manifold {
             "non_manifold"
@@ -139,8 +140,10 @@ pub struct Processed {
     pub volume: f64,
     /// Volume of the whole mesh's convex hull.
     pub convex_hull_volume: f64,
-    /// "mesh" or "convex_hull".
+    /// "mesh" (closed: exact mesh integrals) or "voxel_fill" (not closed: `fill`).
     pub mass_source: &'static str,
+    /// For `voxel_fill`, the seal (cells) at which the fill held.
+    pub fill_seal: Option<u32>,
     pub mass: f64,
     pub com_in_source: [f64; 3],
     pub aabb_min: [f64; 3],
@@ -306,41 +309,66 @@ pub fn process(
     let (hull_pts, hull_tris) = convex_hull(&local);
     let hull_volume_total = signed_volume_f32(&hull_pts, &hull_tris).abs();
     let mesh_volume = signed.abs();
-    let (volume, mass_source, mp) = if watertight {
-        (
-            mesh_volume,
-            "mesh",
-            MassProperties::from_trimesh(mat.density as f32, &local, &tris),
-        )
+    // A closed mesh gets exact mesh integrals; any other the solid its voxel fill bounds.
+    let (volume, mass_source, fill_seal, mass, com_local, inertia) = if watertight {
+        let mp = MassProperties::from_trimesh(mat.density as f32, &local, &tris);
+        let cols = mp.reconstruct_inertia_matrix().to_cols_array();
+        // glam is column-major; the tensor is symmetric, but write it row-major explicitly.
+        let mut inertia = [0.0; 9];
+        for r in 0..3 {
+            for c in 0..3 {
+                inertia[r * 3 + c] = cols[c * 3 + r] as f64;
+            }
+        }
+        let com = mp.local_com;
+        let com = [com.x as f64, com.y as f64, com.z as f64];
+        (mesh_volume, "mesh", None, mp.mass() as f64, com, inertia)
     } else {
+        // Nothing flatter than its own hull's volume can be filled.
+        if (hull_volume_total as f64) < opts.min_volume {
+            return Err(MeshError::ZeroVolume {
+                file: f(),
+                volume: hull_volume_total as f64,
+                min: opts.min_volume,
+            });
+        }
+        let (lo, hi) = (to_vec3(sub(lo, centre)), to_vec3(sub(hi, centre)));
+        let grid = Grid::cubic(lo, hi, opts.fill_resolution as usize);
+        let Some(fill) = Fill::sealed(&local, &tris, grid, &FILL_SEALS) else {
+            return Err(MeshError::OpenUnfillable {
+                file: f(),
+                topology: if non_manifold_edges > 0 {
+                    "non_manifold"
+                } else {
+                    "open"
+                },
+                boundary_edges,
+                seal: FILL_SEALS[FILL_SEALS.len() - 1],
+                resolution: opts.fill_resolution,
+            });
+        };
+        let (mass, com, inertia) = fill.mass_properties(mat.density);
         (
-            hull_volume_total,
-            "convex_hull",
-            MassProperties::from_trimesh(mat.density as f32, &hull_pts, &hull_tris),
+            fill.volume(),
+            "voxel_fill",
+            Some(fill.seal as u32),
+            mass,
+            com,
+            inertia,
         )
     };
-    if volume < opts.min_volume || mp.mass() <= 0.0 || !mp.mass().is_finite() {
+    if volume < opts.min_volume || mass <= 0.0 || !mass.is_finite() {
         return Err(MeshError::ZeroVolume {
             file: f(),
             volume,
             min: opts.min_volume,
         });
     }
-    let com_local = mp.local_com;
     let com = [
-        centre[0] + com_local.x as f64,
-        centre[1] + com_local.y as f64,
-        centre[2] + com_local.z as f64,
+        centre[0] + com_local[0],
+        centre[1] + com_local[1],
+        centre[2] + com_local[2],
     ];
-    let inertia_m = mp.reconstruct_inertia_matrix();
-    let cols = inertia_m.to_cols_array();
-    // glam is column-major; the tensor is symmetric, but write it row-major explicitly.
-    let mut inertia = [0.0; 9];
-    for r in 0..3 {
-        for c in 0..3 {
-            inertia[r * 3 + c] = cols[c * 3 + r] as f64;
-        }
-    }
 
     // Recentre at the centre of mass.
     let object: Vec<[f64; 3]> = verts.iter().map(|v| sub(*v, com)).collect();
@@ -395,7 +423,8 @@ pub fn process(
         volume,
         convex_hull_volume: hull_volume_total as f64,
         mass_source,
-        mass: mp.mass() as f64,
+        fill_seal,
+        mass,
         com_in_source: com,
         aabb_min: olo,
         extents: [ohi[0] - olo[0], ohi[1] - olo[1], ohi[2] - olo[2]],
@@ -553,12 +582,50 @@ mod tests {
         }
         let p = process("box", &raw, mat(), &ProcessOptions::default()).unwrap();
         assert!(p.flipped && p.watertight && p.volume > 0.0);
+        // A half-face hole (a triangle missing) is wider than any seal: refused, naming it.
         let mut open = boxed(0.02, 0.02, 0.02);
         open.triangles.pop();
-        let p = process("box", &open, mat(), &ProcessOptions::default()).unwrap();
-        assert!(!p.watertight);
-        assert_eq!(p.boundary_edges, 3);
-        assert_eq!(p.mass_source, "convex_hull");
+        let e = process("box.stl", &open, mat(), &ProcessOptions::default()).unwrap_err();
+        assert_eq!(e.reason(), "open_unfillable");
+        assert!(
+            e.to_string()
+                .starts_with("box.stl: open mesh (3 boundary edges)"),
+            "{e}"
+        );
+        // The top face detached and 2% smaller, leaving a 0.4 mm frame open: sealed, with the
+        // volume and mass of the closed box within 2%.
+        let mut gap = boxed(0.02, 0.02, 0.02);
+        let n = gap.vertices.len() as i64;
+        let top: Vec<usize> = (0..gap.triangles.len())
+            .filter(|&t| {
+                gap.triangles[t]
+                    .iter()
+                    .all(|&i| gap.vertices[i as usize][2] > 0.0)
+            })
+            .collect();
+        for i in 0..n as usize {
+            let v = gap.vertices[i];
+            gap.vertices.push([v[0] * 0.98, v[1] * 0.98, v[2]]);
+        }
+        for t in top {
+            gap.triangles[t] = gap.triangles[t].map(|i| i + n);
+        }
+        let p = process("gap", &gap, mat(), &ProcessOptions::default()).unwrap();
+        assert_eq!((p.watertight, p.topology()), (false, "open"));
+        assert_eq!((p.mass_source, p.fill_seal), ("voxel_fill", Some(2)));
+        let closed = process(
+            "box",
+            &boxed(0.02, 0.02, 0.02),
+            mat(),
+            &ProcessOptions::default(),
+        )
+        .unwrap();
+        assert!(
+            (p.volume / closed.volume - 1.0).abs() < 0.02,
+            "{}",
+            p.volume
+        );
+        assert!((p.mass / closed.mass - 1.0).abs() < 0.02);
     }
 
     #[test]

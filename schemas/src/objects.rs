@@ -9,7 +9,7 @@ pub const OBJECT_HULLS: &str = "object_hulls";
 table! {
     pub fn objects() {
         name: OBJECTS,
-        version: 3,
+        version: 4,
         doc: "One row per accepted object. Key: object_id. The object frame has its origin at the centre of mass, axes as in the source file, metres.",
         let f64v = |n| fixed_list_of(DataType::Float64, n);
         fields: vec![
@@ -36,11 +36,12 @@ table! {
             field("boundary_edges", DataType::UInt32, false, "", "edges used by one triangle"),
             field("non_manifold_edges", DataType::UInt32, false, "", "edges used by three or more triangles, or twice in the same direction"),
             field("manifold", DataType::Boolean, false, "", "no edge is used by three or more triangles or twice in the same direction"),
-            field("topology", DataType::Utf8, false, "", "reason code: `closed` (watertight), `open` (manifold with boundary edges) or `non_manifold`; anything but `closed` takes its mass from the convex hull"),
+            field("topology", DataType::Utf8, false, "", "reason code: `closed` (watertight), `open` (manifold with boundary edges) or `non_manifold`; anything but `closed` takes its volume and mass from its voxel fill"),
             field("flipped", DataType::Boolean, false, "", "triangle winding was inverted (negative signed volume) and was flipped"),
             field("convex", DataType::Boolean, false, "", "mesh volume within 1% of its convex hull's"),
             field("volume", DataType::Float64, false, "m^3", "enclosed volume used for mass"),
-            field("mass_source", DataType::Utf8, false, "", "`mesh` (watertight: exact mesh integrals) or `convex_hull` (not watertight: the hull's)"),
+            field("mass_source", DataType::Utf8, false, "", "`mesh` (watertight: exact mesh integrals) or `voxel_fill` (not watertight: the sealed voxel fill, docs/reference.md \"Objects\")"),
+            field("fill_seal", DataType::UInt8, true, "cells", "for `voxel_fill`: the seal (2, 4 or 8 cells of objects.fill_resolution) at which the fill held; null for closed meshes"),
             field("density", DataType::Float64, false, "kg/m^3", "density used for mass"),
             field("mass", DataType::Float64, false, "kg", "volume × density"),
             field("friction", DataType::Float64, false, "", "Coulomb friction coefficient for physics"),

@@ -13,12 +13,33 @@
 //! The answer is exact up to floating-point ties: a column ray or a segment through a mesh
 //! edge or vertex exactly. The nudge makes those ties measure-zero for the cell grid; the
 //! tests check agreement with ray-parity containment on many random points.
+//!
+//! Parity means nothing for a mesh that is not closed (a ray through a hole crosses the
+//! surface an odd number of times outside it). For such a mesh every cell takes its state from
+//! the mesh's voxel fill on this grid (`graspforge_datasets::fill`, sealed as `objects` seals
+//! it), surface cells counting as inside: containment is then exact to a cell.
 
 use parry3d::bounding_volume::Aabb;
 use parry3d::math::Vector as Vec3;
 use parry3d::shape::TriMesh;
 
+use graspforge_datasets::fill::{Fill, Grid};
+use graspforge_datasets::process::FILL_SEALS;
+
 use super::sat::triangle_meets_box;
+
+/// Every undirected edge used by exactly two triangles in opposite directions.
+fn is_closed(mesh: &TriMesh) -> bool {
+    let mut edges: std::collections::HashMap<(u32, u32), i32> = Default::default();
+    for t in mesh.indices() {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            let e = edges.entry((a.min(b), a.max(b))).or_insert(0);
+            *e += if a < b { 1 } else { 16 };
+        }
+    }
+    edges.values().all(|&e| e == 17)
+}
 
 /// Nudge of the reference point inside its cell, in cells (irrational, small).
 const NUDGE: [f32; 3] = [0.061_803_4, 0.041_421_4, 0.023_606_8];
@@ -58,9 +79,38 @@ impl Occupancy {
             start: Vec::new(),
             tris: Vec::new(),
         };
-        occ.fill_states(mesh);
-        occ.fill_triangles(mesh);
+        if is_closed(mesh) {
+            occ.fill_states(mesh);
+            occ.fill_triangles(mesh);
+        } else {
+            occ.fill_from_voxels(mesh);
+        }
         occ
+    }
+
+    /// Cell states from the sealed voxel fill, no triangle lists (every query takes its cell's
+    /// state). A fill that leaks at every seal leaves only the surface cells inside.
+    fn fill_from_voxels(&mut self, mesh: &TriMesh) {
+        let grid = Grid {
+            min: self.min,
+            cell: self.cell,
+            n: self.n,
+        };
+        let (v, t) = (mesh.vertices(), mesh.indices());
+        let last = FILL_SEALS[FILL_SEALS.len() - 1];
+        let fill =
+            Fill::sealed(v, t, grid, &FILL_SEALS).unwrap_or_else(|| Fill::new(v, t, grid, last));
+        for k in 0..self.n[2] {
+            for j in 0..self.n[1] {
+                for i in 0..self.n[0] {
+                    if fill.solid(i, j, k) {
+                        let c = self.index(i, j, k);
+                        self.inside[c / 64] |= 1 << (c % 64);
+                    }
+                }
+            }
+        }
+        self.start = vec![0; self.n[0] * self.n[1] * self.n[2] + 1];
     }
 
     fn index(&self, i: usize, j: usize, k: usize) -> usize {
@@ -171,7 +221,7 @@ impl Occupancy {
         )
     }
 
-    /// Whether `p` (in the mesh's frame) is inside the closed `mesh` this grid was built for.
+    /// Whether `p` (in the mesh's frame) is inside the `mesh` this grid was built for.
     pub fn contains(&self, mesh: &TriMesh, p: Vec3) -> bool {
         let q = (p - self.min) * self.inv_cell;
         if q.x < 0.0
@@ -295,5 +345,65 @@ mod tests {
                 assert_eq!(disagree, 0, "{name} at cell {cell}");
             }
         }
+    }
+
+    /// A torus with a patch of its underside missing (a 5 × 20 mm hole): ray parity on the
+    /// open mesh is wrong in the columns through the hole, and the voxel-filled grid agrees
+    /// with the closed torus everywhere more than two cells from its surface.
+    #[test]
+    fn an_open_mesh_takes_containment_from_its_voxel_fill() {
+        use graspforge_datasets::builtin;
+        let closed = builtin::torus(0.06, 0.02, 100, 50);
+        let mut open = closed.clone();
+        open.triangles.retain(|t| {
+            !t.iter().all(|&i| {
+                let v = closed.vertices[i as usize];
+                v[2] < -0.0195 && v[0] > 0.05 && v[1].abs() < 0.01
+            })
+        });
+        assert!(open.triangles.len() < closed.triangles.len());
+        let (closed, open) = (mesh(closed), mesh(open));
+        assert!(is_closed(&closed) && !is_closed(&open));
+        let cell = 0.001;
+        let occ = Occupancy::new(&open, cell, 160);
+        let b = occ.bounds();
+        let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let (mut checked, mut disagree, mut parity_wrong) = (0, 0, 0);
+        for _ in 0..40_000 {
+            // Half the points in the columns through the hole.
+            let p = if checked % 2 == 0 {
+                Vec3::new(
+                    r.random_range(0.05..0.08),
+                    r.random_range(-0.01..0.01),
+                    r.random_range(b.mins.z..b.maxs.z),
+                )
+            } else {
+                Vec3::new(
+                    r.random_range(b.mins.x..b.maxs.x),
+                    r.random_range(b.mins.y..b.maxs.y),
+                    r.random_range(b.mins.z..b.maxs.z),
+                )
+            };
+            if closed.project_local_point(p, false).point.distance(p) < 2.0 * cell {
+                continue;
+            }
+            checked += 1;
+            let want = parity(&closed, p);
+            disagree += (occ.contains(&open, p) != want) as u32;
+            // A ray down and out: from inside, through the hole for points above it.
+            let dir = Vec3::new(0.577_350_3, 0.577_349_1, -0.577_351_5);
+            let (mut o, mut n) = (p, 0);
+            while let Some(t) = open.cast_local_ray(&Ray::new(o, dir), f32::MAX, false) {
+                n += 1;
+                o += dir * (t + 1e-6);
+            }
+            parity_wrong += ((n % 2 == 1) != want) as u32;
+        }
+        assert!(checked > 10_000, "{checked}");
+        assert!(
+            parity_wrong > 100,
+            "the hole must matter to parity: {parity_wrong}"
+        );
+        assert_eq!(disagree, 0, "of {checked}");
     }
 }

@@ -69,6 +69,10 @@ graspforge_pipeline::params! {
         pub hull_max_parts: u32 = ProcessOptions::default().hull_max_parts, unit "count";
         /// VHACD concavity threshold.
         pub hull_concavity: f64 = ProcessOptions::default().hull_concavity, unit "1";
+        /// Voxel-fill cells along the largest extent of a mesh that is not closed: its volume,
+        /// mass and inertia come from the fill, sealed with 2, 4 or 8 cells in turn, and a mesh
+        /// that leaks at all three is rejected (`open_unfillable`).
+        pub fill_resolution: u32 = ProcessOptions::default().fill_resolution, unit "voxels";
     }
 }
 
@@ -83,6 +87,7 @@ impl ObjectsParams {
             hull_resolution: self.hull_resolution,
             hull_max_parts: self.hull_max_parts,
             hull_concavity: self.hull_concavity,
+            fill_resolution: self.fill_resolution,
         }
     }
     fn is_builtin(&self) -> bool {
@@ -170,6 +175,12 @@ impl Stage for Objects {
             return ParamProblem::err(
                 "min_extent",
                 format!("{} must be below max_extent {}", p.min_extent, p.max_extent),
+            );
+        }
+        if !(16..=512).contains(&p.fill_resolution) {
+            return ParamProblem::err(
+                "fill_resolution",
+                format!("{} must be in 16..=512", p.fill_resolution),
             );
         }
         if p.hull_resolution < 8 || p.hull_max_parts == 0 {
@@ -533,6 +544,10 @@ fn tables(
         .array("convex", b(p.convex))?
         .array("volume", f(p.volume))?
         .array("mass_source", s(p.mass_source))?
+        .array(
+            "fill_seal",
+            Arc::new(UInt8Array::from(vec![p.fill_seal.map(|v| v as u8)])),
+        )?
         .array("density", f(i.density))?
         .array("mass", f(p.mass))?
         .array("friction", f(i.friction))?
