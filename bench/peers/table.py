@@ -22,6 +22,7 @@ rows = [
     ("rays_clutter", "mrays_per_s_1t", "rays, 15-object clutter, top camera 1280x720, 1 thread", "Mrays/s", True),
     ("rays_clutter", "mrays_per_s_2t", "rays, 15-object clutter, top camera 1280x720, 2 threads", "Mrays/s", True),
     ("fps_exact", "ms", "exact FPS, 1,024 of 100k points, 1 thread", "ms", False),
+    ("fps_kdline", "ms", "bucketed FPS (ours: exact picks) vs fpsample's approximate kdline, 1,024 of 100k", "ms", False),
     ("collision", "checks_per_s", "four-box gripper checks, 10k-triangle torus, 1 thread", "checks/s", True),
     ("trials", "single_ms", "tug trial, a 5 cm cube alone", "ms/trial", False),
     ("trials", "clutter_ms_per_trial", "tug trials, 15-object clutter, one per object", "ms/trial", False),
@@ -31,7 +32,10 @@ print("|---|---|---|---|---|")
 for sec, key, label, unit, higher in rows:
     if sec not in ours or sec not in peers:
         continue
-    a, (b, name) = ours[sec][key], (peers[sec][0][key], peers[sec][1])
+    mine = "fps_bucketed" if sec == "fps_kdline" else sec
+    if mine not in ours:
+        continue
+    a, (b, name) = ours[mine][key], (peers[sec][0][key], peers[sec][1])
     ratio = a / b if higher else b / a
     def f(x):
         return f"{x:,.0f}" if x >= 1000 else f"{x:.3g}" if x < 10 else f"{x:.1f}"
@@ -48,6 +52,9 @@ if "fps_exact" in peers:
 if "fps_kdline" in peers:
     p = peers["fps_kdline"][0]
     checks.append(f"fpsample bucket_fps_kdline (approximate, h=7): {p['ms']:.1f} ms, coverage radius {p['coverage']:.4f}")
+    if "fps_bucketed" in ours:
+        o = ours["fps_bucketed"]
+        checks.append(f"our bucketed FPS: {o['ms']:.1f} ms, picks identical to our exact FPS: {o['same_as_exact']}")
 if "collision" in peers:
     p = peers["collision"][0]
     checks.append(f"collision: {p['agree_with_ours']} of {p['checks']} verdicts agree ({p['passes']} passes in fcl, {ours['collision']['passes']} in ours)")

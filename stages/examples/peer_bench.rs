@@ -10,7 +10,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use graspforge_stages::centres::fps;
+use graspforge_stages::centres::{fps, fps_bucketed};
 use graspforge_stages::collision::{Scene, Solid, check};
 use graspforge_stages::common::camera::Camera;
 use graspforge_stages::common::geometry::SceneGeometry;
@@ -154,6 +154,15 @@ fn main() {
     let pu: Vec<u32> = picks.iter().map(|&i| i as u32).collect();
     o.put("fps_ours", "<u4", &[pu.len()], &pu);
     ours.insert("fps_exact".into(), json!({"k": 1024, "ms": s * 1e3}));
+    // The bucketed FPS the `centres` stage uses: the same picks, fewer distance updates.
+    let same = fps_bucketed(&x, &y, &z, 1024, 0) == picks;
+    let s = median_secs(reps, || {
+        std::hint::black_box(one.install(|| fps_bucketed(&x, &y, &z, 1024, 0)));
+    });
+    ours.insert(
+        "fps_bucketed".into(),
+        json!({"k": 1024, "ms": s * 1e3, "same_as_exact": same}),
+    );
 
     // Four-box gripper checks against the torus.
     eprintln!("collision…");

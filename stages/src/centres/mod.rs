@@ -90,6 +90,137 @@ fn argmax(d: &[f32]) -> usize {
     if bi == usize::MAX { 0 } else { bi }
 }
 
+/// Points per bucket of [`fps_bucketed`].
+const BUCKET: usize = 128;
+
+/// Exact FPS, the same picks as [`fps`], for large clouds: points are grouped into buckets of
+/// at most `BUCKET` by a kd split (widest axis, median), each bucket keeping its bounding box
+/// and its largest running distance. A pick updates only the buckets whose box comes closer to
+/// it than their largest distance: for every other point the new distance is at least the box
+/// distance, which is at least the point's running distance, so nothing there could change
+/// (float rounding is monotone, so the bound holds as computed). Distances are computed as
+/// [`fps`] computes them and ties go to the lowest index, so the picks are identical; late
+/// picks touch a few buckets instead of every point.
+pub fn fps_bucketed(x: &[f32], y: &[f32], z: &[f32], k: usize, start: usize) -> Vec<u32> {
+    let n = x.len();
+    assert!(
+        y.len() == n && z.len() == n,
+        "coordinate arrays differ in length"
+    );
+    let k = k.min(n);
+    if n <= 8 * BUCKET || k == 0 {
+        return fps(x, y, z, k, start);
+    }
+    // kd split into buckets; each bucket's members in ascending index order.
+    let mut order: Vec<u32> = (0..n as u32).collect();
+    let mut ranges = Vec::new();
+    let mut todo = vec![(0usize, n)];
+    let coord = |axis: usize, i: u32| match axis {
+        0 => x[i as usize],
+        1 => y[i as usize],
+        _ => z[i as usize],
+    };
+    while let Some((a, b)) = todo.pop() {
+        if b - a <= BUCKET {
+            order[a..b].sort_unstable();
+            ranges.push((a, b));
+            continue;
+        }
+        let span = |axis: usize| {
+            let (lo, hi) = order[a..b]
+                .iter()
+                .fold((f32::MAX, f32::MIN), |(lo, hi), &i| {
+                    let v = coord(axis, i);
+                    (lo.min(v), hi.max(v))
+                });
+            hi - lo
+        };
+        let axis = (0..3)
+            .max_by(|&p, &q| span(p).total_cmp(&span(q)))
+            .unwrap_or(0);
+        let mid = (a + b) / 2;
+        order[a..b].select_nth_unstable_by(mid - a, |&i, &j| {
+            coord(axis, i).total_cmp(&coord(axis, j)).then(i.cmp(&j))
+        });
+        todo.push((mid, b));
+        todo.push((a, mid));
+    }
+    ranges.sort_unstable();
+    let (bx, by, bz): (Vec<f32>, Vec<f32>, Vec<f32>) = (
+        order.iter().map(|&i| x[i as usize]).collect(),
+        order.iter().map(|&i| y[i as usize]).collect(),
+        order.iter().map(|&i| z[i as usize]).collect(),
+    );
+    struct Bucket {
+        range: (usize, usize),
+        lo: [f32; 3],
+        hi: [f32; 3],
+        max: f32,
+        /// Position (in bucket order) of the first point at `max`.
+        arg: usize,
+    }
+    let mut buckets: Vec<Bucket> = ranges
+        .iter()
+        .map(|&(a, b)| {
+            let mut lo = [f32::MAX; 3];
+            let mut hi = [f32::MIN; 3];
+            for i in a..b {
+                for (axis, v) in [bx[i], by[i], bz[i]].into_iter().enumerate() {
+                    lo[axis] = lo[axis].min(v);
+                    hi[axis] = hi[axis].max(v);
+                }
+            }
+            Bucket {
+                range: (a, b),
+                lo,
+                hi,
+                max: f32::INFINITY,
+                arg: a,
+            }
+        })
+        .collect();
+    let mut d = vec![f32::INFINITY; n];
+    let mut out = Vec::with_capacity(k);
+    let mut cur = start.min(n - 1);
+    for _ in 0..k {
+        out.push(cur as u32);
+        let (cx, cy, cz) = (x[cur], y[cur], z[cur]);
+        for bk in buckets.iter_mut() {
+            let gap = |c: f32, lo: f32, hi: f32| (lo - c).max(c - hi).max(0.0);
+            let (gx, gy, gz) = (
+                gap(cx, bk.lo[0], bk.hi[0]),
+                gap(cy, bk.lo[1], bk.hi[1]),
+                gap(cz, bk.lo[2], bk.hi[2]),
+            );
+            if gx * gx + gy * gy + gz * gz >= bk.max {
+                continue;
+            }
+            let (a, b) = bk.range;
+            for (((di, xi), yi), zi) in d[a..b]
+                .iter_mut()
+                .zip(&bx[a..b])
+                .zip(&by[a..b])
+                .zip(&bz[a..b])
+            {
+                let (dx, dy, dz) = (xi - cx, yi - cy, zi - cz);
+                *di = di.min(dx * dx + dy * dy + dz * dz);
+            }
+            let j = a + argmax(&d[a..b]);
+            bk.max = d[j];
+            bk.arg = j;
+        }
+        let mut best: Option<(f32, u32)> = None;
+        for bk in &buckets {
+            let idx = order[bk.arg];
+            if best.is_none_or(|(m, i)| bk.max > m || (bk.max == m && idx < i)) {
+                best = Some((bk.max, idx));
+            }
+        }
+        cur = best.map_or(0, |b| b.1 as usize);
+    }
+    out
+}
+
 /// The textbook O(N·K) algorithm, kept plain as the reference the fast one must equal.
 pub fn fps_reference(p: &[[f32; 3]], k: usize, start: usize) -> Vec<u32> {
     let n = p.len();
@@ -216,7 +347,7 @@ impl Stage for Centres {
                 y.push(pts[m + 1]);
                 z.push(pts[m + 2]);
             }
-            for (c, pick) in fps(&x, &y, &z, p.per_object as usize, 0)
+            for (c, pick) in fps_bucketed(&x, &y, &z, p.per_object as usize, 0)
                 .into_iter()
                 .enumerate()
             {
@@ -297,6 +428,42 @@ mod tests {
                     fps(&x, &y, &z, k, start),
                     fps_reference(&p, k, start),
                     "n {n} k {k} start {start}"
+                );
+            }
+        }
+    }
+
+    /// The bucketed FPS picks exactly what the flat one picks, on uniform clouds, on a
+    /// surface (a sphere's shell, the shape of an object's cloud), and on a grid full of
+    /// equal distances and duplicates.
+    #[test]
+    fn bucketed_fps_equals_the_flat_one() {
+        let shell: Vec<[f32; 3]> = cloud(30_000, 11)
+            .into_iter()
+            .map(|p| {
+                let r = (p[0] * p[0] + p[1] * p[1] + (p[2] - 0.05) * (p[2] - 0.05)).sqrt();
+                [p[0] / r * 0.05, p[1] / r * 0.05, (p[2] - 0.05) / r * 0.05]
+            })
+            .collect();
+        let mut grid = Vec::new();
+        for i in 0..40 {
+            for j in 0..40 {
+                grid.push([i as f32 * 0.01, j as f32 * 0.01, (i % 3) as f32 * 0.01]);
+            }
+        }
+        grid.extend(grid.clone());
+        for (name, p, k) in [
+            ("uniform", cloud(20_000, 4), 300),
+            ("uniform-small-k", cloud(5_000, 5), 7),
+            ("shell", shell, 1000),
+            ("grid", grid, 2000),
+        ] {
+            let (x, y, z) = soa(&p);
+            for start in [0, p.len() / 3] {
+                assert_eq!(
+                    fps_bucketed(&x, &y, &z, k, start),
+                    fps(&x, &y, &z, k, start),
+                    "{name} start {start}"
                 );
             }
         }
