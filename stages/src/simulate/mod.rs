@@ -124,9 +124,17 @@ graspforge_pipeline::params! {
         pub rise_tolerance: f64 = 0.03, unit "m";
         /// Friction of every object; negative = each object's own (from `objects`).
         pub object_friction: f64 = -1.0, unit "1";
-        /// Objects farther than this (m, AABB to grasp point) from the grasp point are fixed; 0 =
-        /// every object is dynamic.
+        /// With `influence_margin` = 0 only: objects farther than this (m, AABB to grasp point)
+        /// from the grasp point are fixed; 0 = every object is dynamic.
         pub dynamic_radius: f64 = 0.0, unit "m";
+        /// Simulate only the objects the trial can reach (0 = all, or `dynamic_radius`): the
+        /// target, every object whose box meets the gripper's swept box (the open gripper at
+        /// its start, grasp and lifted poses, and the target's box raised by `lift_height`)
+        /// grown by this margin (m), and every object whose box touches one of those (what
+        /// they rest on or lean against). The rest are fixed where they stand. On the demo,
+        /// 0.02 keeps 99.8% of `tug` and 98.1% of `released` scores of all-dynamic at 1.4× the
+        /// speed (docs/reference.md, "Physics").
+        pub influence_margin: f64 = 0.02, unit "m", range 0.0..;
         /// A body faster than this (or non-finite) makes the trial `unstable`.
         pub explode_speed: f64 = 20.0, unit "m/s", range POSITIVE;
         /// `released`: table speed (m/s, 0.002 m per 0.01 s step), duration (s), height threshold.

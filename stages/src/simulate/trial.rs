@@ -230,6 +230,65 @@ pub fn insert_object(
     h
 }
 
+/// The objects a trial can move (`influence_margin`): the target; every object whose box
+/// meets the gripper's swept box (its parts, fingers open, at the start, grasp and lifted
+/// poses, with the target's box raised by the lift) grown by the margin; and every object
+/// whose box touches one of those.
+fn reachable(
+    scene: &TrialScene,
+    target: &TrialBody,
+    g: &GripperModel,
+    pose: &Pose,
+    start: &Pose,
+    p: &SimulateParams,
+) -> std::collections::BTreeSet<u32> {
+    use parry3d::bounding_volume::{Aabb, BoundingVolume};
+    let body_box = |b: &TrialBody| {
+        b.shapes
+            .iter()
+            .map(|s| s.compute_aabb(&b.pose))
+            .reduce(|a, c| a.merged(&c))
+            .unwrap_or_else(|| Aabb::new(b.pose.translation, b.pose.translation))
+    };
+    let lift = Vec3::Z * p.lift_height as f32;
+    let lifted = Pose::from_parts(pose.translation + lift, pose.rotation);
+    let mut swept = body_box(target);
+    swept.merge(&Aabb::new(swept.mins + lift, swept.maxs + lift));
+    let parts = g
+        .palm
+        .iter()
+        .copied()
+        .chain(g.fingers.iter().map(|&(half, c, _)| (half, c)));
+    for (half, c) in parts {
+        let local = Aabb::new(c - half, c + half);
+        for at in [start, pose, &lifted] {
+            swept.merge(&local.transform_by(at));
+        }
+    }
+    let swept = swept.loosened(p.influence_margin as f32);
+    let boxes: Vec<(u32, Aabb)> = scene
+        .bodies
+        .iter()
+        .map(|b| (b.instance, body_box(b)))
+        .collect();
+    let first: std::collections::BTreeSet<u32> = boxes
+        .iter()
+        .filter(|(i, a)| *i == target.instance || a.intersects(&swept))
+        .map(|(i, _)| *i)
+        .collect();
+    let touch = 0.002;
+    boxes
+        .iter()
+        .filter(|(i, a)| {
+            first.contains(i)
+                || boxes
+                    .iter()
+                    .any(|(j, b)| first.contains(j) && a.loosened(touch).intersects(b))
+        })
+        .map(|(i, _)| *i)
+        .collect()
+}
+
 fn build(
     scene: &TrialScene,
     target: u32,
@@ -271,18 +330,25 @@ fn build(
     let grasp_point = *pose * Vec3::new(0.0, 0.0, 0.03);
     let mut objects = Vec::new();
     let tb = scene.bodies.iter().find(|b| b.instance == target)?;
+    let reach = (p.influence_margin > 0.0).then(|| reachable(scene, tb, g, pose, start, p));
     for b in std::iter::once(tb).chain(scene.bodies.iter().filter(|b| b.instance != target)) {
-        let near = p.dynamic_radius <= 0.0 || b.instance == target || {
-            let d = b
-                .shapes
-                .iter()
-                .map(|s| {
-                    let a = s.compute_aabb(&b.pose);
-                    (grasp_point.clamp(a.mins, a.maxs) - grasp_point).length()
-                })
-                .fold(f32::MAX, f32::min);
-            d <= p.dynamic_radius as f32
-        };
+        let near = b.instance == target
+            || match &reach {
+                Some(r) => r.contains(&b.instance),
+                None => {
+                    p.dynamic_radius <= 0.0 || {
+                        let d = b
+                            .shapes
+                            .iter()
+                            .map(|s| {
+                                let a = s.compute_aabb(&b.pose);
+                                (grasp_point.clamp(a.mins, a.maxs) - grasp_point).length()
+                            })
+                            .fold(f32::MAX, f32::min);
+                        d <= p.dynamic_radius as f32
+                    }
+                }
+            };
         let h = insert_object(&mut w, b, near, p);
         objects.push((b.instance, h, b.pose.translation));
     }
