@@ -114,7 +114,7 @@ pub fn recipe_or_recorded(
     })
 }
 
-/// The arguments of a report command (`train-report`, `eval-report`).
+/// The arguments of a report command (`train-report`, `eval-report`, `timing-report`).
 #[derive(clap::Args)]
 pub struct ReportArgs {
     #[arg(long)]
@@ -122,7 +122,7 @@ pub struct ReportArgs {
     /// Recipe (default: the last run's).
     #[arg(long)]
     pub recipe: Option<std::path::PathBuf>,
-    /// Write the report's chart (training-loss.png, evaluation.png) into this folder.
+    /// Write the report's chart (train-report: training-loss.png, eval-report: evaluation.png, timing-report: timing.png) into this folder.
     #[arg(long)]
     pub out: Option<std::path::PathBuf>,
     #[arg(long)]
