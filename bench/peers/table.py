@@ -30,10 +30,8 @@ rows = [
 print("| figure | ours | peer | peer's | ours ÷ peer (× faster) |")
 print("|---|---|---|---|---|")
 for sec, key, label, unit, higher in rows:
-    if sec not in ours or sec not in peers:
-        continue
     mine = "fps_bucketed" if sec == "fps_kdline" else sec
-    if mine not in ours:
+    if mine not in ours or sec not in peers:
         continue
     a, (b, name) = ours[mine][key], (peers[sec][0][key], peers[sec][1])
     ratio = a / b if higher else b / a
