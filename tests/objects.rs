@@ -227,10 +227,17 @@ fn ycb_meshes_ingest_with_centres_of_mass_away_from_their_origins() {
     assert_eq!(code(&o), 0, "{}", text(&o));
     let rep = json(&o);
     assert_eq!(rep["stages"][0]["built"], 78);
-    assert_eq!(rep["stages"][0]["rejects"], 0, "{rep}");
+    // The bowl is a one-sided scanned shell: no voxel fill seals it.
+    assert_eq!(
+        rep["stages"][0]["rejects_by_reason"],
+        serde_json::json!({"open_unfillable": 1}),
+        "{rep}"
+    );
+    let rejects = read_table(&dir.path().join("s"), "rejects");
+    assert_eq!(strings(&rejects, "item"), [Some("024_bowl".to_string())]);
     let objects = read_table(&dir.path().join("s"), "objects");
     let rows: usize = objects.iter().map(|b| b.num_rows()).sum();
-    assert_eq!(rows, 78);
+    assert_eq!(rows, 77);
     let mut offset = 0;
     for b in &objects {
         let com = b
@@ -259,7 +266,7 @@ fn ycb_meshes_ingest_with_centres_of_mass_away_from_their_origins() {
     }
     assert!(
         offset > 39,
-        "YCB origins are not at the centroid; only {offset} of 78 were offset by > 5 mm"
+        "YCB origins are not at the centroid; only {offset} of 77 were offset by > 5 mm"
     );
 }
 
@@ -457,9 +464,11 @@ fn a_set_with_no_accepted_object_fails_the_run_with_the_reasons() {
     );
 }
 
-/// A mesh that is not a closed manifold is accepted with a flag and a reason: two boxes that
-/// share only an edge are `non_manifold` (that edge has four triangles), a box missing one
-/// face is `open`, and a whole box is `closed`.
+/// A mesh that is not a closed manifold is flagged with a reason and filled, or rejected when
+/// no fill seals it: two boxes that share only an edge are `non_manifold` (that edge has four
+/// triangles), a box whose top face is detached and 2% smaller (a 0.4 mm gap all round) is
+/// `open`, both take their mass from the voxel fill, a box missing a whole face is rejected as
+/// `open_unfillable`, and a whole box is `closed` with exact mesh mass.
 #[test]
 fn non_manifold_and_open_meshes_are_flagged_with_a_reason() {
     use graspforge_datasets::builtin::cuboid;
@@ -484,6 +493,18 @@ fn non_manifold_and_open_meshes_are_flagged_with_a_reason() {
     std::fs::write(m.join("bowtie.stl"), write_stl(&v, &t)).unwrap();
     let (v, mut t) = boxed([0.0; 3]);
     t.truncate(t.len() - 2);
+    std::fs::write(m.join("holed.stl"), write_stl(&v, &t)).unwrap();
+    let (mut v, mut t) = boxed([0.0; 3]);
+    let n = v.len() as u32;
+    for i in 0..n as usize {
+        let p = v[i];
+        v.push([p[0] * 0.98, p[1] * 0.98, p[2]]);
+    }
+    for tri in t.iter_mut() {
+        if tri.iter().all(|&i| v[i as usize][2] > 0.0) {
+            *tri = tri.map(|i| i + n);
+        }
+    }
     std::fs::write(m.join("open.stl"), write_stl(&v, &t)).unwrap();
     let (v, t) = boxed([0.0; 3]);
     std::fs::write(m.join("closed.stl"), write_stl(&v, &t)).unwrap();
@@ -491,7 +512,11 @@ fn non_manifold_and_open_meshes_are_flagged_with_a_reason() {
     assert_eq!(code(&o), 0, "{}", text(&o));
     let objects = read_table(&dir.path().join("s"), "objects");
     let mut got: Vec<(Option<String>, Option<String>, bool)> = Vec::new();
+    let mut sources = Vec::new();
     for b in &objects {
+        let ids = strings(std::slice::from_ref(b), "object_id");
+        let src = strings(std::slice::from_ref(b), "mass_source");
+        sources.extend(ids.into_iter().zip(src));
         let manifold = b
             .column_by_name("manifold")
             .unwrap()
@@ -514,4 +539,20 @@ fn non_manifold_and_open_meshes_are_flagged_with_a_reason() {
             row("open", "open", true)
         ]
     );
+    sources.sort();
+    let src = |id: &str, m: &str| (Some(id.to_string()), Some(m.to_string()));
+    assert_eq!(
+        sources,
+        [
+            src("bowtie", "voxel_fill"),
+            src("closed", "mesh"),
+            src("open", "voxel_fill")
+        ]
+    );
+    let rejects = read_table(&dir.path().join("s"), "rejects");
+    let got: Vec<(Option<String>, Option<String>)> = strings(&rejects, "item")
+        .into_iter()
+        .zip(strings(&rejects, "reason"))
+        .collect();
+    assert_eq!(got, [src("holed", "open_unfillable")]);
 }

@@ -904,6 +904,56 @@ mod tests {
         }
     }
 
+    /// The influence region on a row of touching boxes running away from the target along
+    /// the closing axis: the target and its neighbour are dynamic, the row is dynamic from the
+    /// target up to some box and fixed beyond it, a box far off on its own is fixed, and a
+    /// wider margin reaches farther along the row.
+    #[test]
+    fn only_the_objects_a_trial_can_reach_are_dynamic() {
+        let p = SimulateParams::default();
+        assert!(p.influence_margin > 0.0);
+        let at = |x: f32, y: f32| Vec3::new(x, y, 0.025);
+        let mut bodies = vec![block(1, [0.025; 3], 0.1, 1.0, at(0.0, 0.0))];
+        for k in 2..=11u32 {
+            bodies.push(block(
+                k,
+                [0.025; 3],
+                0.1,
+                1.0,
+                at(0.05 * (k - 1) as f32, 0.0),
+            ));
+        }
+        bodies.push(block(20, [0.025; 3], 0.1, 1.0, at(-0.4, 0.3)));
+        let s = TrialScene {
+            bodies,
+            support: SceneSupport::default(),
+        };
+        let pose = from_above(0.05, 0.03);
+        let start = Pose::from_parts(
+            pose.translation + pose.rotation * Vec3::Z * p.pregrasp_offset as f32,
+            pose.rotation,
+        );
+        let reach = |margin: f64| {
+            let q = SimulateParams {
+                influence_margin: margin,
+                ..p.clone()
+            };
+            reachable(&s, &s.bodies[0], &fetch(), &pose, &start, &q)
+        };
+        let r = reach(p.influence_margin);
+        assert!(r.contains(&1) && r.contains(&2), "{r:?}");
+        assert!(!r.contains(&20) && !r.contains(&11), "{r:?}");
+        assert!(
+            (3..=11).all(|k| !r.contains(&k) || r.contains(&(k - 1))),
+            "{r:?}"
+        );
+        let wide = reach(0.2);
+        assert!(
+            wide.is_superset(&r) && wide.len() > r.len(),
+            "{r:?} {wide:?}"
+        );
+    }
+
     fn gripper_rotation_z() -> rapier3d::glamx::Quat {
         crate::common::gripper_frame::gripper_rotation(Vec3::Z, 0.0)
     }
