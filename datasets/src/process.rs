@@ -153,6 +153,29 @@ pub struct Processed {
     pub hulls: Vec<Hull>,
 }
 
+/// Edges used by one triangle (boundary) and edges used by three or more triangles or twice in
+/// the same direction (non-manifold). A mesh with neither is watertight.
+pub fn edge_counts(tris: &[[u32; 3]]) -> (usize, usize) {
+    // Each undirected edge's uses, and how many of them run from the lower index.
+    let mut edges: HashMap<(u32, u32), (u32, u32)> = HashMap::new();
+    for t in tris {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            let e = edges.entry((a.min(b), a.max(b))).or_insert((0, 0));
+            e.0 += 1;
+            if a < b {
+                e.1 += 1;
+            }
+        }
+    }
+    let boundary = edges.values().filter(|e| e.0 == 1).count();
+    let non_manifold = edges
+        .values()
+        .filter(|e| e.0 > 2 || (e.0 == 2 && e.1 != 1))
+        .count();
+    (boundary, non_manifold)
+}
+
 pub fn process(
     file: &str,
     raw: &RawMesh,
@@ -271,23 +294,7 @@ pub fn process(
         });
     }
 
-    // Topology: each undirected edge's uses, and whether two uses share a direction.
-    let mut edges: HashMap<(u32, u32), (u32, u32)> = HashMap::new();
-    for t in &tris {
-        for k in 0..3 {
-            let (a, b) = (t[k], t[(k + 1) % 3]);
-            let e = edges.entry((a.min(b), a.max(b))).or_insert((0, 0));
-            e.0 += 1;
-            if a < b {
-                e.1 += 1;
-            }
-        }
-    }
-    let boundary_edges = edges.values().filter(|e| e.0 == 1).count();
-    let non_manifold_edges = edges
-        .values()
-        .filter(|e| e.0 > 2 || (e.0 == 2 && e.1 != 1))
-        .count();
+    let (boundary_edges, non_manifold_edges) = edge_counts(&tris);
     let watertight = boundary_edges == 0 && non_manifold_edges == 0;
 
     // Orientation: a closed mesh with negative signed volume is inside out.

@@ -24,21 +24,13 @@ use parry3d::math::Vector as Vec3;
 use parry3d::shape::TriMesh;
 
 use graspforge_datasets::fill::{Fill, Grid};
-use graspforge_datasets::process::FILL_SEALS;
+use graspforge_datasets::process::{FILL_SEALS, edge_counts};
 
 use super::sat::triangle_meets_box;
 
-/// Every undirected edge used by exactly two triangles in opposite directions.
+/// Watertight: no boundary and no non-manifold edge (as `objects` decides it).
 fn is_closed(mesh: &TriMesh) -> bool {
-    let mut edges: std::collections::HashMap<(u32, u32), i32> = Default::default();
-    for t in mesh.indices() {
-        for k in 0..3 {
-            let (a, b) = (t[k], t[(k + 1) % 3]);
-            let e = edges.entry((a.min(b), a.max(b))).or_insert(0);
-            *e += if a < b { 1 } else { 16 };
-        }
-    }
-    edges.values().all(|&e| e == 17)
+    edge_counts(mesh.indices()) == (0, 0)
 }
 
 /// Nudge of the reference point inside its cell, in cells (irrational, small).
