@@ -309,6 +309,9 @@ fn build(
     ip.static_contact_softness = SpringCoefficients::new(2.0 * hz, zeta);
     ip.normalized_allowed_linear_error = p.contact_slop as f32;
     ip.contact_recycling = p.contact_recycling;
+    if !p.ccd {
+        ip.max_ccd_substeps = 0;
+    }
     if p.coulomb_friction {
         ip.friction_model = rapier3d::dynamics::FrictionModel::Coulomb;
     }
@@ -479,6 +482,11 @@ impl World {
             };
             pair.has_any_active_contact() && self.w.colliders[other].parent() == Some(body)
         })
+    }
+    /// Whether a finger touches the target in this step.
+    fn touches_target(&self) -> bool {
+        let t = self.target();
+        self.finger_colliders.iter().any(|&c| self.touches(c, t))
     }
     /// Which of the fingers touch the target (within `contact_memory`); whether they touch
     /// another object.
@@ -728,19 +736,28 @@ pub fn run(
         let n = (p.released_duration as f32 / dt).ceil() as u32;
         let t0 = s.w.bodies[s.table].translation();
         let zs = s.target_z();
+        let failed = match (on[0] || on[1], other) {
+            (false, true) => Outcome::OtherObject,
+            (false, false) => Outcome::Empty,
+            (true, _) => Outcome::Dropped,
+        };
         for i in 1..=n {
             let at = t0 - Vec3::Z * (p.released_table_speed as f32 * dt * i as f32);
             s.w.bodies[s.table].set_next_kinematic_translation(at);
             step!(Phase::LowerTable);
+            // Decided early: the target has fallen `released_decided_margin` past the
+            // threshold, and neither finger touches it. Only gravity, the descending table and
+            // the other falling objects act on it then (restitution 0), so it cannot climb
+            // back above the threshold.
+            if p.released_decided_margin > 0.0
+                && s.target_z() - zs < (p.released_threshold - p.released_decided_margin) as f32
+                && !s.touches_target()
+            {
+                return finish(&s, res, failed);
+            }
         }
         let ok = s.target_z() - zs >= p.released_threshold as f32;
-        let o = match (ok, on[0] || on[1], other) {
-            (true, _, _) => Outcome::Success,
-            (false, false, true) => Outcome::OtherObject,
-            (false, false, false) => Outcome::Empty,
-            (false, true, _) => Outcome::Dropped,
-        };
-        return finish(&s, res, o);
+        return finish(&s, res, if ok { Outcome::Success } else { failed });
     }
     // Lift.
     let lift = p.lift_height as f32;
@@ -830,6 +847,30 @@ mod tests {
             }
         }
         assert!(wrong.is_empty(), "{}", wrong.join("\n"));
+    }
+
+    /// `released` stops lowering the table once the target has fallen past the threshold clear
+    /// of the fingers: every known-answer case gets the outcome the whole descent gives, no
+    /// success is cut short, and the failures end sooner.
+    #[test]
+    fn a_released_trial_decided_early_keeps_its_outcome() {
+        let early = SimulateParams::default();
+        assert!(early.released_decided_margin > 0.0);
+        let full = SimulateParams {
+            released_decided_margin: 0.0,
+            ..early.clone()
+        };
+        let mut sooner = 0;
+        for c in all().iter().filter(|c| c.procedure == Procedure::Released) {
+            let (a, b) = (run_case(c, &full), run_case(c, &early));
+            assert_eq!(a.outcome, b.outcome, "{}: {a:?} / {b:?}", c.name);
+            assert!(b.steps <= a.steps, "{}", c.name);
+            if b.steps < a.steps {
+                assert_ne!(b.outcome, Outcome::Success, "{}", c.name);
+                sooner += 1;
+            }
+        }
+        assert!(sooner > 0, "no released case was decided early");
     }
 
     #[test]
