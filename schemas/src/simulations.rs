@@ -32,9 +32,9 @@ table! {
             f32n("tug_max_other_displacement", "m", "`tug`: largest displacement of any other object"),
             field("released_score", DataType::UInt8, true, "", "`released` procedure (table lowered under a static closed gripper): 1 if the target's height changed by ≥ released_threshold"),
             field("released_outcome", DataType::Utf8, true, "", "`released`: success, empty, dropped, other_object or unstable"),
-            field("released_steps", DataType::UInt32, true, "", "`released`: physics steps"),
-            f32n("released_height_change", "m", "`released`: target height change while the table went down"),
-            f32n("released_max_other_displacement", "m", "`released`: largest displacement of any other object"),
+            field("released_steps", DataType::UInt32, true, "", "`released`: physics steps until the outcome was decided"),
+            f32n("released_height_change", "m", "`released`: target height at the end (the table's full descent, or the step a failure was decided) minus at the start"),
+            f32n("released_max_other_displacement", "m", "`released`: largest displacement of any other object, at the same end"),
         ]].concat(),
     }
 }

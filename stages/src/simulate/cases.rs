@@ -117,7 +117,7 @@ fn cone(r: f32, h: f32, mass: f32, friction: f32) -> TrialScene {
 }
 
 /// A 6 cm × 10 cm tall 32-sided prism (a convex part, as `objects` gives) of 2 kg.
-fn cylinder() -> TrialScene {
+pub fn cylinder() -> TrialScene {
     let pts: Vec<Vec3> = (0..64)
         .map(|i| {
             let a = (i / 2) as f32 * std::f32::consts::TAU / 32.0;

@@ -135,12 +135,12 @@ graspforge_pipeline::params! {
         /// 0.02 keeps 99.8% of `tug` and 98.1% of `released` scores of all-dynamic at 1.4× the
         /// speed (docs/reference.md, "Physics").
         pub influence_margin: f64 = 0.02, unit "m", range 0.0..;
-        /// Rapier's continuous collision detection: each step, every dynamic body that moves more
-        /// than half its thinnest convex part is swept against the fixed bodies and stopped at
-        /// its first impact. Off by default: the sweep integrates every convex part's mass
-        /// properties anew each step (18% of a step in clutter), and without it 99.7% of `tug`
-        /// and 99.8% of `released` scores stay the same on real-object scenes
-        /// (docs/reference.md, "Physics").
+        /// Rapier's continuous collision detection: each step, every dynamic body whose farthest
+        /// point moves more than half its CCD thickness (about a quarter of its thinnest part's
+        /// width) is swept against the fixed bodies and moved back to its first impact. Off by
+        /// default: the sweep integrates every convex part's mass properties anew each step
+        /// (18% of a step in clutter), and without it 99.7% of `tug` and 99.8% of `released`
+        /// scores stay the same on real-object scenes (docs/reference.md, "Physics").
         pub ccd: bool = false, unit "flag";
         /// A body faster than this (or non-finite) makes the trial `unstable`.
         pub explode_speed: f64 = 20.0, unit "m/s", range POSITIVE;
@@ -151,8 +151,9 @@ graspforge_pipeline::params! {
         /// `released`: success if the target's height changes by at least this.
         pub released_threshold: f64 = -0.10, unit "m";
         /// `released`: the trial fails as soon as the target is this far below the threshold
-        /// and no finger touches it (it can only fall further); 0 = always lower the table for
-        /// the whole `released_duration`.
+        /// and no finger touches it, instead of lowering the table for the whole
+        /// `released_duration` (0 = never decide early). Measured to change no outcome
+        /// (docs/reference.md, "Physics").
         pub released_decided_margin: f64 = 0.01, unit "m", range 0.0..;
     }
 }

@@ -483,11 +483,6 @@ impl World {
             pair.has_any_active_contact() && self.w.colliders[other].parent() == Some(body)
         })
     }
-    /// Whether a finger touches the target in this step.
-    fn touches_target(&self) -> bool {
-        let t = self.target();
-        self.finger_colliders.iter().any(|&c| self.touches(c, t))
-    }
     /// Which of the fingers touch the target (within `contact_memory`); whether they touch
     /// another object.
     fn grip(&self) -> ([bool; 2], bool) {
@@ -746,12 +741,13 @@ pub fn run(
             s.w.bodies[s.table].set_next_kinematic_translation(at);
             step!(Phase::LowerTable);
             // Decided early: the target has fallen `released_decided_margin` past the
-            // threshold, and neither finger touches it. Only gravity, the descending table and
-            // the other falling objects act on it then (restitution 0), so it cannot climb
-            // back above the threshold.
+            // threshold and neither finger touches it (within `contact_memory`, as `grip`
+            // counts a touch). A measured rule, not a proof: a body pushed by a held neighbour
+            // could lift it, and an instability later in the descent would have read as
+            // `unstable`; on 10,952 trials neither happened (docs/reference.md, "Physics").
             if p.released_decided_margin > 0.0
                 && s.target_z() - zs < (p.released_threshold - p.released_decided_margin) as f32
-                && !s.touches_target()
+                && !(s.on_target(0) || s.on_target(1))
             {
                 return finish(&s, res, failed);
             }
@@ -860,17 +856,35 @@ mod tests {
             released_decided_margin: 0.0,
             ..early.clone()
         };
-        let mut sooner = 0;
-        for c in all().iter().filter(|c| c.procedure == Procedure::Released) {
+        let mut cases: Vec<Case> = all()
+            .into_iter()
+            .filter(|c| c.procedure == Procedure::Released)
+            .collect();
+        // Held by both fingers, too slippery to stay: it slides out while they touch it.
+        cases.push(Case {
+            name: "a 2 kg cylinder at friction 0.05",
+            scene: cylinder(),
+            pose: from_above(0.10, 0.04),
+            procedure: Procedure::Released,
+            object_friction: 0.05,
+            expect: "dropped",
+            holds: |r| r.outcome == Outcome::Dropped,
+        });
+        let mut sooner = std::collections::BTreeSet::new();
+        for c in &cases {
             let (a, b) = (run_case(c, &full), run_case(c, &early));
             assert_eq!(a.outcome, b.outcome, "{}: {a:?} / {b:?}", c.name);
             assert!(b.steps <= a.steps, "{}", c.name);
             if b.steps < a.steps {
                 assert_ne!(b.outcome, Outcome::Success, "{}", c.name);
-                sooner += 1;
+                sooner.insert(b.outcome.name());
             }
         }
-        assert!(sooner > 0, "no released case was decided early");
+        // Both failure kinds are decided early: a target never touched and one that slid out.
+        assert!(
+            sooner.contains("empty") && sooner.contains("dropped"),
+            "decided early: {sooner:?}"
+        );
     }
 
     #[test]
