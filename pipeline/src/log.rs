@@ -21,6 +21,10 @@ use crate::key::{ShardKey, UpstreamKey};
 use crate::store::Store;
 
 pub const LOG_PREFIX: &str = "_log";
+
+/// Entries `Log::load` fetches per block (each block with `READ_CONCURRENCY` requests in
+/// flight against an object store).
+const LOAD_BLOCK: usize = 4096;
 pub const ENTRY_FORMAT: u32 = 1;
 
 pub fn entry_path(n: u64) -> String {
@@ -166,13 +170,17 @@ impl Log {
             .collect();
         present.sort_unstable();
         let mut expect = 0;
-        for n in present {
-            log.gaps.extend(expect..n);
-            let p = entry_path(n);
-            if let Some(b) = store.get_opt(&p)? {
-                log.read(n, &p, &b);
+        // Read in parallel (bounded: `Store::get_many`), a block at a time so the raw bodies
+        // of a long log are never all in memory at once.
+        for block in present.chunks(LOAD_BLOCK) {
+            let paths: Vec<String> = block.iter().map(|&n| entry_path(n)).collect();
+            for ((&n, p), b) in block.iter().zip(&paths).zip(store.get_many(&paths)?) {
+                log.gaps.extend(expect..n);
+                if let Some(b) = b {
+                    log.read(n, p, &b);
+                }
+                expect = n + 1;
             }
-            expect = n + 1;
         }
         log.refresh(store)?;
         Ok(log)

@@ -4,7 +4,7 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::Args;
 use graspforge_pipeline::Registry;
-use graspforge_pipeline::engine::{Engine, RunOptions};
+use graspforge_pipeline::engine::{Engine, RunOptions, Worker};
 use graspforge_pipeline::parquet_io::Layout;
 
 use super::*;
@@ -32,6 +32,15 @@ pub struct RunArgs {
     /// missing or corrupt file gets a tombstone and is rebuilt (byte-identical, new files).
     #[arg(long)]
     pub verify_inputs: bool,
+    /// Be worker I of N (0 ≤ I < N): build the shards at positions I, I+N, I+2N, … of each
+    /// stage's plan, and wait for the upstream shards other workers build. N workers started
+    /// together on one store finish the recipe with no coordinator (docs/cluster.md).
+    #[arg(long, value_name = "I/N")]
+    pub worker: Option<String>,
+    /// Seconds to wait for upstream shards other workers have not committed yet (default:
+    /// 86400 with --worker, 0 without).
+    #[arg(long, value_name = "SECS")]
+    pub wait: Option<u64>,
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
@@ -49,9 +58,17 @@ pub fn run(a: RunArgs, registry: Registry) -> Result<ExitCode> {
         threads,
         row_group_rows,
         verify_inputs,
+        worker,
+        wait,
         quiet,
         json,
     } = a;
+    let worker = match &worker {
+        Some(w) => Worker::parse(w)?,
+        None => Worker::ALONE,
+    };
+    let wait =
+        std::time::Duration::from_secs(wait.unwrap_or(if worker.count > 1 { 86_400 } else { 0 }));
     let (mut r, recipe_store) = load_recipe(&recipe, &sets, &registry)?;
     if let Some(u) = &until {
         r = r.until(u, &registry)?;
@@ -60,6 +77,9 @@ pub fn run(a: RunArgs, registry: Registry) -> Result<ExitCode> {
     let engine = Engine::new(store, registry);
     if !json {
         println!("store: {}", engine.store.description());
+        if worker.count > 1 {
+            println!("worker {worker}");
+        }
     }
     let opts = RunOptions {
         threads,
@@ -69,6 +89,8 @@ pub fn run(a: RunArgs, registry: Registry) -> Result<ExitCode> {
             ..Layout::default()
         },
         verify_inputs,
+        worker,
+        wait,
     };
     let report = engine.run(&r, &opts)?;
     if json {
@@ -91,7 +113,7 @@ pub fn run(a: RunArgs, registry: Registry) -> Result<ExitCode> {
         }
         for s in &report.stages {
             println!(
-                "{:>10}: {} planned, {} cached, {} built{}, {} failed{} in {:.1}s",
+                "{:>10}: {} planned, {} cached, {} built{}, {} failed{}{} in {:.1}s",
                 s.stage,
                 s.planned,
                 s.cached,
@@ -102,6 +124,14 @@ pub fn run(a: RunArgs, registry: Registry) -> Result<ExitCode> {
                     String::new()
                 },
                 s.failed.len(),
+                if s.other_workers > 0 || s.waited_seconds > 0.0 {
+                    format!(
+                        ", {} left to other workers, {:.1}s waiting for theirs",
+                        s.other_workers, s.waited_seconds
+                    )
+                } else {
+                    String::new()
+                },
                 if s.blocked > 0 {
                     format!(", {} blocked by missing upstream shards", s.blocked)
                 } else {

@@ -23,6 +23,15 @@ use crate::stage::ShardContext;
 
 use super::*;
 
+/// The first and the longest pause between two looks at the log while waiting for other
+/// workers' shards.
+const POLL_MIN: std::time::Duration = std::time::Duration::from_millis(250);
+const POLL_MAX: std::time::Duration = std::time::Duration::from_secs(10);
+/// Where a worker says a shard failed (`say_failed`), for the workers waiting on it.
+pub const FAILED_PREFIX: &str = "_failed";
+/// How often a waiting worker says so.
+const SAY_EVERY: std::time::Duration = std::time::Duration::from_secs(30);
+
 /// Where a shard's scratch files live: beside the dataset, under the shard's key.
 pub(super) fn scratch_dir(stage: &str, key: &crate::key::ShardKey) -> String {
     format!("{SCRATCH_PREFIX}/{stage}/{}", key.hex())
@@ -94,6 +103,12 @@ pub struct RunOptions {
     /// with a missing or corrupt file gets a tombstone and is rebuilt (new files, the damaged
     /// ones are never overwritten).
     pub verify_inputs: bool,
+    /// This process's share of every stage's shards (`run --worker I/N`).
+    pub worker: Worker,
+    /// How long to wait for upstream shards that are not committed yet (another worker is
+    /// building them), polling the log; past it the shards that still wait count as
+    /// blocked. Zero for a lone process, where a missing upstream shard has failed.
+    pub wait: std::time::Duration,
 }
 
 impl Default for RunOptions {
@@ -103,7 +118,54 @@ impl Default for RunOptions {
             quiet: true,
             layout: Layout::default(),
             verify_inputs: false,
+            worker: Worker::ALONE,
+            wait: std::time::Duration::ZERO,
         }
+    }
+}
+
+/// Worker `index` of `count`: it builds the shards at positions `index`, `index + count`, …
+/// of each stage's plan (the plan is the same in every worker, so N workers need no
+/// coordinator and together cover every shard once). A shard another worker has committed
+/// is skipped as cached either way, and two workers that build the same shard still commit
+/// it once (the log is create-only), so the partition decides only who works, never what
+/// is written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Worker {
+    pub index: usize,
+    pub count: usize,
+}
+
+impl Worker {
+    pub const ALONE: Worker = Worker { index: 0, count: 1 };
+
+    /// `I/N` with 0 ≤ I < N.
+    pub fn parse(s: &str) -> Result<Worker> {
+        let bad = || {
+            PipelineError::Usage(format!(
+                "--worker {s}: expected I/N with 0 <= I < N (e.g. 3/16)"
+            ))
+        };
+        let (i, n) = s.split_once('/').ok_or_else(bad)?;
+        let (index, count): (usize, usize) = (
+            i.trim().parse().map_err(|_| bad())?,
+            n.trim().parse().map_err(|_| bad())?,
+        );
+        if count == 0 || index >= count {
+            return Err(bad());
+        }
+        Ok(Worker { index, count })
+    }
+
+    /// Whether the shard at `position` in its stage's plan is this worker's.
+    pub fn owns(&self, position: usize) -> bool {
+        position % self.count == self.index
+    }
+}
+
+impl std::fmt::Display for Worker {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
     }
 }
 
@@ -118,8 +180,12 @@ pub struct StageRunReport {
     /// Computed here, but another writer committed the same key first.
     pub raced: usize,
     pub failed: Vec<ShardFailure>,
-    /// Not run because an upstream shard they read is not committed.
+    /// Not run because an upstream shard they read is not committed (after `wait`).
     pub blocked: usize,
+    /// Left to the other workers (`--worker I/N`), not committed when this one looked.
+    pub other_workers: usize,
+    /// Seconds spent waiting for upstream shards from other workers.
+    pub waited_seconds: f64,
     pub rejects: u64,
     pub rejects_by_reason: BTreeMap<String, u64>,
     pub rows: BTreeMap<String, u64>,
@@ -240,6 +306,7 @@ impl Engine {
         } else {
             (0, Vec::new())
         };
+        let started_unix = now_unix();
         let keys = shard_keys(&plans);
         let reader = StoreReader {
             store: &self.store,
@@ -254,47 +321,165 @@ impl Engine {
                 planned: sp.shards.len(),
                 ..Default::default()
             };
-            let todo: Vec<&KeyedShard> = {
+            let (todo, others): (Vec<&KeyedShard>, usize) = {
                 let l = log.lock().expect("log lock");
-                sp.shards.iter().filter(|s| !l.contains(&s.key)).collect()
+                let open: Vec<(usize, &KeyedShard)> = sp
+                    .shards
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, s)| !l.contains(&s.key))
+                    .collect();
+                let mine: Vec<&KeyedShard> = open
+                    .iter()
+                    .filter(|(i, _)| opts.worker.owns(*i))
+                    .map(|(_, s)| *s)
+                    .collect();
+                let others = open.len() - mine.len();
+                (mine, others)
             };
-            rep.cached = sp.shards.len() - todo.len();
+            rep.cached = sp.shards.len() - todo.len() - others;
+            rep.other_workers = others;
             let (bar, items) = progress::stage_bars(
                 sp.name(),
                 sp.shards.len() as u64,
                 opts.quiet,
                 sp.stage.item_unit(),
             );
-            bar.set_position(rep.cached as u64);
+            bar.set_position((rep.cached + others) as u64);
             let item_progress: &dyn crate::stage::ItemProgress = match &items {
                 Some(b) => b,
                 None => &crate::stage::NoProgress,
             };
             let results: Mutex<Vec<ShardResult>> = Mutex::new(Vec::new());
-            pool.install(|| {
-                todo.par_iter().for_each(|s| {
-                    let r = self.run_one(
-                        sp,
-                        s,
-                        recipe.seed,
-                        &log,
-                        &reader,
-                        opts.layout,
-                        threads,
-                        item_progress,
+            // Shards whose upstream is all committed run now; the others wait for the
+            // workers building it, polling the log, and run as it arrives.
+            let mine = todo.len();
+            let mut pending = todo;
+            let mut waited = std::time::Duration::ZERO;
+            let mut poll = POLL_MIN;
+            let mut said = None::<Instant>;
+            while !pending.is_empty() {
+                let (ready, waiting): (Vec<&KeyedShard>, Vec<&KeyedShard>) = {
+                    let mut l = log.lock().expect("log lock");
+                    l.refresh(&self.store)?;
+                    pending
+                        .iter()
+                        .partition(|s| s.inputs.upstream.iter().all(|u| l.contains(&u.key)))
+                };
+                // Upstream shards another worker has failed (and said so since this run
+                // began) will not arrive: the shards waiting on them are blocked now.
+                let (waiting, doomed): (Vec<&KeyedShard>, Vec<&KeyedShard>) =
+                    if opts.worker.count > 1 && !waiting.is_empty() {
+                        let failed = self.failed_since(started_unix)?;
+                        waiting.into_iter().partition(|s| {
+                            !s.inputs
+                                .upstream
+                                .iter()
+                                .any(|u| failed.contains(&(u.stage.clone(), u.key.hex())))
+                        })
+                    } else {
+                        (waiting, Vec::new())
+                    };
+                for s in &doomed {
+                    let line = format!(
+                        "{}: shard {} is blocked: an upstream shard it reads failed in another worker (see that worker's log and {FAILED_PREFIX}/)",
+                        sp.name(),
+                        s.plan.id
                     );
-                    bar.inc(1);
-                    if let ShardResult::Failed(f) = &r {
-                        bar.println(format!(
-                            "{}: shard {} failed: {}",
-                            sp.name(),
-                            f.shard_id,
-                            f.error
-                        ));
+                    if opts.quiet {
+                        eprintln!("{line}");
+                    } else {
+                        bar.println(line);
                     }
-                    results.lock().expect("results lock").push(r);
-                })
-            });
+                    results
+                        .lock()
+                        .expect("results lock")
+                        .push(ShardResult::Blocked(s.plan.id.clone()));
+                    bar.inc(1);
+                }
+                if ready.is_empty() && waiting.is_empty() {
+                    break;
+                }
+                if ready.is_empty() && waited < opts.wait {
+                    if said.is_none_or(|t| t.elapsed() >= SAY_EVERY) {
+                        let missing: usize = {
+                            let l = log.lock().expect("log lock");
+                            let mut keys: Vec<_> = waiting
+                                .iter()
+                                .flat_map(|s| s.inputs.upstream.iter())
+                                .filter(|u| !l.contains(&u.key))
+                                .map(|u| u.key)
+                                .collect();
+                            keys.sort();
+                            keys.dedup();
+                            keys.len()
+                        };
+                        let line = format!(
+                            "{}: worker {} waits for {missing} upstream shard{} that other workers are building ({} of its {} shards wait; {:.0}s of {:.0}s waited)",
+                            sp.name(),
+                            opts.worker,
+                            if missing == 1 { "" } else { "s" },
+                            waiting.len(),
+                            mine,
+                            waited.as_secs_f64(),
+                            opts.wait.as_secs_f64(),
+                        );
+                        if opts.quiet {
+                            eprintln!("{line}");
+                        } else {
+                            bar.println(line);
+                        }
+                        said = Some(Instant::now());
+                    }
+                    let nap = poll.min(opts.wait - waited);
+                    std::thread::sleep(nap);
+                    waited += nap;
+                    poll = (poll * 2).min(POLL_MAX);
+                    pending = waiting;
+                    continue;
+                }
+                // Nothing can arrive any more (no wait left, or a lone process): what still
+                // waits is blocked, and `run_one` reports it so.
+                let batch = if ready.is_empty() {
+                    waiting.clone()
+                } else {
+                    ready
+                };
+                pending = if batch.len() == pending.len() {
+                    Vec::new()
+                } else {
+                    waiting
+                };
+                poll = POLL_MIN;
+                pool.install(|| {
+                    batch.par_iter().for_each(|s| {
+                        let r = self.run_one(
+                            sp,
+                            s,
+                            recipe.seed,
+                            &log,
+                            &reader,
+                            opts.layout,
+                            threads,
+                            item_progress,
+                        );
+                        bar.inc(1);
+                        if let ShardResult::Failed(f) = &r {
+                            bar.println(format!(
+                                "{}: shard {} failed: {}",
+                                sp.name(),
+                                f.shard_id,
+                                f.error
+                            ));
+                            if opts.worker.count > 1 {
+                                self.say_failed(sp.name(), s, opts.worker, &f.error);
+                            }
+                        }
+                        results.lock().expect("results lock").push(r);
+                    })
+                });
+            }
+            rep.waited_seconds = waited.as_secs_f64();
             bar.finish_and_clear();
             if let Some(b) = &items {
                 b.bar.finish_and_clear();
@@ -334,6 +519,45 @@ impl Engine {
             rebuilt_damaged,
             stages: reports,
         })
+    }
+
+    /// Tell the other workers that shard `s` failed here, so those waiting for it stop
+    /// waiting: `_failed/<stage>/<key>.json`, with the error. Best effort: if even this
+    /// write fails, they wait out their `--wait`.
+    fn say_failed(&self, stage: &str, s: &KeyedShard, worker: Worker, error: &str) {
+        let body = serde_json::json!({
+            "stage": stage,
+            "shard_id": s.plan.id,
+            "worker": worker.to_string(),
+            "error": error,
+            "failed_unix": now_unix(),
+        });
+        let path = format!("{FAILED_PREFIX}/{stage}/{}.json", s.key.hex());
+        if let Err(e) = self
+            .store
+            .put(&path, Bytes::from(body.to_string().into_bytes()))
+        {
+            eprintln!(
+                "{stage}: could not record the failure of shard {}: {e}",
+                s.plan.id
+            );
+        }
+    }
+
+    /// (stage, key) of the shards some worker has said failed at or after `since` (one
+    /// listing). Older reports belong to earlier runs, whose failed shards are being retried.
+    fn failed_since(&self, since: u64) -> Result<std::collections::HashSet<(String, String)>> {
+        Ok(self
+            .store
+            .list(FAILED_PREFIX)?
+            .into_iter()
+            .filter(|e| e.modified_unix >= since as i64 - 2)
+            .filter_map(|e| {
+                let rest = e.path.strip_prefix(FAILED_PREFIX)?.strip_prefix('/')?;
+                let (stage, file) = rest.split_once('/')?;
+                Some((stage.to_string(), file.strip_suffix(".json")?.to_string()))
+            })
+            .collect())
     }
 
     /// `run --verify-inputs`: check the files of every committed shard this plan would
