@@ -15,6 +15,17 @@ export GRASPFORGE_REQUIRE_PYTHON=1 GRASPFORGE_REQUIRE_YCB=1 GRASPFORGE_REQUIRE_C
 export GRASPFORGE_REQUIRE_S3=1
 cargo fmt --all -- --check
 cargo test --workspace --locked
+# The cluster templates: the Kubernetes Job is schema-checked, and the Slurm template runs on
+# a one-node Slurm this script installs (apt) and starts; where it cannot be installed (not
+# root, no apt) it says SKIPPED and why, and the suite goes on.
+scripts/k8s-validate.sh
+rc=0
+scripts/slurm-test.sh target/debug/graspforge || rc=$?
+case $rc in
+  0) ;;
+  3) echo "test.sh: the Slurm test was SKIPPED (reason above)" >&2 ;;
+  *) exit "$rc" ;;
+esac
 # Benchmarks are not run in tests, but they must keep compiling: built (not run) in the test
 # profile, on top of the tests' dependencies, where a separate `cargo check` would type-check
 # every dependency a second time.
