@@ -469,6 +469,82 @@ fn four_workers_on_s3_match_a_local_run_and_survive_faults() {
         "the faulted run's dataset differs from the local run's"
     );
 
+    // The other commands on an S3 store, each against the local run where there is an
+    // answer to compare: status, tag, gc (then verify),
+    // audit, diff (two S3 stores with identical labels), export.
+    let clean = format!("s3://{BUCKET}/clean");
+    let faults = format!("s3://{BUCKET}/faults");
+    let run_ok = |args: &[&str]| {
+        let o = output(&mut gf_s3(d, relay.port, args));
+        assert_eq!(code(&o), 0, "{args:?}: {}", text(&o));
+        o
+    };
+    let st = json(&run_ok(&[
+        "status", DEMO, "--store", &clean, "--set", SCENES, "--json",
+    ]));
+    for s in st["stages"].as_array().unwrap() {
+        assert_eq!(s["committed"], s["planned"], "{s}");
+    }
+    run_ok(&["tag", "v1", "--store", &clean]);
+    let tags = text(&run_ok(&["tag", "--list", "--store", &clean]));
+    assert!(tags.contains("v1"), "{tags}");
+    // gc with no grace on a finished store: it may remove only unreferenced files, so
+    // verify still passes after it.
+    json(&run_ok(&[
+        "gc", "--store", &clean, "--grace", "0", "--json",
+    ]));
+    verify_ok(d, relay.port, &clean);
+    let audit = |store: &str| {
+        let mut a = json(&run_ok(&[
+            "audit",
+            "--store",
+            store,
+            "--robustness",
+            "0",
+            "--json",
+        ]));
+        a.as_object_mut().unwrap().remove("store");
+        // Time spent is not content.
+        for s in a["stages"].as_array_mut().unwrap() {
+            s.as_object_mut().unwrap().remove("shard_seconds");
+            s["metrics"].as_object_mut().unwrap().remove("seconds");
+        }
+        a
+    };
+    assert_eq!(
+        audit(&clean),
+        audit("local"),
+        "audit of S3 and local differ"
+    );
+    let diff = json(&run_ok(&[
+        "diff", &clean, &faults, "--store", &clean, "--json",
+    ]));
+    assert_eq!(diff["trials_changed"], 0, "{diff}");
+    assert_eq!(diff["trials_added"], 0, "{diff}");
+    assert!(diff["trials_unchanged"].as_u64().unwrap() > 100, "{diff}");
+    for s in diff["stages"].as_array().unwrap() {
+        assert_eq!(
+            (&s["added"], &s["removed"], &s["changed"]),
+            (&0.into(), &0.into(), &0.into()),
+            "{s}"
+        );
+    }
+    for (store, out) in [(clean.as_str(), "x-s3"), ("local", "x-local")] {
+        run_ok(&[
+            "export",
+            "--training",
+            out,
+            "--store",
+            store,
+            "--points",
+            "2000",
+        ]);
+    }
+    assert!(
+        stage_files_under(&d.join("x-s3")) == stage_files_under(&d.join("x-local")),
+        "export from S3 and from the local store differ"
+    );
+
     // A shard file corrupted in the bucket: verify fails and names it.
     let victim = local
         .iter()
@@ -489,4 +565,25 @@ fn four_workers_on_s3_match_a_local_run_and_survive_faults() {
         "verify must name {victim}: {}",
         text(&o)
     );
+}
+
+/// Every file under `dir`, relative path → bytes.
+fn stage_files_under(dir: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
+    let mut out = std::collections::BTreeMap::new();
+    let mut dirs = vec![dir.to_path_buf()];
+    while let Some(x) = dirs.pop() {
+        for e in std::fs::read_dir(&x).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                dirs.push(p);
+            } else {
+                out.insert(
+                    p.strip_prefix(dir).unwrap().display().to_string(),
+                    std::fs::read(&p).unwrap(),
+                );
+            }
+        }
+    }
+    assert!(!out.is_empty(), "nothing under {}", dir.display());
+    out
 }

@@ -97,7 +97,7 @@ pub fn diff(a: DiffArgs, registry: Registry) -> Result<ExitCode> {
         if tags.iter().any(|t| t == x) {
             return Ok((Engine::new(home.store.clone(), registry.clone()), true));
         }
-        if std::path::Path::new(x).join("_log").is_dir() {
+        if x.contains("://") || std::path::Path::new(x).join("_log").is_dir() {
             return Ok((
                 Engine::new(open_existing_store(Some(x.into()), None)?, registry.clone()),
                 false,
