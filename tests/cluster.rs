@@ -394,8 +394,8 @@ fn verify_ok(d: &Path, port: u16, store: &str) {
     assert_eq!(code(&o), 0, "{}", text(&o));
 }
 
-/// The demo run by 4 concurrent workers on S3 commits every shard exactly once, passes
-/// verify and is byte-identical to a single local process. Then the faults: a worker killed
+/// The demo run by 4 concurrent workers on S3, with gc running beside them, commits every
+/// shard exactly once, passes verify and is byte-identical to a single local process. Then the faults: a worker killed
 /// mid-shard (files written, not committed) and a replacement started, and the server
 /// unreachable for a while mid-run; the workers retry and the result is the same. Last, a
 /// shard file corrupted in the bucket, which verify names.
@@ -420,7 +420,30 @@ fn four_workers_on_s3_match_a_local_run_and_survive_faults() {
     let kids = (0..4)
         .map(|i| worker(d, relay.port, &store, i).spawn().unwrap())
         .collect();
+    // gc at its default grace, over and over while the workers write: it must remove
+    // nothing they have written and not yet committed (the checks below would fail).
+    let stop = Arc::new(AtomicBool::new(false));
+    let gcs = {
+        let (stop, d, port, store) = (stop.clone(), d.to_path_buf(), relay.port, store.clone());
+        std::thread::spawn(move || {
+            let mut runs = 0;
+            while !stop.load(Ordering::SeqCst) {
+                let o = output(&mut gf_s3(&d, port, &["gc", "--store", &store, "--json"]));
+                // Before the first worker has written, there is no store to collect yet.
+                if code(&o) == 0 {
+                    let g = json(&o);
+                    assert_eq!(g["removed"].as_array().unwrap().len(), 0, "{g}");
+                    runs += 1;
+                }
+                std::thread::sleep(Duration::from_millis(500));
+            }
+            runs
+        })
+    };
     let built = finish(kids);
+    stop.store(true, Ordering::SeqCst);
+    let gc_runs = gcs.join().unwrap();
+    assert!(gc_runs >= 3, "gc ran {gc_runs} times beside the workers");
     assert_eq!(
         built as usize,
         local.len(),
