@@ -563,8 +563,13 @@ fn four_workers_on_s3_match_a_local_run_and_survive_faults() {
             "2000",
         ]);
     }
+    let (s3_export, local_export) = (
+        files_under(&d.join("x-s3")),
+        files_under(&d.join("x-local")),
+    );
+    assert!(!local_export.is_empty(), "the export wrote nothing");
     assert!(
-        stage_files_under(&d.join("x-s3")) == stage_files_under(&d.join("x-local")),
+        s3_export == local_export,
         "export from S3 and from the local store differ"
     );
 
@@ -588,25 +593,4 @@ fn four_workers_on_s3_match_a_local_run_and_survive_faults() {
         "verify must name {victim}: {}",
         text(&o)
     );
-}
-
-/// Every file under `dir`, relative path → bytes.
-fn stage_files_under(dir: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
-    let mut out = std::collections::BTreeMap::new();
-    let mut dirs = vec![dir.to_path_buf()];
-    while let Some(x) = dirs.pop() {
-        for e in std::fs::read_dir(&x).unwrap().flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                dirs.push(p);
-            } else {
-                out.insert(
-                    p.strip_prefix(dir).unwrap().display().to_string(),
-                    std::fs::read(&p).unwrap(),
-                );
-            }
-        }
-    }
-    assert!(!out.is_empty(), "nothing under {}", dir.display());
-    out
 }

@@ -66,8 +66,18 @@ pub fn folder_recipe(dir: &Path, folder: &Path) -> PathBuf {
 
 /// Every file under `<store>/stages`, path → bytes.
 pub fn stage_files(store: &Path) -> BTreeMap<String, Vec<u8>> {
+    files_below(store, store.join("stages"))
+}
+
+/// Every file under `dir`, path relative to `dir` → bytes.
+pub fn files_under(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    files_below(dir, dir.to_path_buf())
+}
+
+/// Every file under `start`, keyed by its path relative to `root`.
+fn files_below(root: &Path, start: PathBuf) -> BTreeMap<String, Vec<u8>> {
     let mut out = BTreeMap::new();
-    let mut dirs = vec![store.join("stages")];
+    let mut dirs = vec![start];
     while let Some(d) = dirs.pop() {
         let Ok(rd) = std::fs::read_dir(&d) else {
             continue;
@@ -78,7 +88,7 @@ pub fn stage_files(store: &Path) -> BTreeMap<String, Vec<u8>> {
                 dirs.push(p);
             } else {
                 out.insert(
-                    p.strip_prefix(store).unwrap().display().to_string(),
+                    p.strip_prefix(root).unwrap().display().to_string(),
                     std::fs::read(&p).unwrap(),
                 );
             }
