@@ -2,6 +2,7 @@
 //! Parquet shards in an object store, a create-only commit log, resume, status, verify, gc and
 //! tags. It knows nothing of grasps: stages plug in through [`stage::Stage`].
 
+pub mod checkpoint;
 pub mod dag;
 pub mod engine;
 pub mod error;

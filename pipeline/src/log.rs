@@ -16,6 +16,9 @@ use bytes::Bytes;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
+use crate::checkpoint::{
+    self, CHECKPOINT_PREFIX, checkpoint_every, checkpoint_path, checkpoint_range,
+};
 use crate::error::{PipelineError, Result};
 use crate::key::{ShardKey, UpstreamKey};
 use crate::store::Store;
@@ -127,6 +130,21 @@ pub struct Damage {
     pub problem: String,
 }
 
+/// A checkpoint readers skipped, or one that disagrees with the entry files.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CheckpointProblem {
+    pub path: String,
+    pub problem: String,
+}
+
+/// A block of entries taken from a checkpoint, each taken out as it is replayed.
+struct Block {
+    from: u64,
+    upto: u64,
+    path: String,
+    entries: Vec<Option<LogEntry>>,
+}
+
 /// The outcome of a commit attempt.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum CommitOutcome {
@@ -154,36 +172,261 @@ pub struct Log {
     /// Entry numbers below the highest present that are missing (damage: entries are only
     /// ever appended, never removed). Nothing past a gap is skipped.
     pub gaps: Vec<u64>,
+    /// Entries taken from checkpoints rather than read one by one.
+    pub from_checkpoints: u64,
+    /// Entries a sound checkpoint holds (taken from it, or, in `load_all`, checked against it).
+    pub checkpoint_covered: u64,
+    /// Checkpoints skipped (they fail a check) or that disagree with an entry file.
+    pub checkpoint_problems: Vec<CheckpointProblem>,
+    /// `load_all` only: entries whose file is missing or undecodable while a checkpoint holds
+    /// a sound copy (number, what is wrong with the file). The copy is in the log; `repair`
+    /// writes it back.
+    pub restorable: Vec<(u64, String)>,
 }
 
 impl Log {
-    /// Read every entry up to the highest number present. Writers number entries from 0
-    /// without gaps, so a missing number below the highest is damage: it is recorded in
-    /// `gaps`, and the entries past it are read, never skipped. An undecodable entry is
-    /// recorded too (see `damage`) and reading goes on.
+    /// Read the log: every checkpoint that passes its checks (module `checkpoint`), then,
+    /// one by one, the entries no checkpoint covers. Writers number entries from 0 without
+    /// gaps, so a missing number below the highest is damage: it is recorded in `gaps`, and
+    /// the entries past it are read, never skipped. An undecodable entry is recorded too (see
+    /// `damage`) and reading goes on.
     pub fn load(store: &Store) -> Result<Self> {
+        Self::load_with(store, false)
+    }
+
+    /// Like `load`, but every entry file is read and checked, also those a checkpoint covers
+    /// (verify and repair): a checkpoint that disagrees with an entry is reported, and a
+    /// missing or undecodable entry file that a checkpoint holds is taken from the checkpoint
+    /// and listed in `restorable`.
+    pub fn load_all(store: &Store) -> Result<Self> {
+        Self::load_with(store, true)
+    }
+
+    fn load_with(store: &Store, every_file: bool) -> Result<Self> {
         let mut log = Log::default();
-        let mut present: Vec<u64> = store
-            .list(LOG_PREFIX)?
-            .iter()
-            .filter_map(|e| entry_number(&e.path))
-            .collect();
-        present.sort_unstable();
-        let mut expect = 0;
-        // Read in parallel (bounded: `Store::get_many`), a block at a time so the raw bodies
-        // of a long log are never all in memory at once.
-        for block in present.chunks(LOAD_BLOCK) {
-            let paths: Vec<String> = block.iter().map(|&n| entry_path(n)).collect();
-            for ((&n, p), b) in block.iter().zip(&paths).zip(store.get_many(&paths)?) {
-                log.gaps.extend(expect..n);
-                if let Some(b) = b {
-                    log.read(n, p, &b);
-                }
-                expect = n + 1;
+        let mut blocks = log.read_checkpoints(store)?;
+        let covered_to = blocks.last().map_or(0, |b| b.upto);
+        let mut fetch: Vec<u64> = Vec::new();
+        if every_file {
+            fetch.extend(
+                store
+                    .list(LOG_PREFIX)?
+                    .iter()
+                    .filter_map(|e| entry_number(&e.path)),
+            );
+        } else {
+            // The numbers between blocks, then the entries listed past the last block.
+            let mut at = 0;
+            for b in &blocks {
+                fetch.extend(at..b.from);
+                at = b.upto;
             }
+            let listed = if covered_to == 0 {
+                store.list(LOG_PREFIX)?
+            } else {
+                store.list_after(LOG_PREFIX, &entry_path(covered_to - 1))?
+            };
+            fetch.extend(
+                listed
+                    .iter()
+                    .filter_map(|e| entry_number(&e.path))
+                    .filter(|&n| n >= covered_to),
+            );
+        }
+        fetch.sort_unstable();
+        fetch.dedup();
+        let hi = fetch.last().map_or(0, |n| n + 1).max(covered_to);
+        // Read in parallel (bounded: `Store::get_many`), a block of numbers at a time so the
+        // raw bodies of a long log are never all in memory at once; replay in number order.
+        let (mut fi, mut bi) = (0, 0);
+        let mut start = 0;
+        while start < hi {
+            let end = (start + LOAD_BLOCK as u64).min(hi);
+            let j = fi + fetch[fi..].partition_point(|&n| n < end);
+            let nums = &fetch[fi..j];
+            fi = j;
+            let paths: Vec<String> = nums.iter().map(|&n| entry_path(n)).collect();
+            let mut bodies = store.get_many(&paths)?.into_iter();
+            let mut k = 0;
+            for n in start..end {
+                let file = (k < nums.len() && nums[k] == n).then(|| {
+                    k += 1;
+                    bodies.next().flatten()
+                });
+                while bi < blocks.len() && blocks[bi].upto <= n {
+                    bi += 1;
+                }
+                let copy = blocks
+                    .get_mut(bi)
+                    .filter(|b| b.from <= n)
+                    .and_then(|b| Some((b.path.clone(), b.entries[(n - b.from) as usize].take()?)));
+                log.place(n, file.flatten(), copy, every_file);
+            }
+            start = end;
         }
         log.refresh(store)?;
         Ok(log)
+    }
+
+    /// Put entry `n` in the log from its file (if read) or a checkpoint's copy.
+    fn place(
+        &mut self,
+        n: u64,
+        file: Option<Bytes>,
+        copy: Option<(String, LogEntry)>,
+        every_file: bool,
+    ) {
+        let path = entry_path(n);
+        self.checkpoint_covered += copy.is_some() as u64;
+        match (file.map(|b| decode_entry(&path, &b)), copy) {
+            (Some(Ok(e)), Some((cp, c))) => {
+                if entry_value(&e) != entry_value(&c) {
+                    self.checkpoint_problems.push(CheckpointProblem {
+                        path: cp,
+                        problem: format!("its copy of entry {n} differs from {path}"),
+                    });
+                }
+                self.push(n, e);
+            }
+            (Some(Ok(e)), None) => self.push(n, e),
+            (Some(Err(e)), Some((_, c))) => {
+                self.restorable.push((n, format!("undecodable: {e}")));
+                self.from_checkpoints += 1;
+                self.push(n, c);
+            }
+            (Some(Err(e)), None) => {
+                self.undecodable.insert(n, e.to_string());
+                self.next = n + 1;
+            }
+            (None, Some((_, c))) => {
+                if every_file {
+                    self.restorable.push((n, "missing".into()));
+                }
+                self.from_checkpoints += 1;
+                self.push(n, c);
+            }
+            (None, None) => self.gaps.push(n),
+        }
+    }
+
+    /// Every checkpoint that passes its checks, in order, without overlaps; the others are
+    /// recorded in `checkpoint_problems`.
+    fn read_checkpoints(&mut self, store: &Store) -> Result<Vec<Block>> {
+        let mut named: Vec<(u64, u64, String)> = Vec::new();
+        for e in store.list(CHECKPOINT_PREFIX)? {
+            match checkpoint_range(&e.path) {
+                Some((a, b)) => named.push((a, b, e.path)),
+                None => self.checkpoint_problems.push(CheckpointProblem {
+                    path: e.path,
+                    problem: "not a checkpoint name".into(),
+                }),
+            }
+        }
+        named.sort();
+        let paths: Vec<String> = named.iter().map(|c| c.2.clone()).collect();
+        let mut blocks: Vec<Block> = Vec::new();
+        for ((from, upto, path), body) in named.into_iter().zip(store.get_many(&paths)?) {
+            if blocks.last().is_some_and(|b| b.upto > from) {
+                continue; // overlaps a block already taken (another interval); not needed
+            }
+            let decoded = body
+                .ok_or_else(|| "vanished while being read".to_string())
+                .and_then(|b| {
+                    checkpoint::decode(from, upto, &b)?
+                        .into_iter()
+                        .map(|(n, v)| {
+                            decode_value(&entry_path(n), v)
+                                .map(Some)
+                                .map_err(|e| format!("entry {n}: {e}"))
+                        })
+                        .collect::<std::result::Result<Vec<_>, String>>()
+                });
+            match decoded {
+                Ok(entries) => blocks.push(Block {
+                    from,
+                    upto,
+                    path,
+                    entries,
+                }),
+                Err(problem) => self
+                    .checkpoint_problems
+                    .push(CheckpointProblem { path, problem }),
+            }
+        }
+        Ok(blocks)
+    }
+
+    /// The JSON of every entry `from..upto`, in order, or None when the log lacks one of them
+    /// (a gap, or an undecodable entry).
+    fn block_values(&self, from: u64, upto: u64) -> Option<Vec<(u64, Value)>> {
+        let i = self.entries.partition_point(|(m, _)| *m < from);
+        let mut v: Vec<(u64, Value)> = self.entries[i..]
+            .iter()
+            .take_while(|(m, _)| *m < upto)
+            .map(|(m, c)| (*m, serde_json::to_value(c).expect("entries serialise")))
+            .chain(
+                self.tombstones
+                    .iter()
+                    .filter(|(m, _)| (from..upto).contains(m))
+                    .map(|(m, t)| (*m, serde_json::to_value(t).expect("tombstones serialise"))),
+            )
+            .collect();
+        v.sort_by_key(|e| e.0);
+        v.iter().map(|e| e.0).eq(from..upto).then_some(v)
+    }
+
+    /// Write the checkpoint of entries `from..upto` if this log holds every one of them.
+    /// Returns its path when this call created it; None when the block is incomplete or the
+    /// checkpoint exists already.
+    pub fn write_checkpoint(&self, store: &Store, from: u64, upto: u64) -> Result<Option<String>> {
+        let Some(values) = self.block_values(from, upto) else {
+            return Ok(None);
+        };
+        let path = checkpoint_path(from, upto);
+        Ok(store
+            .put_if_absent(&path, checkpoint::encode(from, upto, &values))?
+            .then_some(path))
+    }
+
+    /// Write every checkpoint block (`checkpoint_every()` entries) below `next` that no
+    /// checkpoint covers yet and this log holds whole. Returns the paths written.
+    pub fn write_missing_checkpoints(&self, store: &Store) -> Result<Vec<String>> {
+        let every = checkpoint_every();
+        if every == 0 {
+            return Ok(Vec::new());
+        }
+        let existing: Vec<(u64, u64)> = store
+            .list(CHECKPOINT_PREFIX)?
+            .iter()
+            .filter_map(|e| checkpoint_range(&e.path))
+            .collect();
+        let mut written = Vec::new();
+        let mut from = 0;
+        while from + every <= self.next {
+            let upto = from + every;
+            if !existing.iter().any(|&(a, b)| a < upto && from < b)
+                && let Some(p) = self.write_checkpoint(store, from, upto)?
+            {
+                written.push(p);
+            }
+            from = upto;
+        }
+        Ok(written)
+    }
+
+    /// After appending entry `n`: if it closes a checkpoint block, write the checkpoint. A
+    /// failure is only a warning: the commit stands, and `gc` writes the checkpoint later.
+    fn checkpoint_after(&self, store: &Store, n: u64) {
+        let every = checkpoint_every();
+        if every == 0 || (n + 1) % every != 0 {
+            return;
+        }
+        if let Err(e) = self.write_checkpoint(store, n + 1 - every, n + 1) {
+            eprintln!(
+                "warning: checkpoint {} not written ({e}); readers read those entries one by one until `graspforge gc` writes it",
+                checkpoint_path(n + 1 - every, n + 1)
+            );
+        }
     }
 
     /// Read entries from `next` on, until the first missing number.
@@ -267,6 +510,20 @@ impl Log {
         d
     }
 
+    /// Entry `n` as this log holds it (commit or tombstone), if it holds one.
+    pub fn entry_at(&self, n: u64) -> Option<LogEntry> {
+        let i = self.entries.partition_point(|(m, _)| *m < n);
+        if let Some((m, c)) = self.entries.get(i)
+            && *m == n
+        {
+            return Some(LogEntry::Commit(Box::new(c.clone())));
+        }
+        self.tombstones
+            .iter()
+            .find(|(m, _)| *m == n)
+            .map(|(_, t)| LogEntry::Tombstone(t.clone()))
+    }
+
     /// The live commit of `key`, if any.
     pub fn get(&self, key: &ShardKey) -> Option<&CommitEntry> {
         self.by_key.get(key).map(|&i| &self.entries[i].1)
@@ -314,6 +571,7 @@ impl Log {
             let n = self.next;
             if store.put_if_absent(&entry_path(n), body.clone())? {
                 self.push(n, LogEntry::Commit(Box::new(entry)));
+                self.checkpoint_after(store, n);
                 return Ok(CommitOutcome::Committed(n));
             }
             // Lost the race for n: the refresh at the top reads the winner's entry.
@@ -340,6 +598,7 @@ impl Log {
             let n = self.next;
             if store.put_if_absent(&entry_path(n), body.clone())? {
                 self.push(n, LogEntry::Tombstone(t));
+                self.checkpoint_after(store, n);
                 return Ok(Some(n));
             }
         }
@@ -393,12 +652,32 @@ pub fn salvage_paths(b: &[u8]) -> Vec<String> {
     out
 }
 
+/// The JSON of an entry, as a checkpoint holds it.
+pub fn entry_value(e: &LogEntry) -> Value {
+    match e {
+        LogEntry::Commit(c) => serde_json::to_value(c).expect("entries serialise"),
+        LogEntry::Tombstone(t) => serde_json::to_value(t).expect("tombstones serialise"),
+    }
+}
+
+/// The bytes an entry file holds (what `commit` and `tombstone` write).
+pub fn entry_bytes(e: &LogEntry) -> Bytes {
+    Bytes::from(serde_json::to_vec_pretty(&entry_value(e)).expect("entries serialise"))
+}
+
 fn decode_entry(path: &str, b: &[u8]) -> Result<LogEntry> {
+    let v: Value = serde_json::from_slice(b).map_err(|e| PipelineError::Corrupt {
+        path: path.to_string(),
+        message: format!("entry: {e}"),
+    })?;
+    decode_value(path, v)
+}
+
+fn decode_value(path: &str, v: Value) -> Result<LogEntry> {
     let corrupt = |message: String| PipelineError::Corrupt {
         path: path.to_string(),
         message,
     };
-    let v: Value = serde_json::from_slice(b).map_err(|e| corrupt(format!("entry: {e}")))?;
     let format = v.get("format").and_then(Value::as_u64);
     if format != Some(ENTRY_FORMAT as u64) {
         return Err(corrupt(format!(
@@ -420,6 +699,7 @@ fn decode_entry(path: &str, b: &[u8]) -> Result<LogEntry> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::checkpoint::CHECKPOINT_EVERY;
 
     fn entry(i: u64) -> CommitEntry {
         CommitEntry {
@@ -576,5 +856,185 @@ mod tests {
         let log = Log::load(&store).unwrap();
         assert!(log.gaps.is_empty() && log.damage().is_empty());
         assert_eq!(log.tombstones.len(), 1);
+    }
+
+    /// 2,500 commits through `commit`; `CHECKPOINT_EVERY` is 1,000 unless the environment says
+    /// otherwise, and these tests assume the default.
+    fn checkpointed_store() -> Store {
+        assert_eq!(
+            checkpoint_every(),
+            CHECKPOINT_EVERY,
+            "unset GRASPFORGE_CHECKPOINT_EVERY"
+        );
+        let store = Store::memory();
+        let mut log = Log::load(&store).unwrap();
+        for i in 0..2500 {
+            log.commit(&store, entry(i)).unwrap();
+        }
+        store
+    }
+
+    fn keys(log: &Log) -> Vec<ShardKey> {
+        log.live().map(|(_, e)| e.key).collect()
+    }
+
+    /// The committer of each 1,000th entry writes the block's checkpoint; a reader takes the
+    /// blocks from the checkpoints and reads only the 500 entries past them, and ends with
+    /// the same log as a reader of every file.
+    #[test]
+    fn checkpoints_replace_the_entries_they_cover() {
+        let store = checkpointed_store();
+        let cps: Vec<String> = store
+            .list(CHECKPOINT_PREFIX)
+            .unwrap()
+            .into_iter()
+            .map(|e| e.path)
+            .collect();
+        assert_eq!(cps, [checkpoint_path(0, 1000), checkpoint_path(1000, 2000)]);
+        let fast = Log::load(&store).unwrap();
+        let all = Log::load_all(&store).unwrap();
+        assert_eq!(fast.from_checkpoints, 2000);
+        assert_eq!((all.from_checkpoints, all.checkpoint_covered), (0, 2000));
+        for log in [&fast, &all] {
+            assert!(log.damage().is_empty() && log.checkpoint_problems.is_empty());
+            assert!(log.restorable.is_empty());
+            assert_eq!(log.entries, all.entries);
+            assert_eq!(log.next, 2500);
+        }
+        assert_eq!(
+            keys(&fast),
+            (0..2500).map(|i| entry(i).key).collect::<Vec<_>>()
+        );
+        // Whoever writes a block writes the same bytes, and the second write is refused.
+        let cp = store.get(&cps[0]).unwrap();
+        assert_eq!(fast.write_checkpoint(&store, 0, 1000).unwrap(), None);
+        store.delete(&cps[0]).unwrap();
+        assert_eq!(
+            fast.write_missing_checkpoints(&store).unwrap(),
+            [cps[0].clone()]
+        );
+        assert_eq!(store.get(&cps[0]).unwrap(), cp);
+    }
+
+    /// An entry file lost or garbled under a checkpoint is not lost: both readers take the
+    /// checkpoint's copy, and `load_all` names it restorable. A checkpoint that fails its
+    /// checksum is skipped and its entries are read one by one, so damage under it shows.
+    #[test]
+    fn a_checkpoint_is_a_second_copy_and_a_bad_one_is_skipped() {
+        let store = checkpointed_store();
+        store.delete(&entry_path(5)).unwrap();
+        store
+            .put(
+                &entry_path(1500),
+                Bytes::from_static(b"{\"format\": 1, \"sta"),
+            )
+            .unwrap();
+        store.delete(&entry_path(2400)).unwrap();
+        let want: Vec<ShardKey> = (0..2500)
+            .filter(|&i| i != 2400)
+            .map(|i| entry(i).key)
+            .collect();
+
+        let fast = Log::load(&store).unwrap();
+        assert_eq!(keys(&fast), want);
+        assert_eq!(fast.gaps, [2400], "the tail has no checkpoint");
+        let all = Log::load_all(&store).unwrap();
+        assert_eq!(keys(&all), want);
+        assert_eq!(all.restorable.len(), 2);
+        assert_eq!(all.restorable[0], (5, "missing".to_string()));
+        assert_eq!(all.restorable[1].0, 1500);
+        assert!(
+            all.restorable[1].1.starts_with("undecodable"),
+            "{:?}",
+            all.restorable
+        );
+        assert_eq!(all.gaps, [2400]);
+
+        let p = checkpoint_path(0, 1000);
+        let mut b = store.get(&p).unwrap().to_vec();
+        let last = b.len() - 1;
+        b[last] ^= 0x40;
+        store.put(&p, Bytes::from(b)).unwrap();
+        let fast = Log::load(&store).unwrap();
+        assert_eq!(fast.checkpoint_problems.len(), 1);
+        assert_eq!(fast.checkpoint_problems[0].path, p);
+        assert!(fast.checkpoint_problems[0].problem.contains("checksum"));
+        assert_eq!(fast.from_checkpoints, 1000);
+        assert_eq!(fast.gaps, [5, 2400], "entry 5 has no sound copy left");
+        assert!(!fast.contains(&entry(5).key));
+        assert!(
+            fast.contains(&entry(1500).key),
+            "the second checkpoint still holds 1500"
+        );
+    }
+
+    /// A checkpoint whose copy of an entry differs from the entry file is reported; `load`
+    /// trusts the checkpoint and `load_all` the file, which is why verify fails on it.
+    #[test]
+    fn a_disagreeing_checkpoint_is_reported() {
+        let store = checkpointed_store();
+        let mut e = entry(7);
+        e.rejects = 99;
+        store.delete(&entry_path(7)).unwrap();
+        store
+            .put(&entry_path(7), entry_bytes(&LogEntry::Commit(Box::new(e))))
+            .unwrap();
+        let all = Log::load_all(&store).unwrap();
+        assert_eq!(all.checkpoint_problems.len(), 1);
+        assert_eq!(all.checkpoint_problems[0].path, checkpoint_path(0, 1000));
+        assert!(
+            all.checkpoint_problems[0]
+                .problem
+                .contains("entry 7 differs")
+        );
+        assert_eq!(all.get(&entry(7).key).unwrap().rejects, 99);
+        assert_eq!(
+            Log::load(&store)
+                .unwrap()
+                .get(&entry(7).key)
+                .unwrap()
+                .rejects,
+            0
+        );
+    }
+
+    /// verify names a lost entry file and a bad checkpoint; repair writes the entry back from
+    /// the other checkpoint, removes and rewrites the bad one, and verify passes again with
+    /// every commit still there (no tombstone: nothing was lost).
+    #[test]
+    fn verify_names_and_repair_restores_from_checkpoints() {
+        let store = checkpointed_store();
+        let engine = crate::Engine::new(store.clone(), crate::Registry::new());
+        store.delete(&entry_path(1234)).unwrap();
+        let p = checkpoint_path(0, 1000);
+        let b = store.get(&p).unwrap();
+        store.put(&p, b.slice(..b.len() / 2)).unwrap();
+
+        let v = engine.verify().unwrap();
+        let paths: Vec<&str> = v.problems.iter().map(|x| x.path.as_str()).collect();
+        assert_eq!(
+            paths,
+            [p.as_str(), entry_path(1234).as_str()],
+            "{:?}",
+            v.problems
+        );
+        assert_eq!(v.checkpointed_entries, 1000);
+
+        let r = engine.repair(false, false).unwrap();
+        assert!(r.repaired.is_empty(), "no tombstones: {:?}", r.repaired);
+        assert_eq!(r.restored, [1234]);
+        assert_eq!(
+            (r.checkpoints_removed.clone(), r.checkpoints_rewritten),
+            (vec![p.clone()], vec![p.clone()])
+        );
+        let v = engine.verify().unwrap();
+        assert!(v.problems.is_empty(), "{:?}", v.problems);
+        assert_eq!(v.checkpointed_entries, 2000);
+        let log = Log::load_all(&store).unwrap();
+        assert_eq!(
+            keys(&log),
+            (0..2500).map(|i| entry(i).key).collect::<Vec<_>>()
+        );
+        assert_eq!(log.get(&entry(1234).key), Some(&entry(1234)));
     }
 }

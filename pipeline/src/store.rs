@@ -64,6 +64,15 @@ pub const S3_RETRIES: usize = 40;
 #[cfg(feature = "s3")]
 pub const S3_RETRY_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(300);
 
+/// Extra attempts, by this layer, at an S3 request that failed fast in transport. object_store
+/// retries most transport failures itself, but gives up at once on some (a pooled connection
+/// the server or a proxy dropped: "error sending request"), which would fail the shard on the
+/// first blip. A failure that came back within `FAST_FAILURE` (so object_store did not spend
+/// its retries on it) is tried again after 0.5, 1, 2, 4 and 8 s; one that exhausted
+/// object_store's retries is not.
+pub const TRANSPORT_RETRIES: u32 = 5;
+const FAST_FAILURE: std::time::Duration = std::time::Duration::from_secs(5);
+
 impl std::fmt::Debug for Store {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(&self.description)
@@ -266,6 +275,37 @@ impl Store {
         block_on(f)
     }
 
+    /// Whether requests go over the network (an S3 store), where `again` retries.
+    fn remote(&self) -> bool {
+        #[cfg(feature = "s3")]
+        return self.runtime.is_some();
+        #[cfg(not(feature = "s3"))]
+        false
+    }
+
+    /// Run `op` (one request), trying it again after a fast transport failure on a remote
+    /// store (`TRANSPORT_RETRIES`). Answers such as not-found or already-exists are results,
+    /// not failures, and come back at once.
+    fn again<T>(&self, mut op: impl FnMut() -> object_store::Result<T>) -> object_store::Result<T> {
+        let mut pause = std::time::Duration::from_millis(500);
+        let mut tries = 0;
+        loop {
+            let t0 = std::time::Instant::now();
+            match op() {
+                Err(object_store::Error::Generic { .. })
+                    if self.remote()
+                        && tries < TRANSPORT_RETRIES
+                        && t0.elapsed() < FAST_FAILURE =>
+                {
+                    std::thread::sleep(pause);
+                    pause *= 2;
+                    tries += 1;
+                }
+                r => return r,
+            }
+        }
+    }
+
     fn path(p: &str) -> Result<Path> {
         Path::parse(p).map_err(|e| PipelineError::store(p, e))
     }
@@ -273,7 +313,7 @@ impl Store {
     /// Write (atomically replacing any object at `p`).
     pub fn put(&self, p: &str, data: Bytes) -> Result<()> {
         let path = Self::path(p)?;
-        self.block_on(self.inner.put(&path, PutPayload::from(data)))
+        self.again(|| self.block_on(self.inner.put(&path, PutPayload::from(data.clone()))))
             .map_err(|e| PipelineError::store(p, e))?;
         Ok(())
     }
@@ -285,7 +325,15 @@ impl Store {
             mode: PutMode::Create,
             ..Default::default()
         };
-        match self.block_on(self.inner.put_opts(&path, PutPayload::from(data), opts)) {
+        // A retried create whose first attempt did reach the server answers "already exists":
+        // the caller then reads what is there (the log reads its own entry back, and sees the
+        // key committed).
+        match self.again(|| {
+            self.block_on(
+                self.inner
+                    .put_opts(&path, PutPayload::from(data.clone()), opts.clone()),
+            )
+        }) {
             Ok(_) => Ok(true),
             Err(object_store::Error::AlreadyExists { .. }) => Ok(false),
             Err(e) => Err(PipelineError::store(p, e)),
@@ -294,14 +342,14 @@ impl Store {
 
     pub fn get(&self, p: &str) -> Result<Bytes> {
         let path = Self::path(p)?;
-        self.block_on(async { self.inner.get(&path).await?.bytes().await })
+        self.again(|| self.block_on(async { self.inner.get(&path).await?.bytes().await }))
             .map_err(|e| PipelineError::store(p, e))
     }
 
     /// Like `get`, but Ok(None) for a missing object.
     pub fn get_opt(&self, p: &str) -> Result<Option<Bytes>> {
         let path = Self::path(p)?;
-        match self.block_on(async { self.inner.get(&path).await?.bytes().await }) {
+        match self.again(|| self.block_on(async { self.inner.get(&path).await?.bytes().await })) {
             Ok(b) => Ok(Some(b)),
             Err(object_store::Error::NotFound { .. }) => Ok(None),
             Err(e) => Err(PipelineError::store(p, e)),
@@ -315,38 +363,68 @@ impl Store {
             .map(|p| Self::path(p))
             .collect::<Result<Vec<_>>>()?;
         self.block_on(async {
-            futures::stream::iter(parsed.iter().zip(paths))
-                .map(|(path, p)| async move {
+            futures::stream::iter(parsed.iter())
+                .map(|path| async move {
                     match async { self.inner.get(path).await?.bytes().await }.await {
                         Ok(b) => Ok(Some(b)),
                         Err(object_store::Error::NotFound { .. }) => Ok(None),
-                        Err(e) => Err(PipelineError::store(p.as_str(), e)),
+                        Err(e) => Err(e),
                     }
                 })
                 .buffered(READ_CONCURRENCY)
                 .collect::<Vec<_>>()
                 .await
-                .into_iter()
-                .collect()
         })
+        .into_iter()
+        .zip(paths)
+        .map(|(r, p)| match r {
+            Ok(b) => Ok(b),
+            // One at a time, with `again`'s retries, after the batch.
+            Err(object_store::Error::Generic { .. }) if self.remote() => self.get_opt(p),
+            Err(e) => Err(PipelineError::store(p.as_str(), e)),
+        })
+        .collect()
     }
 
     /// Every object under `prefix`, sorted by path.
     pub fn list(&self, prefix: &str) -> Result<Vec<Entry>> {
         let path = Self::path(prefix)?;
+        self.collect(prefix, || self.inner.list(Some(&path)))
+    }
+
+    /// The objects under `prefix` whose path sorts after `offset`, sorted by path: one
+    /// request per 1,000 objects listed on S3 (`start-after`), not a listing of the whole
+    /// prefix.
+    pub fn list_after(&self, prefix: &str, offset: &str) -> Result<Vec<Entry>> {
+        let path = Self::path(prefix)?;
+        let offset = Self::path(offset)?;
+        self.collect(prefix, || self.inner.list_with_offset(Some(&path), &offset))
+    }
+
+    /// Drain a listing into entries sorted by path.
+    fn collect(
+        &self,
+        prefix: &str,
+        listing: impl Fn() -> futures::stream::BoxStream<
+            'static,
+            object_store::Result<object_store::ObjectMeta>,
+        >,
+    ) -> Result<Vec<Entry>> {
         let mut out: Vec<Entry> = self
-            .block_on(async {
-                let mut s = self.inner.list(Some(&path));
-                let mut v = Vec::new();
-                while let Some(m) = s.next().await {
-                    let m = m?;
-                    v.push(Entry {
-                        path: m.location.to_string(),
-                        size: m.size,
-                        modified_unix: m.last_modified.timestamp(),
-                    });
-                }
-                Ok::<_, object_store::Error>(v)
+            .again(|| {
+                self.block_on(async {
+                    let mut s = listing();
+                    let mut v = Vec::new();
+                    while let Some(m) = s.next().await {
+                        let m = m?;
+                        v.push(Entry {
+                            path: m.location.to_string(),
+                            size: m.size,
+                            modified_unix: m.last_modified.timestamp(),
+                        });
+                    }
+                    Ok::<_, object_store::Error>(v)
+                })
             })
             .map_err(|e| PipelineError::store(prefix, e))?;
         out.sort_by(|a, b| a.path.cmp(&b.path));
@@ -355,7 +433,7 @@ impl Store {
 
     pub fn delete(&self, p: &str) -> Result<()> {
         let path = Self::path(p)?;
-        match self.block_on(self.inner.delete(&path)) {
+        match self.again(|| self.block_on(self.inner.delete(&path))) {
             Ok(()) | Err(object_store::Error::NotFound { .. }) => Ok(()),
             Err(e) => Err(PipelineError::store(p, e)),
         }

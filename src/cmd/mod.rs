@@ -58,10 +58,16 @@ pub fn open_existing_store(flag: Option<String>, recipe_store: Option<String>) -
     Ok(store)
 }
 
-/// Every command names each damaged log entry it read past (on stderr, so `--json` output
-/// stays clean), and says how to repair it.
+/// Every command names each damaged log entry it read past and each checkpoint it skipped
+/// (on stderr, so `--json` output stays clean), and says how to repair them.
 fn warn_damage(store: &Store, loc: &str) {
     let Ok(log) = Log::load(store) else { return };
+    for c in &log.checkpoint_problems {
+        eprintln!(
+            "warning: {loc}/{}: checkpoint {}; its entries are read one by one, `graspforge repair --store {loc}` rewrites it",
+            c.path, c.problem
+        );
+    }
     let damage = log.damage();
     for d in &damage {
         eprintln!("warning: {loc}/{}: {}", d.path, d.problem);

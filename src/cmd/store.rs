@@ -134,6 +134,16 @@ pub fn repair(a: RepairArgs, registry: Registry) -> Result<ExitCode> {
                 if t.files.len() == 1 { "" } else { "s" }
             );
         }
+        let would = if dry_run { "would " } else { "" };
+        for n in &r.restored {
+            println!("{would}restore entry {n:020} from its checkpoint");
+        }
+        for p in &r.checkpoints_removed {
+            println!("{would}remove checkpoint {p} (it fails a check; readers skip it)");
+        }
+        for p in &r.checkpoints_rewritten {
+            println!("rewrote checkpoint {p} from the entries");
+        }
         println!(
             "{} {} tombstone{}{}; the next `graspforge run` rebuilds the affected shards",
             if dry_run { "would write" } else { "wrote" },
@@ -187,6 +197,17 @@ pub fn gc(a: GcArgs, registry: Registry) -> Result<ExitCode> {
             g.bytes,
             g.kept_recent
         );
+        if !g.checkpoints_written.is_empty() {
+            println!(
+                "wrote {} missing log checkpoint{}",
+                g.checkpoints_written.len(),
+                if g.checkpoints_written.len() == 1 {
+                    ""
+                } else {
+                    "s"
+                }
+            );
+        }
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -8,8 +8,8 @@ use serde::Serialize;
 
 use crate::error::{PipelineError, Result};
 use crate::log::{
-    CommitEntry, CommittedFile, ENTRY_FORMAT, LOG_PREFIX, Log, Tombstone, Voids, entry_number,
-    salvage_paths,
+    CommitEntry, CommittedFile, ENTRY_FORMAT, LOG_PREFIX, Log, Tombstone, Voids, entry_bytes,
+    entry_number, entry_path, salvage_paths,
 };
 
 use super::*;
@@ -29,6 +29,8 @@ pub struct VerifyReport {
     pub tombstones: usize,
     pub files_checked: usize,
     pub bytes_checked: u64,
+    /// Entries a checkpoint holds (each also checked against its own file).
+    pub checkpointed_entries: u64,
     pub problems: Vec<Problem>,
 }
 
@@ -53,6 +55,12 @@ pub struct RepairReport {
     /// Committed files whose checksums were checked (0 without file checks).
     pub files_checked: usize,
     pub repaired: Vec<Repaired>,
+    /// Entries whose file was missing or undecodable, written back from a checkpoint's copy.
+    pub restored: Vec<u64>,
+    /// Checkpoints removed because they fail a check or disagree with the entries (readers
+    /// already skipped them); `rewritten` lists the ones written again from the entries.
+    pub checkpoints_removed: Vec<String>,
+    pub checkpoints_rewritten: Vec<String>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -62,6 +70,8 @@ pub struct GcReport {
     pub bytes: u64,
     pub kept_recent: usize,
     pub dry_run: bool,
+    /// Checkpoints gc wrote because none covered a whole block of entries yet.
+    pub checkpoints_written: Vec<String>,
 }
 
 /// A tombstone voiding `voids`, written now by this build.
@@ -161,7 +171,22 @@ impl Engine {
     /// readable entry is checked even when others are damaged.
     pub fn verify(&self) -> Result<VerifyReport> {
         let mut problems = Vec::new();
-        let log = Log::load(&self.store)?;
+        let log = Log::load_all(&self.store)?;
+        for c in &log.checkpoint_problems {
+            problems.push(Problem {
+                path: c.path.clone(),
+                problem: format!(
+                    "checkpoint {}; readers skip it, `graspforge repair` rewrites it",
+                    c.problem
+                ),
+            });
+        }
+        for (n, what) in &log.restorable {
+            problems.push(Problem {
+                path: entry_path(*n),
+                problem: format!("{what}; a checkpoint holds a sound copy, which readers use and `graspforge repair` writes back"),
+            });
+        }
         for e in self.store.list(LOG_PREFIX)? {
             if entry_number(&e.path).is_none() {
                 problems.push(Problem {
@@ -207,6 +232,7 @@ impl Engine {
             tombstones: log.tombstones.len(),
             files_checked: files.len(),
             bytes_checked,
+            checkpointed_entries: log.checkpoint_covered,
             problems,
         })
     }
@@ -221,7 +247,34 @@ impl Engine {
     /// missing or undecodable entry, the paths still legible in its bytes plus every file
     /// under `stages/` that no readable entry names. gc keeps every file a tombstone lists.
     pub fn repair(&self, check_files: bool, dry_run: bool) -> Result<RepairReport> {
-        let mut log = Log::load(&self.store)?;
+        let mut log = Log::load_all(&self.store)?;
+        // A checkpoint is a second copy of its entries: an entry file that is missing or
+        // garbled is written back from it (the only overwrite repair makes: the file held
+        // nothing readable, and every reader already takes the checkpoint's copy).
+        let mut restored = Vec::new();
+        for (n, what) in &log.restorable {
+            let entry = log.entry_at(*n).expect("a restorable entry is in the log");
+            if !dry_run {
+                let (p, b) = (entry_path(*n), entry_bytes(&entry));
+                if what == "missing" {
+                    self.store.put_if_absent(&p, b)?;
+                } else {
+                    self.store.put(&p, b)?;
+                }
+            }
+            restored.push(*n);
+        }
+        // Checkpoints that fail a check are derived data: remove them and write them again
+        // from the entries (where the log holds their block whole).
+        let mut checkpoints_removed = Vec::new();
+        for c in &log.checkpoint_problems {
+            if !dry_run {
+                self.store.delete(&c.path)?;
+            }
+            checkpoints_removed.push(c.path.clone());
+        }
+        checkpoints_removed.sort();
+        checkpoints_removed.dedup();
         let damage = log.damage();
         let mut unnamed: Vec<String> = Vec::new();
         if !damage.is_empty() {
@@ -281,11 +334,19 @@ impl Engine {
                 files,
             });
         }
+        let checkpoints_rewritten = if dry_run {
+            Vec::new()
+        } else {
+            log.write_missing_checkpoints(&self.store)?
+        };
         Ok(RepairReport {
             store: self.store.description().to_string(),
             dry_run,
             files_checked,
             repaired,
+            restored,
+            checkpoints_removed,
+            checkpoints_rewritten,
         })
     }
 
@@ -351,12 +412,18 @@ impl Engine {
                 );
             }
         }
+        let checkpoints_written = if dry_run {
+            Vec::new()
+        } else {
+            log.write_missing_checkpoints(&self.store)?
+        };
         Ok(GcReport {
             store: self.store.description().to_string(),
             removed,
             bytes,
             kept_recent,
             dry_run,
+            checkpoints_written,
         })
     }
 }
