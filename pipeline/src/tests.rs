@@ -264,6 +264,104 @@ fn the_dag_is_validated_before_anything_runs() {
     );
 }
 
+/// `numbers` whose shard 1 fails (with the same keys as `Numbers`, so a fixed build retries
+/// the same shards).
+struct Flaky;
+impl Stage for Flaky {
+    type Params = NumParams;
+    const INFO: StageInfo = info("numbers", &[], &[numbers_table]);
+    fn key_params(&self, p: &NumParams) -> serde_json::Value {
+        Numbers.key_params(p)
+    }
+    fn plan(&self, p: &NumParams, c: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
+        Numbers.plan(p, c)
+    }
+    fn run_shard(
+        &self,
+        p: &NumParams,
+        s: &ShardPlan,
+        c: &ShardContext,
+    ) -> Result<ShardOutput, StageError> {
+        match s.id.as_str() {
+            "1" => Err(StageError::new("disk on fire")),
+            _ => Numbers.run_shard(p, s, c),
+        }
+    }
+}
+
+/// Workers share failures through `_failed/`: a worker started after another's shard failed
+/// (a replacement) stops waiting for it at once instead of waiting out `--wait`; a shard
+/// blocked by a timeout is reported too; and the owner withdraws its reports when it tries
+/// again, so the retry is waited for and the run completes.
+#[test]
+fn workers_hear_of_failures_before_their_wait_runs_out() {
+    use crate::engine::Worker;
+    use std::time::{Duration, Instant};
+    let store = Store::memory();
+    let mut flaky = Registry::new();
+    flaky
+        .register(boxed(Flaky))
+        .register(boxed(Sums(&["numbers"])));
+    let opts = |w: &str, wait: u64| RunOptions {
+        threads: 1,
+        worker: Worker::parse(w).unwrap(),
+        wait: Duration::from_millis(wait),
+        ..RunOptions::default()
+    };
+    // numbers 0..6: worker 1/2 owns 1, 3, 5 (1 fails); sums over (0,1), (2,3), (4,5): worker
+    // 0/2 owns the first and the last, worker 1/2 the middle one, which waits for numbers 2.
+    let engine = Engine::new(store.clone(), flaky.clone());
+    let rep = engine
+        .run(&recipe(BOTH, &flaky).unwrap(), &opts("1/2", 300))
+        .unwrap();
+    assert_eq!(rep.stages[0].failed.len(), 1);
+    assert_eq!((rep.stages[1].built, rep.stages[1].blocked), (0, 1));
+    let reports = |store: &Store| -> Vec<String> {
+        store
+            .list("_failed")
+            .unwrap()
+            .into_iter()
+            .map(|e| e.path)
+            .collect()
+    };
+    assert_eq!(
+        reports(&store).len(),
+        2,
+        "the failure and the timed-out block: {:?}",
+        reports(&store)
+    );
+
+    let t0 = Instant::now();
+    let rep = engine
+        .run(&recipe(BOTH, &flaky).unwrap(), &opts("0/2", 60_000))
+        .unwrap();
+    assert!(
+        t0.elapsed() < Duration::from_secs(30),
+        "waited out --wait: {:?}",
+        t0.elapsed()
+    );
+    assert_eq!(
+        (rep.stages[1].built, rep.stages[1].blocked),
+        (1, 1),
+        "{:?}",
+        rep.stages[1]
+    );
+
+    // The owner retries with the fault gone: it withdraws its own reports first (the other
+    // worker's stays until that worker tries again), and then both finish.
+    let fixed = registry();
+    let engine = Engine::new(store.clone(), fixed.clone());
+    let r = recipe(BOTH, &fixed).unwrap();
+    let rep = engine.run(&r, &opts("1/2", 60_000)).unwrap();
+    assert!(!rep.failed(), "{:?}", rep.stages);
+    assert_eq!(reports(&store).len(), 1, "{:?}", reports(&store));
+    let rep = engine.run(&r, &opts("0/2", 60_000)).unwrap();
+    assert!(!rep.failed(), "{:?}", rep.stages);
+    assert_eq!(reports(&store), Vec::<String>::new());
+    let st = engine.status(&r).unwrap();
+    assert!(st.stages.iter().all(|s| s.missing == 0), "{:?}", st.stages);
+}
+
 #[test]
 fn a_failing_shard_fails_alone_and_blocks_only_its_readers() {
     struct Flaky;

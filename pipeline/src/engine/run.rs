@@ -306,7 +306,9 @@ impl Engine {
         } else {
             (0, Vec::new())
         };
-        let started_unix = now_unix();
+        if opts.worker.count > 1 {
+            self.withdraw_own_reports(&plans, opts.worker)?;
+        }
         let keys = shard_keys(&plans);
         let reader = StoreReader {
             store: &self.store,
@@ -370,7 +372,7 @@ impl Engine {
                 // began) will not arrive: the shards waiting on them are blocked now.
                 let (waiting, doomed): (Vec<&KeyedShard>, Vec<&KeyedShard>) =
                     if opts.worker.count > 1 && !waiting.is_empty() {
-                        let failed = self.failed_since(started_unix)?;
+                        let failed = self.failed_reports()?;
                         waiting.into_iter().partition(|s| {
                             !s.inputs
                                 .upstream
@@ -391,6 +393,13 @@ impl Engine {
                     } else {
                         bar.println(line);
                     }
+                    // Said like a failure, so the workers waiting on this shard stop too.
+                    self.say_failed(
+                        sp.name(),
+                        s,
+                        opts.worker,
+                        "blocked: an upstream shard it reads failed in another worker",
+                    );
                     results
                         .lock()
                         .expect("results lock")
@@ -474,6 +483,15 @@ impl Engine {
                             if opts.worker.count > 1 {
                                 self.say_failed(sp.name(), s, opts.worker, &f.error);
                             }
+                        } else if let ShardResult::Blocked(_) = &r
+                            && opts.worker.count > 1
+                        {
+                            self.say_failed(
+                                sp.name(),
+                                s,
+                                opts.worker,
+                                "blocked: its upstream shards did not arrive within --wait",
+                            );
                         }
                         results.lock().expect("results lock").push(r);
                     })
@@ -544,20 +562,43 @@ impl Engine {
         }
     }
 
-    /// (stage, key) of the shards some worker has said failed at or after `since` (one
-    /// listing). Older reports belong to earlier runs, whose failed shards are being retried.
-    fn failed_since(&self, since: u64) -> Result<std::collections::HashSet<(String, String)>> {
+    /// (stage, key) of the shards some worker has said failed or are blocked (one listing).
+    /// Reports of an earlier attempt at a shard are withdrawn by its owner when it starts
+    /// again (`withdraw_own_reports`), so what is listed is about the current attempt.
+    fn failed_reports(&self) -> Result<std::collections::HashSet<(String, String)>> {
         Ok(self
             .store
             .list(FAILED_PREFIX)?
             .into_iter()
-            .filter(|e| e.modified_unix >= since as i64 - 2)
             .filter_map(|e| {
                 let rest = e.path.strip_prefix(FAILED_PREFIX)?.strip_prefix('/')?;
                 let (stage, file) = rest.split_once('/')?;
                 Some((stage.to_string(), file.strip_suffix(".json")?.to_string()))
             })
             .collect())
+    }
+
+    /// A worker about to (re)try its shards first withdraws the failure reports earlier
+    /// attempts left for them, so that waiters wait for this attempt instead of giving up on
+    /// it. A worker started later than the failure (a replacement) still sees every report of
+    /// the other workers' shards.
+    fn withdraw_own_reports(&self, plans: &[StagePlan], worker: Worker) -> Result<()> {
+        let reports = self.failed_reports()?;
+        if reports.is_empty() {
+            return Ok(());
+        }
+        for sp in plans {
+            for (i, s) in sp.shards.iter().enumerate() {
+                if worker.owns(i) && reports.contains(&(sp.name().to_string(), s.key.hex())) {
+                    self.store.delete(&format!(
+                        "{FAILED_PREFIX}/{}/{}.json",
+                        sp.name(),
+                        s.key.hex()
+                    ))?;
+                }
+            }
+        }
+        Ok(())
     }
 
     /// `run --verify-inputs`: check the files of every committed shard this plan would

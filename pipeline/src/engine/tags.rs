@@ -78,7 +78,10 @@ impl Engine {
         let body = Bytes::from(serde_json::to_vec_pretty(&tag).expect("tags serialise"));
         if force {
             self.store.put(&path, body)?;
-        } else if !self.store.put_if_absent(&path, body)? {
+        } else if !self.store.put_if_absent(&path, body.clone())?
+            // A retried create may find its own first attempt there.
+            && self.store.get_opt(&path)?.as_deref() != Some(&body[..])
+        {
             return Err(PipelineError::Usage(format!(
                 "tag {name} already exists (use --force to move it)"
             )));
