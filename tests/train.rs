@@ -91,6 +91,16 @@ fn train_uses_train_and_val_scenes_only_commits_its_tables_and_is_cached() {
     for e in epochs {
         assert!(e["train"]["total"].as_f64().unwrap() > 0.0, "{e}");
         assert!(e["val"]["total"].as_f64().unwrap() > 0.0, "{e}");
+        // The epoch's timings come from the commit's provenance, not the table.
+        assert!(e["seconds"].as_f64().unwrap() > 0.0, "{e}");
+        assert!(
+            e["train_examples_per_second"].as_f64().unwrap() > 0.0,
+            "{e}"
+        );
+    }
+    let timings = &train_entry(&s)["provenance"]["timings"];
+    for key in ["epoch.0000.train_seconds", "epoch.0001.val_seconds"] {
+        assert!(timings[key].as_f64().unwrap() > 0.0, "{key}: {timings}");
     }
     let png = std::fs::read(dir.path().join("plots/training-loss.png")).unwrap();
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
@@ -157,7 +167,8 @@ fn train_uses_train_and_val_scenes_only_commits_its_tables_and_is_cached() {
         let name = stage["stage"].as_str().unwrap();
         assert_eq!(stale, name == "scores" || name == "train", "{stage}");
     }
-    // The same recipe in another store trains the same weights, byte for byte.
+    // The same recipe in another store, on one thread, writes the same train files (weights,
+    // metrics and config), byte for byte: no wall time sits in a table.
     let o = gf(
         dir.path(),
         &[
@@ -171,19 +182,20 @@ fn train_uses_train_and_val_scenes_only_commits_its_tables_and_is_cached() {
         ],
     );
     assert_eq!(code(&o), 0, "{}", text(&o));
-    let weights_file = |store: &str| {
-        let files = stage_files(&dir.path().join(store));
-        files
+    let train_files = |store: &str| {
+        let files: Vec<_> = stage_files(&dir.path().join(store))
             .into_iter()
-            .find(|(p, _)| p.starts_with("stages/train/") && p.contains("/model_weights-"))
-            .unwrap()
+            .filter(|(p, _)| p.starts_with("stages/train/"))
+            .collect();
+        assert_eq!(files.len(), 4, "{files:?}");
+        files
     };
-    assert_eq!(weights_file("s"), weights_file("s2"));
+    assert_eq!(train_files("s"), train_files("s2"));
 }
 
 /// A training run SIGKILLed after its second epoch checkpoint resumes from it: the rerun
-/// trains only the third epoch (the commit says where it resumed), ends with the same weights
-/// file, byte for byte, as a run that was never killed, has each epoch's metrics once, and
+/// trains only the third epoch (the commit says where it resumed), ends with the same train
+/// files (weights and metrics), byte for byte, as a run that was never killed, has each epoch's metrics once, and
 /// leaves no working file behind.
 #[test]
 fn a_killed_training_run_resumes_from_its_last_epoch_checkpoint() {
@@ -215,15 +227,16 @@ fn a_killed_training_run_resumes_from_its_last_epoch_checkpoint() {
         train_entry(&dir.path().join("clean"))["metrics"]["resumed_at_epoch"],
         0.0
     );
-    let weights = |store: &str| {
+    // Weights, metrics and config: the resumed run writes the same bytes as the clean one.
+    let train_files = |store: &str| -> Vec<_> {
         stage_files(&dir.path().join(store))
             .into_iter()
-            .find(|(p, _)| p.starts_with("stages/train/") && p.contains("/model_weights-"))
-            .unwrap()
+            .filter(|(p, _)| p.starts_with("stages/train/"))
+            .collect()
     };
     assert!(
-        weights("killed") == weights("clean"),
-        "resumed weights differ"
+        train_files("killed") == train_files("clean"),
+        "resumed train files differ"
     );
     let m = read_batches(&s, "train", "training_metrics");
     let mut seen: Vec<(u32, String)> = Vec::new();
@@ -249,7 +262,7 @@ fn a_killed_training_run_resumes_from_its_last_epoch_checkpoint() {
     assert_eq!(code(&o), 0, "{}", text(&o));
 
     // A checkpoint cut short is set aside, not fatal: training starts over and ends with the
-    // same weights.
+    // same files.
     let mut child = run_until_paused(
         dir.path(),
         &["run", r, "--store", "cut", "--quiet"],
@@ -266,7 +279,7 @@ fn a_killed_training_run_resumes_from_its_last_epoch_checkpoint() {
     let entry = train_entry(&dir.path().join("cut"));
     assert_eq!(entry["metrics"]["checkpoint_discarded"], 1.0, "{entry}");
     assert_eq!(entry["metrics"]["resumed_at_epoch"], 0.0, "{entry}");
-    assert!(weights("cut") == weights("clean"));
+    assert!(train_files("cut") == train_files("clean"));
 
     // A run killed and never resumed leaves a checkpoint that gc removes once it is older
     // than the grace period (and keeps while it is younger).

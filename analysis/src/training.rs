@@ -21,9 +21,10 @@ pub struct Epoch {
     pub val: Option<Terms>,
     /// Spearman of predicted vs true GCS at the val clouds' grasp centres.
     pub centre_spearman: Option<f64>,
-    pub train_examples_per_second: f64,
-    /// Train and val passes together.
-    pub seconds: f64,
+    /// From the commit's provenance; null for a commit that did not record its timings.
+    pub train_examples_per_second: Option<f64>,
+    /// Train and val passes together (provenance, as above).
+    pub seconds: Option<f64>,
 }
 
 #[derive(Debug, Clone, Copy, Serialize)]
@@ -46,6 +47,17 @@ pub struct TrainingReport {
 /// Read the committed metrics of the recipe's `train` stage.
 pub fn report(engine: &Engine, recipe: &Recipe) -> Result<TrainingReport, PipelineError> {
     let batches = engine.read_table(recipe, schema_stage(), schema::TRAINING_METRICS)?;
+    // Timings live in the commit's provenance (they differ run to run; the table doesn't).
+    let timings: std::collections::BTreeMap<String, f64> = engine
+        .committed(recipe, schema_stage())?
+        .into_iter()
+        .flat_map(|e| e.provenance.timings)
+        .collect();
+    let seconds = |epoch: u32, split: &str| {
+        timings
+            .get(&schema::epoch_seconds_key(epoch, split))
+            .copied()
+    };
     if batches.is_empty() {
         return Err(PipelineError::Usage(
             "no committed `train` shard in this store: run a recipe with [stages.train]".into(),
@@ -63,14 +75,12 @@ pub fn report(engine: &Engine, recipe: &Recipe) -> Result<TrainingReport, Pipeli
             col("split")?.as_string::<i32>().clone(),
         );
         let examples = col("examples")?.as_primitive::<UInt32Type>().clone();
-        let (aff, app, gr, tot, lr, secs, rate, rho) = (
+        let (aff, app, gr, tot, lr, rho) = (
             f("affordance")?,
             f("approach")?,
             f("grasp")?,
             f("total")?,
             f("lr")?,
-            f("wall_seconds")?,
-            f("examples_per_second")?,
             f("centre_spearman")?,
         );
         for i in 0..b.num_rows() {
@@ -89,12 +99,15 @@ pub fn report(engine: &Engine, recipe: &Recipe) -> Result<TrainingReport, Pipeli
                     train: t,
                     val: None,
                     centre_spearman: None,
-                    train_examples_per_second: 0.0,
-                    seconds: 0.0,
+                    train_examples_per_second: None,
+                    seconds: None,
                 });
             }
             let x = epochs.last_mut().expect("pushed");
-            x.seconds += secs.value(i);
+            let secs = seconds(e, split.value(i));
+            if let Some(s) = secs {
+                *x.seconds.get_or_insert(0.0) += s;
+            }
             match split.value(i) {
                 "val" => {
                     x.val = Some(t);
@@ -102,7 +115,7 @@ pub fn report(engine: &Engine, recipe: &Recipe) -> Result<TrainingReport, Pipeli
                 }
                 _ => {
                     x.train = t;
-                    x.train_examples_per_second = rate.value(i);
+                    x.train_examples_per_second = secs.map(|s| t.examples as f64 / s.max(1e-9));
                 }
             }
         }
@@ -124,7 +137,7 @@ pub fn render_text(r: &TrainingReport) -> String {
     let o = |x: Option<f64>, p: usize| x.map_or("-".to_string(), |v| format!("{v:.p$}"));
     for e in &r.epochs {
         s += &format!(
-            "{:>5}  {:>10.4}  {:>8}  {:>14}  {:>12}  {:>9}  {:>8}  {:>10.1}  {:>7.1}\n",
+            "{:>5}  {:>10.4}  {:>8}  {:>14}  {:>12}  {:>9}  {:>8}  {:>10}  {:>7}\n",
             e.epoch,
             e.train.total,
             o(e.val.map(|v| v.total), 4),
@@ -132,8 +145,8 @@ pub fn render_text(r: &TrainingReport) -> String {
             o(e.val.map(|v| v.approach), 5),
             o(e.val.map(|v| v.grasp), 5),
             o(e.centre_spearman, 3),
-            e.train_examples_per_second,
-            e.seconds
+            o(e.train_examples_per_second, 1),
+            o(e.seconds, 1)
         );
     }
     if let (Some(a), Some(b)) = (r.epochs.first(), r.epochs.last())

@@ -63,6 +63,9 @@ pub struct Provenance {
     pub wall_seconds: f64,
     pub committed_unix: u64,
     pub threads: usize,
+    /// The stage's own wall-clock figures (`ShardOutput::timings`); absent when it has none.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub timings: BTreeMap<String, f64>,
 }
 
 /// One commit: one shard of one stage.
@@ -722,6 +725,7 @@ mod tests {
                 wall_seconds: 0.0,
                 committed_unix: 0,
                 threads: 1,
+                timings: BTreeMap::new(),
             },
         }
     }

@@ -183,6 +183,10 @@ pub struct ShardOutput {
     pub tables: BTreeMap<String, Vec<RecordBatch>>,
     pub rejects: Vec<Reject>,
     pub metrics: BTreeMap<String, f64>,
+    /// Wall-clock figures of the shard's work (seconds, say of each training epoch). They
+    /// differ run to run, so no table or metric holds them: the engine records them in the
+    /// commit's provenance, beside the shard's own wall time.
+    pub timings: BTreeMap<String, f64>,
 }
 
 /// A parameter problem found by `Stage::check`, with the parameter's path inside the stage.

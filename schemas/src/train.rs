@@ -6,11 +6,17 @@ pub const TRAINING_METRICS: &str = "training_metrics";
 pub const MODEL_WEIGHTS: &str = "model_weights";
 pub const MODEL_CONFIG: &str = "model_config";
 
+/// The key, in the `train` commit's provenance `timings`, of the seconds an epoch's pass over
+/// a split (`train` or `val`) took: `epoch.0003.train_seconds`.
+pub fn epoch_seconds_key(epoch: u32, split: &str) -> String {
+    format!("epoch.{epoch:04}.{split}_seconds")
+}
+
 table! {
     pub fn training_metrics() {
         name: TRAINING_METRICS,
-        version: 2,
-        doc: "One row per (epoch, split): the loss terms averaged over the split's examples (train: during the epoch, as the weights moved; val: after it), with the learning rate and speed. Key: (epoch, split).",
+        version: 3,
+        doc: "One row per (epoch, split): the loss terms averaged over the split's examples (train: during the epoch, as the weights moved; val: after it), with the learning rate. Key: (epoch, split). How long each pass took differs run to run, so it is not here: it sits in the commit's provenance (`timings`), which `train-report` reads.",
         fields: vec![
             field("epoch", DataType::UInt32, false, "", "0-based"),
             field("split", DataType::Utf8, false, "", "`train` or `val`"),
@@ -20,8 +26,6 @@ table! {
             field("grasp", DataType::Float64, false, "", "masked BCE of the grasp logits against the IGS"),
             field("total", DataType::Float64, false, "", "the weighted sum (train.affordance_weight, approach_weight, grasp_weight)"),
             field("lr", DataType::Float64, false, "", "learning rate of the epoch"),
-            field("wall_seconds", DataType::Float64, false, "s", "time the epoch's pass over the split took (not part of any key; differs run to run)"),
-            field("examples_per_second", DataType::Float64, false, "1/s", "examples / wall_seconds"),
             field("centre_spearman", DataType::Float64, true, "", "val rows: Spearman correlation of the predicted affordance vs the true GCS at the grasp centres a cloud sees, averaged over the val clouds that have at least 3 such centres and not all of one GCS (null on train rows, and when no cloud qualifies)"),
         ],
     }

@@ -108,6 +108,22 @@ impl Engine {
         read_committed(&self.store, e, table)
     }
 
+    /// The commits of a stage's planned shards under `recipe`'s current keys, in plan order
+    /// (a shard not yet committed is left out).
+    pub fn committed(&self, recipe: &Recipe, stage: &str) -> Result<Vec<CommitEntry>> {
+        let plans = self.planned(recipe)?;
+        let sp = plans
+            .iter()
+            .find(|p| p.name() == stage)
+            .ok_or_else(|| PipelineError::Usage(format!("the recipe has no stage {stage}")))?;
+        let log = Log::load(&self.store)?;
+        Ok(sp
+            .shards
+            .iter()
+            .filter_map(|s| log.get(&s.key).cloned())
+            .collect())
+    }
+
     /// Read a committed table of a stage: every shard's batches, in plan order.
     pub fn read_table(
         &self,
@@ -115,17 +131,9 @@ impl Engine {
         stage: &str,
         table: &str,
     ) -> Result<Vec<RecordBatch>> {
-        let plans = self.planned(recipe)?;
-        let sp = plans
-            .iter()
-            .find(|p| p.name() == stage)
-            .ok_or_else(|| PipelineError::Usage(format!("the recipe has no stage {stage}")))?;
-        let log = Log::load(&self.store)?;
         let mut out = Vec::new();
-        for s in &sp.shards {
-            if let Some(e) = log.get(&s.key) {
-                out.extend(read_committed(&self.store, e, table)?);
-            }
+        for e in self.committed(recipe, stage)? {
+            out.extend(read_committed(&self.store, &e, table)?);
         }
         Ok(out)
     }

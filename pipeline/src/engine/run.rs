@@ -838,6 +838,7 @@ impl Engine {
                 wall_seconds: t0.elapsed().as_secs_f64(),
                 committed_unix: now_unix(),
                 threads,
+                timings: std::mem::take(&mut out.timings),
             },
         };
         let outcome = log

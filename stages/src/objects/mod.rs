@@ -327,7 +327,8 @@ impl Stage for Objects {
                 detail: e.to_string(),
             }),
         }
-        out.metrics
+        // Wall time is not content: provenance, not a metric that `diff` would compare.
+        out.timings
             .insert("seconds".into(), t0.elapsed().as_secs_f64());
         Ok(out)
     }

@@ -515,6 +515,12 @@ impl Stage for Train {
             }
         }
         out.metrics.insert("epochs".into(), p.epochs as f64);
+        // Wall time per pass, resumed epochs' included (their checkpoint kept it): provenance,
+        // not a table, so the same recipe writes the same bytes however fast it ran.
+        for r in &rows {
+            out.timings
+                .insert(schema::epoch_seconds_key(r.epoch, &r.split), r.wall_seconds);
+        }
         out.metrics
             .insert("resumed_at_epoch".into(), first_epoch as f64);
         if discarded {
@@ -557,21 +563,6 @@ impl Stage for Train {
             .array(
                 "lr",
                 Arc::new(Float64Array::from_iter_values(rows.iter().map(|r| r.lr))),
-            )
-            .map_err(err)?
-            .array(
-                "wall_seconds",
-                Arc::new(Float64Array::from_iter_values(
-                    rows.iter().map(|r| r.wall_seconds),
-                )),
-            )
-            .map_err(err)?
-            .array(
-                "examples_per_second",
-                Arc::new(Float64Array::from_iter_values(
-                    rows.iter()
-                        .map(|r| r.examples as f64 / r.wall_seconds.max(1e-9)),
-                )),
             )
             .map_err(err)?
             .array(
