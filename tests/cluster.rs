@@ -23,6 +23,8 @@ const DEMO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/datasets/recipes/demo.t
 /// The demo as it is, on 3 of its 8 scenes to keep the test short.
 const SCENES: &str = "scenes.count=3";
 const BUCKET: &str = "graspforge-test";
+/// Entries per log checkpoint in the S3 runs.
+const CHECKPOINT_EVERY: usize = 5;
 
 fn moto() -> Option<PathBuf> {
     let p = std::env::var_os("GRASPFORGE_MOTO")
@@ -127,6 +129,22 @@ impl Bucket {
         self.rt.block_on(self.s3.put(&path, body.into())).unwrap();
     }
 
+    /// The keys under `prefix`, sorted.
+    fn list(&self, prefix: &str) -> Vec<String> {
+        use futures::StreamExt;
+        let path = object_store::path::Path::parse(prefix).unwrap();
+        let mut keys: Vec<String> = self.rt.block_on(async {
+            let mut s = object_store::ObjectStore::list(&self.s3, Some(&path));
+            let mut v = Vec::new();
+            while let Some(m) = s.next().await {
+                v.push(m.unwrap().location.to_string());
+            }
+            v
+        });
+        keys.sort();
+        keys
+    }
+
     /// The commit log under `prefix`, as `local_commits` gives a local store's.
     fn commits(&self, prefix: &str) -> Vec<(String, String, String, Vec<String>)> {
         let mut out = Vec::new();
@@ -143,7 +161,9 @@ impl Bucket {
 
 /// A commit entry as (stage, shard id, key, files), each file with its checksum, so equal
 /// logs of verified stores mean byte-identical datasets.
-fn commit_row(v: &serde_json::Value) -> (String, String, String, Vec<String>) {
+type Row = (String, String, String, Vec<String>);
+
+fn commit_row(v: &serde_json::Value) -> Row {
     let files = v["files"]
         .as_array()
         .unwrap()
@@ -295,6 +315,9 @@ fn gf_s3(dir: &Path, port: u16, args: &[&str]) -> Command {
         .env("AWS_REGION", "us-east-1")
         .env("AWS_ENDPOINT", format!("http://127.0.0.1:{port}"))
         .env("AWS_ALLOW_HTTP", "true")
+        // Small checkpoint blocks, so the workers, gc and every reader write and read log
+        // checkpoints on the bucket (the demo commits a few dozen entries).
+        .env("GRASPFORGE_CHECKPOINT_EVERY", CHECKPOINT_EVERY.to_string())
         .env_remove("GRASPFORGE_PAUSE_AT");
     c
 }
@@ -304,27 +327,33 @@ fn output(c: &mut Command) -> Output {
 }
 
 fn worker(dir: &Path, port: u16, store: &str, i: usize) -> Command {
-    let w = format!("{i}/4");
-    let mut c = gf_s3(
-        dir,
-        port,
-        &[
-            "run",
-            DEMO,
-            "--store",
-            store,
-            "--set",
-            SCENES,
-            "--worker",
-            &w,
-            "--threads",
-            "1",
-            "--wait",
-            "300",
-            "--quiet",
-            "--json",
-        ],
-    );
+    worker_of(dir, port, store, DEMO, &["--set", SCENES], i, 4)
+}
+
+/// Worker `i` of `n` running `recipe` (with `extra` arguments) on `store`.
+fn worker_of(
+    dir: &Path,
+    port: u16,
+    store: &str,
+    recipe: &str,
+    extra: &[&str],
+    i: usize,
+    n: usize,
+) -> Command {
+    let w = format!("{i}/{n}");
+    let mut args = vec!["run", recipe, "--store", store];
+    args.extend_from_slice(extra);
+    args.extend([
+        "--worker",
+        &w,
+        "--threads",
+        "1",
+        "--wait",
+        "600",
+        "--quiet",
+        "--json",
+    ]);
+    let mut c = gf_s3(dir, port, &args);
     c.stdout(Stdio::piped()).stderr(Stdio::piped());
     c
 }
@@ -453,6 +482,20 @@ fn four_workers_on_s3_match_a_local_run_and_survive_faults() {
     let bucket = Bucket::new(server.port);
     let got = bucket.commits("clean");
     assert_eq!(got.len(), local.len(), "every shard committed exactly once");
+    // Every whole block of the log has its checkpoint (written by the worker that committed
+    // its last entry, or by gc), and verify checked each against the entries.
+    let blocks = bucket.list("clean/_checkpoints");
+    assert_eq!(blocks.len(), local.len() / CHECKPOINT_EVERY, "{blocks:?}");
+    let v = json(&output(&mut gf_s3(
+        d,
+        relay.port,
+        &["verify", "--store", &store, "--json"],
+    )));
+    assert_eq!(
+        v["checkpointed_entries"],
+        (blocks.len() * CHECKPOINT_EVERY) as u64,
+        "{v}"
+    );
     assert!(
         got == local,
         "the 4-worker S3 dataset differs from the local run's"
@@ -527,10 +570,9 @@ fn four_workers_on_s3_match_a_local_run_and_survive_faults() {
             "--json",
         ]));
         a.as_object_mut().unwrap().remove("store");
-        // Time spent is not content.
+        // Time spent is not content (and no metric holds any).
         for s in a["stages"].as_array_mut().unwrap() {
             s.as_object_mut().unwrap().remove("shard_seconds");
-            s["metrics"].as_object_mut().unwrap().remove("seconds");
         }
         a
     };
@@ -592,5 +634,122 @@ fn four_workers_on_s3_match_a_local_run_and_survive_faults() {
         text(&o).contains(&victim),
         "verify must name {victim}: {}",
         text(&o)
+    );
+}
+
+/// A tiny recipe that goes on to `train` and `evaluate` (as tests/evaluate.rs runs it).
+const EVAL_RECIPE: &str = "seed = 5\n[stages.objects]\nbuiltin_count = 10\n\
+     [stages.splits]\ntrain = 0.5\nval = 0.2\nnovel_objects = 0.3\nnovel_test = 0.5\n\
+     [stages.scenes]\ncount = 8\nmin_objects = 2\nmax_objects = 3\ntable_half = 0.25\n\
+     [stages.clouds]\nsv_views = 1\nresolution_scale = 0.2\n[stages.centres]\nper_object = 8\n\
+     [stages.candidates]\n[stages.collision]\nobject_cap = 0\n\
+     [stages.simulate]\nmax_trials_per_object = 4\n[stages.scores]\n\
+     [stages.train]\npreset = \"tiny\"\nepochs = 1\nbatch_size = 2\nclouds = \"both\"\n\
+     [stages.evaluate]\nmin_score = 0.0\nbaseline_samples = 8\nclutter_scenes = 2\n\
+     clutter_objects = 2\nclutter_max_rounds = 3\n[stages.eval_summary]\n";
+
+/// Training and evaluation on S3: 2 workers run a recipe through `train`, `evaluate` and
+/// `eval_summary` on the bucket (one of them waits at the train barrier for the other's
+/// labels) and commit the same bytes as a local run; the commands that read a model or an
+/// evaluation back (`train-report`, `eval-report`, `infer --model s3://...`) answer as they
+/// do on the local store.
+#[test]
+fn train_and_evaluate_on_s3_match_a_local_run() {
+    let Some(bin) = moto() else { return };
+    let server = Server::start(&bin);
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let r = write(d, "eval.toml", EVAL_RECIPE);
+    let r = r.to_str().unwrap();
+    let o = gf(d, &["run", r, "--store", "local", "--quiet"]);
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let local = local_commits(&d.join("local"));
+    for stage in ["train", "evaluate", "eval_summary"] {
+        assert!(local.iter().any(|c| c.0 == stage), "no {stage} commit");
+    }
+
+    let store = format!("s3://{BUCKET}/eval");
+    let kids = (0..2)
+        .map(|i| {
+            worker_of(d, server.port, &store, r, &[], i, 2)
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    finish(kids);
+    verify_ok(d, server.port, &store);
+    let got = Bucket::new(server.port).commits("eval");
+    let only = |a: &[Row], b: &[Row]| -> Vec<String> {
+        a.iter()
+            .filter(|r| !b.contains(r))
+            .map(|r| format!("{}/{} {:?}", r.0, r.1, r.3))
+            .collect()
+    };
+    assert!(
+        got == local,
+        "the S3 run's train and evaluate commits differ from the local run's:\n\
+         only on S3: {:#?}\nonly local: {:#?}",
+        only(&got, &local),
+        only(&local, &got)
+    );
+
+    let ask = |args: &[&str]| {
+        let o = output(&mut gf_s3(d, server.port, args));
+        assert_eq!(code(&o), 0, "{args:?}: {}", text(&o));
+        let mut j = json(&o);
+        if let Some(m) = j.as_object_mut() {
+            m.remove("store");
+        }
+        // Wall times (the train commit's provenance) differ run to run.
+        for e in j["epochs"].as_array_mut().into_iter().flatten() {
+            let e = e.as_object_mut().unwrap();
+            e.remove("seconds");
+            e.remove("train_examples_per_second");
+        }
+        j
+    };
+    for report in ["train-report", "eval-report"] {
+        let (a, b) = (
+            ask(&[report, "--store", &store, "--json"]),
+            ask(&[report, "--store", "local", "--json"]),
+        );
+        assert_eq!(a, b, "{report} of S3 and local differ");
+    }
+    let scene = {
+        let b = &read_batches(&d.join("local"), "evaluate", "evaluation_clouds")[0];
+        let c = b.column_by_name("scene_id").unwrap();
+        let s = arrow_array::cast::AsArray::as_string::<i32>(c)
+            .value(0)
+            .to_string();
+        if s.starts_with("clutter") {
+            "0000".to_string()
+        } else {
+            s
+        }
+    };
+    for (model, out) in [
+        (store.as_str(), "g-s3.parquet"),
+        ("local", "g-local.parquet"),
+    ] {
+        ask(&[
+            "infer",
+            "--model",
+            model,
+            "--scene",
+            &scene,
+            "--out",
+            out,
+            "--min-score",
+            "0",
+            "--json",
+        ]);
+    }
+    let (a, b) = (
+        std::fs::read(d.join("g-s3.parquet")).unwrap(),
+        std::fs::read(d.join("g-local.parquet")).unwrap(),
+    );
+    assert!(
+        !a.is_empty() && a == b,
+        "infer from the S3 model and the local one differ"
     );
 }

@@ -25,8 +25,8 @@ use super::*;
 /// The arguments of `graspforge infer` (its help text is on `Command` in main.rs).
 #[derive(Args)]
 pub struct InferArgs {
-    /// The store holding the trained model, and optionally a tag of it (`STORE:TAG`);
-    /// without a tag, the model of the store's last run.
+    /// The store holding the trained model (a folder or `s3://bucket/prefix`), and optionally
+    /// a tag of it (`STORE:TAG`); without a tag, the model of the store's last run.
     #[arg(long)]
     pub model: String,
     /// A cloud file: PLY with normals (nx, ny, nz), Parquet in the `clouds` schema, or npz
@@ -110,8 +110,13 @@ fn model_source(
     spec: &str,
     registry: Registry,
 ) -> Result<(Engine, graspforge_pipeline::engine::Snapshot)> {
-    let (path, tag) = match spec.rsplit_once(':') {
-        Some((p, t)) if !std::path::Path::new(spec).exists() => (p, Some(t)),
+    // The tag follows the last ':' after any `scheme://` (`s3://bucket/prefix:v1`).
+    let after_scheme = spec.find("://").map_or(0, |i| i + 3);
+    let (path, tag) = match spec[after_scheme..].rfind(':') {
+        Some(i) if !std::path::Path::new(spec).exists() => {
+            let i = after_scheme + i;
+            (&spec[..i], Some(&spec[i + 1..]))
+        }
         _ => (spec, None),
     };
     let engine = Engine::new(open_existing_store(Some(path.to_string()), None)?, registry);
