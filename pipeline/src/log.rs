@@ -379,16 +379,26 @@ impl Log {
     }
 
     /// Write the checkpoint of entries `from..upto` if this log holds every one of them.
-    /// Returns its path when this call created it; None when the block is incomplete or the
-    /// checkpoint exists already.
+    /// Returns its path when this call created it; None when the block is incomplete, would
+    /// not read back as these entries, or exists already.
     pub fn write_checkpoint(&self, store: &Store, from: u64, upto: u64) -> Result<Option<String>> {
         let Some(values) = self.block_values(from, upto) else {
             return Ok(None);
         };
+        let bytes = checkpoint::encode(from, upto, &values);
+        // A reader must get these entries back. One whose JSON does not decode (a NaN metric
+        // is written as null) would make a block every reader skips: leave the range to be
+        // read entry by entry instead.
+        let reads_back = checkpoint::decode(from, upto, &bytes).is_ok_and(|got| {
+            got.into_iter().all(|(n, v)| {
+                decode_value(&entry_path(n), v.clone()).is_ok_and(|e| entry_value(&e) == v)
+            })
+        });
+        if !reads_back {
+            return Ok(None);
+        }
         let path = checkpoint_path(from, upto);
-        Ok(store
-            .put_if_absent(&path, checkpoint::encode(from, upto, &values))?
-            .then_some(path))
+        Ok(store.put_if_absent(&path, bytes)?.then_some(path))
     }
 
     /// Write every checkpoint block (`checkpoint_every()` entries) below `next` that no
@@ -918,6 +928,26 @@ mod tests {
             [cps[0].clone()]
         );
         assert_eq!(store.get(&cps[0]).unwrap(), cp);
+    }
+
+    /// A block is written only if it reads back as the entries it holds: one entry whose JSON
+    /// would not decode (a NaN metric becomes null) leaves its block unwritten, and readers
+    /// read that range entry by entry rather than skip a bad block with a warning.
+    #[test]
+    fn a_block_that_would_not_read_back_is_not_written() {
+        let store = Store::memory();
+        let mut log = Log::load(&store).unwrap();
+        for i in 0..999 {
+            log.commit(&store, entry(i)).unwrap();
+        }
+        let mut bad = entry(999);
+        bad.metrics.insert("loss".into(), f64::NAN);
+        log.commit(&store, bad).unwrap();
+        assert!(store.list(CHECKPOINT_PREFIX).unwrap().is_empty());
+        assert_eq!(log.write_checkpoint(&store, 0, 1000).unwrap(), None);
+        let fresh = Log::load(&store).unwrap();
+        assert!(fresh.checkpoint_problems.is_empty());
+        assert_eq!(fresh.from_checkpoints, 0);
     }
 
     /// An entry file lost or garbled under a checkpoint is not lost: both readers take the

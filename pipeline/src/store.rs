@@ -185,7 +185,11 @@ impl Store {
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_nanos());
         let probe = format!("_meta/probe/{}-{nanos}", std::process::id());
-        let first = self.put_if_absent(&probe, Bytes::from_static(b"1"))?;
+        let token = Bytes::from(probe.clone());
+        // The name is this process's own, so an object already there when the first create
+        // says "exists" is that create's own earlier attempt (retried by `again`).
+        let first = self.put_if_absent(&probe, token.clone())?
+            || self.get_opt(&probe)?.as_ref() == Some(&token);
         let second = self.put_if_absent(&probe, Bytes::from_static(b"2"))?;
         self.delete(&probe)?;
         if first && !second {

@@ -287,6 +287,11 @@ impl Engine {
     /// Run `recipe`: every shard not yet committed is computed, written and committed.
     pub fn run(&self, recipe: &Recipe, opts: &RunOptions) -> Result<RunReport> {
         let plans = self.replan(recipe)?;
+        // First, before anything slow (the log load, --verify-inputs): the window in which a
+        // waiter can still read a report an earlier attempt of this worker left is this short.
+        if opts.worker.count > 1 {
+            self.withdraw_own_reports(&plans, opts.worker)?;
+        }
         let record = serde_json::to_vec_pretty(&recipe.record()).expect("records serialise");
         // Written only when it changes, so a run with nothing to do writes nothing (and works
         // on a read-only store).
@@ -306,9 +311,6 @@ impl Engine {
         } else {
             (0, Vec::new())
         };
-        if opts.worker.count > 1 {
-            self.withdraw_own_reports(&plans, opts.worker)?;
-        }
         let keys = shard_keys(&plans);
         let reader = StoreReader {
             store: &self.store,
@@ -368,16 +370,18 @@ impl Engine {
                         .iter()
                         .partition(|s| s.inputs.upstream.iter().all(|u| l.contains(&u.key)))
                 };
-                // Upstream shards another worker has failed (and said so since this run
-                // began) will not arrive: the shards waiting on them are blocked now.
+                // Upstream shards another worker has failed (and said so) will not arrive:
+                // the shards waiting on them are blocked now. Only missing upstream counts:
+                // a report left for a shard that has since been committed is stale.
                 let (waiting, doomed): (Vec<&KeyedShard>, Vec<&KeyedShard>) =
                     if opts.worker.count > 1 && !waiting.is_empty() {
                         let failed = self.failed_reports()?;
+                        let l = log.lock().expect("log lock");
                         waiting.into_iter().partition(|s| {
-                            !s.inputs
-                                .upstream
-                                .iter()
-                                .any(|u| failed.contains(&(u.stage.clone(), u.key.hex())))
+                            !s.inputs.upstream.iter().any(|u| {
+                                !l.contains(&u.key)
+                                    && failed.contains(&(u.stage.clone(), u.key.hex()))
+                            })
                         })
                     } else {
                         (waiting, Vec::new())
@@ -814,7 +818,11 @@ impl Engine {
             });
         }
         faults::point("after-files");
+        // A metric that is not a number is unknown, and an unknown is absent, never a zero;
+        // JSON has no NaN, so it would also make the entry unreadable.
         let mut metrics = std::mem::take(&mut out.metrics);
+        metrics.retain(|_, v| v.is_finite());
+        out.timings.retain(|_, v| v.is_finite());
         for (r, n) in by_reason {
             metrics.insert(format!("rejects.{r}"), n as f64);
         }
