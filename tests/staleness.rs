@@ -188,9 +188,24 @@ fn tags_record_versions() {
     for s in t["stages"]["objects"].as_array().unwrap() {
         assert!(c.iter().any(|x| x.2 == s["key"].as_str().unwrap()));
     }
+    // Tagging the same dataset again is idempotent: the tag stays as it was.
+    let tag_file = || std::fs::read(dir.path().join("s/_tags/v1.json")).unwrap();
+    let before = tag_file();
+    let o = gf(dir.path(), &["tag", "v1", "--store", "s", "--json"]);
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    assert_eq!(json(&o)["created_unix"], t["created_unix"]);
+    assert_eq!(tag_file(), before);
+    // Once the dataset has changed, the tag is not moved without --force.
+    let recipe = builtin_recipe(dir.path(), 4);
+    let r = recipe.to_str().unwrap();
+    assert_eq!(
+        code(&gf(dir.path(), &["run", r, "--store", "s", "--quiet"])),
+        0
+    );
     let o = gf(dir.path(), &["tag", "v1", "--store", "s"]);
     assert_eq!(code(&o), 2, "{}", text(&o));
-    assert!(text(&o).contains("already exists"));
+    assert!(text(&o).contains("already exists"), "{}", text(&o));
+    assert_eq!(tag_file(), before);
     assert_eq!(
         code(&gf(dir.path(), &["tag", "v1", "--store", "s", "--force"])),
         0
@@ -200,5 +215,5 @@ fn tags_record_versions() {
         2
     );
     let o = gf(dir.path(), &["tag", "--list", "--store", "s"]);
-    assert!(text(&o).contains("v1\t3 shards\tcomplete"), "{}", text(&o));
+    assert!(text(&o).contains("v1\t4 shards\tcomplete"), "{}", text(&o));
 }

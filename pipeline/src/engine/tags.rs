@@ -78,13 +78,31 @@ impl Engine {
         let body = Bytes::from(serde_json::to_vec_pretty(&tag).expect("tags serialise"));
         if force {
             self.store.put(&path, body)?;
-        } else if !self.store.put_if_absent(&path, body.clone())?
-            // A retried create may find its own first attempt there.
-            && self.store.get_opt(&path)?.as_deref() != Some(&body[..])
-        {
-            return Err(PipelineError::Usage(format!(
-                "tag {name} already exists (use --force to move it)"
-            )));
+        } else if !self.store.put_if_absent(&path, body)? {
+            // A tag that already records this very dataset (the same recipe and shards; only
+            // its creation time may differ) is left as it is: tagging is idempotent, and so
+            // a create retried after a dropped connection finds its own first attempt.
+            let existing = self.store.get(&path)?;
+            let same = |b: &[u8]| -> Option<serde_json::Value> {
+                let mut v: serde_json::Value = serde_json::from_slice(b).ok()?;
+                v.as_object_mut()?.remove("created_unix");
+                Some(v)
+            };
+            let mine = serde_json::to_vec(&tag).expect("tags serialise");
+            match (same(&existing), same(&mine)) {
+                (Some(a), Some(b)) if a == b => {
+                    return serde_json::from_slice(&existing).map_err(|e| PipelineError::Corrupt {
+                        path,
+                        message: e.to_string(),
+                    });
+                }
+                _ => {
+                    return Err(PipelineError::Usage(format!(
+                        "tag {name} already exists and records another dataset (use --force \
+                         to move it)"
+                    )));
+                }
+            }
         }
         Ok(tag)
     }
