@@ -264,10 +264,10 @@ fn the_dag_is_validated_before_anything_runs() {
     );
 }
 
-/// `numbers` whose shard 1 fails (with the same keys as `Numbers`, so a fixed build retries
-/// the same shards).
-struct Flaky;
-impl Stage for Flaky {
+/// `numbers` whose shard 1 fails, and with `PANICS` whose shard 4 panics too (with the same
+/// keys as `Numbers`, so a fixed build retries the same shards).
+struct Flaky<const PANICS: bool>;
+impl<const PANICS: bool> Stage for Flaky<PANICS> {
     type Params = NumParams;
     const INFO: StageInfo = info("numbers", &[], &[numbers_table]);
     fn key_params(&self, p: &NumParams) -> serde_json::Value {
@@ -284,6 +284,7 @@ impl Stage for Flaky {
     ) -> Result<ShardOutput, StageError> {
         match s.id.as_str() {
             "1" => Err(StageError::new("disk on fire")),
+            "4" if PANICS => panic!("bug in shard 4"),
             _ => Numbers.run_shard(p, s, c),
         }
     }
@@ -300,7 +301,7 @@ fn workers_hear_of_failures_before_their_wait_runs_out() {
     let store = Store::memory();
     let mut flaky = Registry::new();
     flaky
-        .register(boxed(Flaky))
+        .register(boxed(Flaky::<false>))
         .register(boxed(Sums(&["numbers"])));
     let opts = |w: &str, wait: u64| RunOptions {
         threads: 1,
@@ -364,28 +365,8 @@ fn workers_hear_of_failures_before_their_wait_runs_out() {
 
 #[test]
 fn a_failing_shard_fails_alone_and_blocks_only_its_readers() {
-    struct Flaky;
-    impl Stage for Flaky {
-        type Params = NumParams;
-        const INFO: StageInfo = info("numbers", &[], &[numbers_table]);
-        fn plan(&self, p: &NumParams, c: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
-            Numbers.plan(p, c)
-        }
-        fn run_shard(
-            &self,
-            p: &NumParams,
-            s: &ShardPlan,
-            c: &ShardContext,
-        ) -> Result<ShardOutput, StageError> {
-            match s.id.as_str() {
-                "1" => Err(StageError::new("disk on fire")),
-                "4" => panic!("bug in shard 4"),
-                _ => Numbers.run_shard(p, s, c),
-            }
-        }
-    }
     let mut reg = Registry::new();
-    reg.register(boxed(Flaky))
+    reg.register(boxed(Flaky::<true>))
         .register(boxed(Sums(&["numbers"])));
     let engine = Engine::new(Store::memory(), reg.clone());
     let rep = engine

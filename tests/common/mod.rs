@@ -8,6 +8,18 @@ use std::process::{Command, Output, Stdio};
 
 use graspforge_datasets::mesh::write_stl;
 
+/// A recipe small enough for a test that runs every stage through `train`, `evaluate` and
+/// `eval_summary` (tests/evaluate.rs, and on S3 tests/cluster.rs).
+pub const EVAL_RECIPE: &str = "seed = 5\n[stages.objects]\nbuiltin_count = 10\n\
+     [stages.splits]\ntrain = 0.5\nval = 0.2\nnovel_objects = 0.3\nnovel_test = 0.5\n\
+     [stages.scenes]\ncount = 8\nmin_objects = 2\nmax_objects = 3\ntable_half = 0.25\n\
+     [stages.clouds]\nsv_views = 1\nresolution_scale = 0.2\n[stages.centres]\nper_object = 8\n\
+     [stages.candidates]\n[stages.collision]\nobject_cap = 0\n\
+     [stages.simulate]\nmax_trials_per_object = 4\n[stages.scores]\n\
+     [stages.train]\npreset = \"tiny\"\nepochs = 1\nbatch_size = 2\nclouds = \"both\"\n\
+     [stages.evaluate]\nmin_score = 0.0\nbaseline_samples = 8\nclutter_scenes = 2\n\
+     clutter_objects = 2\nclutter_max_rounds = 3\n[stages.eval_summary]\n";
+
 pub fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_graspforge"))
 }
