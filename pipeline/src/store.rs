@@ -185,11 +185,7 @@ impl Store {
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_nanos());
         let probe = format!("_meta/probe/{}-{nanos}", std::process::id());
-        let token = Bytes::from(probe.clone());
-        // The name is this process's own, so an object already there when the first create
-        // says "exists" is that create's own earlier attempt (retried by `again`).
-        let first = self.put_if_absent(&probe, token.clone())?
-            || self.get_opt(&probe)?.as_ref() == Some(&token);
+        let first = self.put_if_absent(&probe, Bytes::from_static(b"1"))?;
         let second = self.put_if_absent(&probe, Bytes::from_static(b"2"))?;
         self.delete(&probe)?;
         if first && !second {
@@ -329,16 +325,23 @@ impl Store {
             mode: PutMode::Create,
             ..Default::default()
         };
-        // A retried create whose first attempt did reach the server answers "already exists":
-        // the caller then reads what is there (the log reads its own entry back, and sees the
-        // key committed).
+        let mut attempts = 0;
         match self.again(|| {
+            attempts += 1;
             self.block_on(
                 self.inner
                     .put_opts(&path, PutPayload::from(data.clone()), opts.clone()),
             )
         }) {
             Ok(_) => Ok(true),
+            // A create retried by `again` whose failed-looking first attempt did reach the
+            // server finds that attempt: the object holds exactly these bytes, so this call
+            // created it.
+            Err(object_store::Error::AlreadyExists { .. })
+                if attempts > 1 && self.get_opt(p)?.as_deref() == Some(&data[..]) =>
+            {
+                Ok(true)
+            }
             Err(object_store::Error::AlreadyExists { .. }) => Ok(false),
             Err(e) => Err(PipelineError::store(p, e)),
         }

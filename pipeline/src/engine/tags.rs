@@ -80,8 +80,7 @@ impl Engine {
             self.store.put(&path, body)?;
         } else if !self.store.put_if_absent(&path, body)? {
             // A tag that already records this very dataset (the same recipe and shards; only
-            // its creation time may differ) is left as it is: tagging is idempotent, and so
-            // a create retried after a dropped connection finds its own first attempt.
+            // its creation time may differ) is left as it is: tagging is idempotent.
             let existing = self.store.get(&path)?;
             let same = |b: &[u8]| -> Option<serde_json::Value> {
                 let mut v: serde_json::Value = serde_json::from_slice(b).ok()?;
