@@ -47,14 +47,23 @@ impl Recorder {
         }
     }
 
-    fn render(&self, w: &PhysicsWorld, phase: Phase, target: RigidBodyHandle) -> Vec<u8> {
+    /// The world as the fixed camera sees it: `frame_drop` (the `Observer`'s) moves the
+    /// camera up in the simulation's frame by as much as that frame went down.
+    fn render(
+        &self,
+        w: &PhysicsWorld,
+        phase: Phase,
+        target: RigidBodyHandle,
+        frame_drop: f32,
+    ) -> Vec<u8> {
         let (cw, ch) = (self.camera.width, self.camera.height);
         let light = Vec3::new(-0.3, -0.5, 0.8).normalize();
         let mut rgb = vec![0u8; (cw * ch * 3) as usize];
         let qp = w.query_pipeline_with_filter(QueryFilter::default());
         for v in 0..ch {
             for u in 0..cw {
-                let ray = self.camera.ray(u, v);
+                let mut ray = self.camera.ray(u, v);
+                ray.origin.z += frame_drop;
                 let px = ((v * cw + u) * 3) as usize;
                 let Some((h, hit)) = qp.cast_ray_and_get_normal(&ray, 5.0, true) else {
                     rgb[px..px + 3].copy_from_slice(&[235, 238, 242]);
@@ -96,10 +105,16 @@ impl Recorder {
 }
 
 impl Observer for Recorder {
-    fn step(&mut self, world: &PhysicsWorld, phase: Phase, target: RigidBodyHandle) {
+    fn step(
+        &mut self,
+        world: &PhysicsWorld,
+        phase: Phase,
+        target: RigidBodyHandle,
+        frame_drop: f32,
+    ) {
         self.steps += 1;
         if (self.steps - 1).is_multiple_of(self.every) {
-            let rgb = self.render(world, phase, target);
+            let rgb = self.render(world, phase, target, frame_drop);
             self.frames.push(Frame {
                 step: self.steps,
                 phase,

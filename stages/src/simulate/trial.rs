@@ -153,9 +153,18 @@ impl TrialResult {
     }
 }
 
-/// Called after every step (rapier-style hook; no-op by default).
+/// Called after every step (rapier-style hook; no-op by default). `frame_drop`: how far the
+/// simulation's frame has gone down in the world (`released` simulates the table's descent in
+/// the table's frame), so a point of `world` is that much lower in the world.
 pub trait Observer {
-    fn step(&mut self, _world: &PhysicsWorld, _phase: Phase, _target: RigidBodyHandle) {}
+    fn step(
+        &mut self,
+        _world: &PhysicsWorld,
+        _phase: Phase,
+        _target: RigidBodyHandle,
+        _frame_drop: f32,
+    ) {
+    }
 }
 
 pub struct NoObserver;
@@ -189,6 +198,10 @@ struct World {
     /// is remembered.
     last_touch: [Option<u32>; 2],
     memory_steps: u32,
+    /// How far the table has gone down (`released`), m. The world is simulated in the table's
+    /// frame (`run` says why), where the table stands still: world heights are this much
+    /// lower than the simulation's.
+    frame_drop: f32,
 }
 
 /// Insert object `b` into `w` at its pose: dynamic with its mass properties (or fixed), one
@@ -296,7 +309,6 @@ fn build(
     pose: &Pose,
     start: &Pose,
     p: &SimulateParams,
-    table_kinematic: bool,
 ) -> Option<World> {
     let mut w = PhysicsWorld::new();
     w.gravity = Vec3::new(0.0, 0.0, -9.81);
@@ -319,11 +331,7 @@ fn build(
     ip.normalized_prediction_distance = p.contact_prediction as f32;
     let groups = |m: Group, f: Group| InteractionGroups::new(m, f, InteractionTestMode::And);
     let th = scene.support.table_half as f32;
-    let table = w.insert_body(if table_kinematic {
-        RigidBodyBuilder::kinematic_position_based().translation(Vec3::new(0.0, 0.0, -0.05))
-    } else {
-        RigidBodyBuilder::fixed().translation(Vec3::new(0.0, 0.0, -0.05))
-    });
+    let table = w.insert_body(RigidBodyBuilder::fixed().translation(Vec3::new(0.0, 0.0, -0.05)));
     w.insert_collider(
         ColliderBuilder::cuboid(th, th, 0.05)
             .friction(scene.support.table_friction as f32)
@@ -408,6 +416,7 @@ fn build(
         steps: 0,
         last_touch: [None; 2],
         memory_steps: (p.contact_memory / p.dt).round() as u32,
+        frame_drop: 0.0,
     })
 }
 
@@ -424,7 +433,7 @@ impl World {
                 self.last_touch[k] = Some(self.steps);
             }
         }
-        obs.step(&self.w, phase, self.target());
+        obs.step(&self.w, phase, self.target(), self.frame_drop);
         // Stable: every dynamic body finite and slower than the explosion limit.
         self.w.bodies.iter().all(|(_, b)| {
             !b.is_dynamic()
@@ -550,8 +559,9 @@ impl World {
             })
             .fold(0.0, f32::max)
     }
+    /// The target's height in the world (`frame_drop`).
     fn target_z(&self) -> f32 {
-        self.w.bodies[self.target()].translation().z
+        self.w.bodies[self.target()].translation().z - self.frame_drop
     }
     /// Measure displacements from where the objects are now.
     fn rebase(&mut self) {
@@ -577,7 +587,9 @@ impl World {
     fn max_other_displacement(&self) -> f32 {
         self.objects[1..]
             .iter()
-            .map(|&(_, b, p0)| (self.w.bodies[b].translation() - p0).length())
+            .map(|&(_, b, p0)| {
+                (self.w.bodies[b].translation() - Vec3::Z * self.frame_drop - p0).length()
+            })
             .fold(0.0, f32::max)
     }
 }
@@ -604,7 +616,7 @@ pub fn run(
         pose.translation + pose.rotation * Vec3::Z * back,
         pose.rotation,
     );
-    let mut s = build(scene, target, g, pose, &start, p, released)?;
+    let mut s = build(scene, target, g, pose, &start, p)?;
     // Where the gripper starts must be free: contacts are only known after a step, so the
     // first step decides (nothing has moved much in one step). Then the scene settles in this
     // integrator for `settle_time` with the gripper at its start, so the small penetrations
@@ -727,18 +739,36 @@ pub fn run(
         );
     }
     if released {
-        // The table goes down; the gripper stays.
+        // The table goes down and the gripper stays, simulated in the table's frame: there
+        // the table stands still and the gripper rises at the table's speed, and every
+        // dynamic body starts with that speed upwards (at rest in the world when the table
+        // starts down). Physics is the same in a frame moving at constant velocity, and a
+        // still table costs half as much to solve as a moving one, whose every contact
+        // involves the one body. Objects `influence_margin` fixed stay where they are on the
+        // table, so they go down with it in the world, as resting objects do.
         let n = (p.released_duration as f32 / dt).ceil() as u32;
-        let t0 = s.w.bodies[s.table].translation();
+        let v = p.released_table_speed as f32;
         let zs = s.target_z();
         let failed = match (on[0] || on[1], other) {
             (false, true) => Outcome::OtherObject,
             (false, false) => Outcome::Empty,
             (true, _) => Outcome::Dropped,
         };
+        let handles: Vec<RigidBodyHandle> =
+            s.w.bodies
+                .iter()
+                .filter(|(_, b)| b.is_dynamic())
+                .map(|(h, _)| h)
+                .collect();
+        for h in handles {
+            let b = &mut s.w.bodies[h];
+            let up = b.linvel() + Vec3::Z * v;
+            b.set_linvel(up, true);
+        }
         for i in 1..=n {
-            let at = t0 - Vec3::Z * (p.released_table_speed as f32 * dt * i as f32);
-            s.w.bodies[s.table].set_next_kinematic_translation(at);
+            s.frame_drop = v * dt * i as f32;
+            let at = Pose::from_parts(pose.translation + Vec3::Z * s.frame_drop, pose.rotation);
+            s.w.bodies[s.palm].set_next_kinematic_position(at);
             step!(Phase::LowerTable);
             // Decided early: the target has fallen `released_decided_margin` past the
             // threshold and neither finger touches it (within `contact_memory`, as `grip`
@@ -884,6 +914,49 @@ mod tests {
         assert!(
             sooner.contains("empty") && sooner.contains("dropped"),
             "decided early: {sooner:?}"
+        );
+    }
+
+    /// `released` is simulated in the table's frame and reports in the world's: a held cube
+    /// stays where it was while the table goes down, a fixed object far off on the table goes
+    /// down with it, and a cube the fingers miss goes down too, decided early.
+    #[test]
+    fn a_released_trial_reports_world_heights() {
+        let p = SimulateParams::default();
+        let s = TrialScene {
+            bodies: vec![
+                block(1, [0.025; 3], 0.1, 1.0, Vec3::new(0.0, 0.0, 0.025)),
+                block(2, [0.025; 3], 0.1, 1.0, Vec3::new(-0.4, 0.3, 0.025)),
+            ],
+            support: SceneSupport::default(),
+        };
+        let g = fetch();
+        let held = run(
+            &s,
+            1,
+            &g,
+            &from_above(0.05, 0.03),
+            Procedure::Released,
+            &p,
+            &mut NoObserver,
+        )
+        .unwrap();
+        assert_eq!(held.outcome, Outcome::Success, "{held:?}");
+        assert!(held.height_change.abs() < 0.01, "{held:?}");
+        let descent = (p.released_table_speed * p.released_duration) as f32;
+        assert!(
+            (held.max_other_displacement - descent).abs() < 1e-3,
+            "the far cube went down {} with the table's {descent}: {held:?}",
+            held.max_other_displacement
+        );
+        // 10 cm to the side: the fingers close on air over the table.
+        let mut beside = from_above(0.05, 0.03);
+        beside.translation.y += 0.1;
+        let missed = run(&s, 1, &g, &beside, Procedure::Released, &p, &mut NoObserver).unwrap();
+        assert_eq!(missed.outcome, Outcome::Empty, "{missed:?}");
+        assert!(
+            missed.height_change < p.released_threshold as f32 && missed.steps < held.steps,
+            "{missed:?}"
         );
     }
 
