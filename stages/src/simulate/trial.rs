@@ -22,7 +22,8 @@
 //!   `rise_tolerance`.
 //! - `released` (the authors' test): the gripper closes at the grasp pose and stays there while
 //!   the table is lowered 0.002 m per 0.01 s for 1 s; success if the target's height changes by
-//!   at least −0.10 m.
+//!   at least −0.10 m. The descent is simulated in the table's frame (the gripper rises
+//!   instead) and reported in the world's.
 //!
 //! The squeeze is the gripper's finger force, at most `grip_force_per_weight` × the target's
 //! weight: a rigid Coulomb grip holds whatever the squeeze above μ · 2F ≥ the load, and 60 N on
