@@ -36,6 +36,7 @@ use rapier3d::prelude::{PhysicsWorld, RigidBodyHandle};
 #[derive(Default)]
 struct PhaseClock {
     last: Option<Instant>,
+    first: bool,
     /// phase → (steps, seconds, dynamic bodies, contact points, contact pairs; summed over steps)
     per: BTreeMap<String, (u64, f64, u64, u64, u64)>,
 }
@@ -54,7 +55,14 @@ impl Observer for PhaseClock {
                 .map(|m| m.data.solver_contacts.len() as u64)
                 .sum::<u64>();
         }
-        let e = self.per.entry(format!("{phase:?}")).or_default();
+        // The first step of a trial also pays for building its world.
+        let name = if self.first {
+            "build+step 1".to_string()
+        } else {
+            format!("{phase:?}")
+        };
+        self.first = false;
+        let e = self.per.entry(name).or_default();
         e.0 += 1;
         e.1 += dt;
         e.2 += dynamic;
@@ -226,6 +234,7 @@ fn main() -> Result<(), Box<dyn Error>> {
             let t0 = Instant::now();
             for (scene, t, pose) in &trials {
                 clock.last = Some(Instant::now());
+                clock.first = true;
                 let r = run(scene, *t, &g, pose, procedure, &p, &mut clock).unwrap();
                 outcomes.push(r.outcome);
             }
