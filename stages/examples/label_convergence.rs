@@ -24,7 +24,8 @@ use std::time::Instant;
 use graspforge_pipeline::{Engine, NoProgress, ShardContext, Store, derive_seed};
 use graspforge_stages::simulate::SimulateParams;
 use graspforge_stages::study::{
-    MASS_BANDS, StoredTrial, mass_band, perturb, stored_trials, stratified_sample, with_overrides,
+    MASS_BANDS, StoredTrial, mass_band, perturb, recorded_params, stored_trials, stratified_sample,
+    with_overrides,
 };
 use graspforge_stages::trial::{GripperModel, Outcome, Procedure};
 use rand::SeedableRng;
@@ -199,21 +200,15 @@ fn main() -> Result<(), Box<dyn Error>> {
         .collect();
     // A tag made by older code may hold parameters this code no longer has: drop them (and
     // say so); parameters it lacks take today's defaults.
-    let mut recorded = snap
-        .recipe
-        .stages
-        .get(sim)
-        .ok_or("the tagged recipe has no simulate stage")?
-        .clone();
-    let known = serde_json::to_value(SimulateParams::default())?;
-    if let (Some(r), Some(k)) = (recorded.as_object_mut(), known.as_object()) {
-        let gone: Vec<String> = r.keys().filter(|x| !k.contains_key(*x)).cloned().collect();
-        for g in &gone {
-            eprintln!("note: the tag's simulate.{g} is no longer a parameter; ignored");
-            r.remove(g);
-        }
+    let (base, gone) = recorded_params(
+        snap.recipe
+            .stages
+            .get(sim)
+            .ok_or("the tagged recipe has no simulate stage")?,
+    )?;
+    for g in &gone {
+        eprintln!("note: the tag's simulate.{g} is no longer a parameter; ignored");
     }
-    let base: SimulateParams = serde_json::from_value(recorded)?;
     let seed = snap.recipe.seed;
     let trials =
         engine.with_snapshot_inputs(&snap, |inputs| -> Result<Vec<StoredTrial>, String> {

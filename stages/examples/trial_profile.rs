@@ -23,7 +23,7 @@ use std::time::Instant;
 use graspforge_pipeline::{Engine, NoProgress, ShardContext, Store, derive_seed};
 use graspforge_stages::fixtures;
 use graspforge_stages::simulate::{SimulateParams, passed_candidates, trial_scene};
-use graspforge_stages::study::with_overrides;
+use graspforge_stages::study::{recorded_params, with_overrides};
 use graspforge_stages::trial::{
     GripperModel, Observer, Outcome, Phase, Procedure, TrialScene, run,
 };
@@ -91,18 +91,16 @@ fn from_store(
         .cloned()
         .collect();
     let sim = graspforge_stages::simulate::NAME;
-    let mut base = serde_json::to_value(SimulateParams::default())?;
-    if let (Some(b), Some(r)) = (
-        base.as_object_mut(),
-        snap.recipe.stages.get(sim).and_then(|v| v.as_object()),
-    ) {
-        for (k, v) in r {
-            if b.contains_key(k) {
-                b.insert(k.clone(), v.clone());
-            }
-        }
+    // The recipe's simulate parameters (today's defaults where it has none).
+    let (params, gone) = recorded_params(
+        snap.recipe
+            .stages
+            .get(sim)
+            .unwrap_or(&serde_json::json!({})),
+    )?;
+    for g in &gone {
+        eprintln!("note: the tag's simulate.{g} is no longer a parameter; ignored");
     }
-    let params: SimulateParams = serde_json::from_value(base)?;
     let model =
         graspforge_stages::simulate::gripper_model(&graspforge_stages::inputs::recipe_gripper(
             snap.recipe.stages.iter().map(|(n, p)| (n.as_str(), p)),

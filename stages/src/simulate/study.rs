@@ -214,6 +214,25 @@ pub fn perturb(pose: &Pose, mm: f32, deg: f32, rng: &mut ChaCha8Rng) -> Pose {
     )
 }
 
+/// The `simulate` parameters a recipe recorded (a tag's), read by this code: the ones it no
+/// longer has are dropped and returned by name, the ones the recipe lacks take today's
+/// defaults.
+pub fn recorded_params(
+    recorded: &serde_json::Value,
+) -> Result<(SimulateParams, Vec<String>), String> {
+    let mut v = recorded.clone();
+    let known = serde_json::to_value(SimulateParams::default()).map_err(|e| e.to_string())?;
+    let mut gone = Vec::new();
+    if let (Some(r), Some(k)) = (v.as_object_mut(), known.as_object()) {
+        gone = r.keys().filter(|x| !k.contains_key(*x)).cloned().collect();
+        for g in &gone {
+            r.remove(g);
+        }
+    }
+    let p = serde_json::from_value(v).map_err(|e| format!("simulate parameters: {e}"))?;
+    Ok((p, gone))
+}
+
 /// `p` with `key=value` overrides (JSON values; bare words are strings), as `--set` writes them.
 pub fn with_overrides(p: &SimulateParams, sets: &[String]) -> Result<SimulateParams, String> {
     let mut v = serde_json::to_value(p).map_err(|e| e.to_string())?;

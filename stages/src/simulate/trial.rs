@@ -560,14 +560,18 @@ impl World {
             })
             .fold(0.0, f32::max)
     }
-    /// The target's height in the world (`frame_drop`).
+    /// Where body `b` is in the world (the simulation's frame is `frame_drop` higher). Every
+    /// measurement of where objects are goes through it.
+    fn world_at(&self, b: RigidBodyHandle) -> Vec3 {
+        self.w.bodies[b].translation() - Vec3::Z * self.frame_drop
+    }
     fn target_z(&self) -> f32 {
-        self.w.bodies[self.target()].translation().z - self.frame_drop
+        self.world_at(self.target()).z
     }
     /// Measure displacements from where the objects are now.
     fn rebase(&mut self) {
-        for o in &mut self.objects {
-            o.2 = self.w.bodies[o.1].translation();
+        for k in 0..self.objects.len() {
+            self.objects[k].2 = self.world_at(self.objects[k].1);
         }
     }
     /// Largest displacement of an object a gripper part touches now (an object that creeps
@@ -582,15 +586,13 @@ impl World {
         self.objects
             .iter()
             .filter(|&&(_, b, _)| gripper.iter().any(|&c| self.touches(c, b)))
-            .map(|&(_, b, p0)| (self.w.bodies[b].translation() - p0).length())
+            .map(|&(_, b, p0)| (self.world_at(b) - p0).length())
             .fold(0.0, f32::max)
     }
     fn max_other_displacement(&self) -> f32 {
         self.objects[1..]
             .iter()
-            .map(|&(_, b, p0)| {
-                (self.w.bodies[b].translation() - Vec3::Z * self.frame_drop - p0).length()
-            })
+            .map(|&(_, b, p0)| (self.world_at(b) - p0).length())
             .fold(0.0, f32::max)
     }
 }
@@ -647,7 +649,7 @@ pub fn run(
     }
     s.rebase();
     let z0 = s.target_z();
-    let p0 = s.w.bodies[s.target()].translation();
+    let p0 = s.world_at(s.target());
     let mut res = TrialResult {
         outcome: Outcome::Success,
         steps: 0,
@@ -726,7 +728,7 @@ pub fn run(
             stalled = 0;
         }
     }
-    res.closing_displacement = (s.w.bodies[s.target()].translation() - p0).length();
+    res.closing_displacement = (s.world_at(s.target()) - p0).length();
     let (on, other) = s.grip();
     if !on[0] && !on[1] && !released {
         return finish(
