@@ -7,14 +7,16 @@
 # bench/peers/*.py time the peers on those files (in .venv-peers, made by
 # bench/peers/venv.sh geometry); bench/peers/table.py prints one table with the ratios.
 #
-#   scripts/bench.sh [--quick] [--out DIR]     (--quick: one repetition each, for a smoke run)
+#   scripts/bench.sh [--quick] [--out DIR] [--only rays,fps,collision,trials]
+#   (--quick: one repetition each, for a smoke run; --only: those figures alone)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-reps=5 quick="" out=""
+reps=5 quick="" out="" only=rays,fps,collision,trials
 while [ $# -gt 0 ]; do
   case "$1" in
     --quick) reps=1 quick=--quick ;;
     --out) out=$2; shift ;;
+    --only) only=$2; shift ;;
     *) echo "scripts/bench.sh: unknown argument $1" >&2; exit 2 ;;
   esac
   shift
@@ -25,8 +27,9 @@ if [ -z "$out" ]; then
   trap 'rm -rf "$out"' EXIT
 fi
 mkdir -p "$out"
-cargo run --quiet --release -p graspforge-stages --example peer_bench -- "$out" $quick
+cargo run --quiet --release -p graspforge-stages --example peer_bench -- "$out" $quick --only "$only"
 for peer in rays_open3d fps_fpsample collision_fcl trials_pybullet; do
+  case ",$only," in *",${peer%%_*},"*) ;; *) continue ;; esac
   echo "peer: $peer" >&2
   "$py" "bench/peers/$peer.py" "$out" --reps "$reps" > "$out/peer-$peer.json"
 done

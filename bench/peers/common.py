@@ -18,13 +18,21 @@ def inputs(d):
     return meta, arr
 
 
+# The least time one repetition runs its call for, s (peer_bench's MIN_REP_SECS).
+MIN_REP_SECS = 0.25
+
+
 def median_secs(reps, f):
-    """The median of `reps` timings of `f()` in seconds, as peer_bench times ours."""
+    """The median over `reps` repetitions of the time of one call of `f()` in seconds, as
+    peer_bench times ours: each repetition calls `f` until MIN_REP_SECS have passed."""
     t = []
     for _ in range(reps):
         s = time.perf_counter()
-        f()
-        t.append(time.perf_counter() - s)
+        calls = 0
+        while calls == 0 or time.perf_counter() - s < MIN_REP_SECS:
+            f()
+            calls += 1
+        t.append((time.perf_counter() - s) / calls)
     t.sort()
     return t[len(t) // 2]
 

@@ -178,12 +178,22 @@ pub fn check(scene: &Scene, target: u32, gripper: &Gripper, pose: &Pose, samples
                 b.centre[1] as f32,
                 b.centre[2] as f32,
             ));
-        let touches_target = tgt.is_some_and(|t| t.touches(&bp, &cub));
-        overlap.push(if touches_target {
-            tgt.map_or(0.0, |t| fraction_inside(t, &bp, half, samples))
-        } else {
-            0.0
-        });
+        // A box with a sample point inside a closed target meets it (it crosses the surface
+        // or lies wholly inside), so the exact test is needed only for boxes with none: the
+        // grid's answer first, the triangles after. A voxel fill's containment is exact only
+        // to a cell, so an open target takes the triangles' answer first.
+        let (touches_target, inside) = match tgt {
+            None => (false, 0.0),
+            Some(t) if t.occupancy.is_exact() => {
+                let f = fraction_inside(t, &bp, half, samples);
+                (f > 0.0 || t.touches(&bp, &cub), f)
+            }
+            Some(t) => match t.touches(&bp, &cub) {
+                true => (true, fraction_inside(t, &bp, half, samples)),
+                false => (false, 0.0),
+            },
+        };
+        overlap.push(if touches_target { inside } else { 0.0 });
         let ok = match b.role {
             Role::Closing => touches_target,
             Role::Finger | Role::Base => {
@@ -226,15 +236,35 @@ fn below_table(pose: &Pose, half: Vec3, table_half: f32) -> bool {
     })
 }
 
+/// The fraction of the box's n³ cell centres that lie inside `t`. The centres are stepped in
+/// the mesh's frame (one pose composed per box, three additions per point) and looked up in
+/// the occupancy grid directly; a box whose reach misses the grid has none inside.
 fn fraction_inside(t: &Solid, pose: &Pose, half: Vec3, n: u32) -> f32 {
     let n = n.max(1);
+    let rel = t.pose.inv_mul(pose);
+    let step = half * (2.0 / n as f32);
+    let (dx, dy, dz) = (
+        rel.rotation * Vec3::new(step.x, 0.0, 0.0),
+        rel.rotation * Vec3::new(0.0, step.y, 0.0),
+        rel.rotation * Vec3::new(0.0, 0.0, step.z),
+    );
+    let grid = t.occupancy.bounds();
+    let reach = (dx.abs() + dy.abs() + dz.abs()) * (n as f32 * 0.5);
+    if (rel.translation - grid.center())
+        .abs()
+        .cmpgt(grid.half_extents() + reach)
+        .any()
+    {
+        return 0.0;
+    }
+    let first = rel * (step * 0.5 - half);
     let mut inside = 0;
     for i in 0..n {
+        let pi = first + dx * i as f32;
         for j in 0..n {
+            let pj = pi + dy * j as f32;
             for k in 0..n {
-                let f = |m: u32, h: f32| -h + (2.0 * m as f32 + 1.0) * h / n as f32;
-                let p = *pose * Vec3::new(f(i, half.x), f(j, half.y), f(k, half.z));
-                if t.contains(p) {
+                if t.occupancy.contains(&t.mesh, pj + dz * k as f32) {
                     inside += 1;
                 }
             }
@@ -477,6 +507,116 @@ mod tests {
             hits += want as u32;
         }
         assert!(hits > 2000 && hits < 18_000, "{hits}");
+    }
+
+    /// The overlap fraction by its definition: each of the n³ cell centres carried to the
+    /// world and tested there.
+    fn fraction_by_definition(t: &Solid, pose: &Pose, half: Vec3, n: u32) -> f32 {
+        let f = |m: u32, h: f32| -h + (2.0 * m as f32 + 1.0) * h / n as f32;
+        let mut inside = 0;
+        for i in 0..n {
+            for j in 0..n {
+                for k in 0..n {
+                    let p = *pose * Vec3::new(f(i, half.x), f(j, half.y), f(k, half.z));
+                    inside += t.contains(p) as u32;
+                }
+            }
+        }
+        inside as f32 / (n * n * n) as f32
+    }
+
+    #[test]
+    fn overlap_fractions_match_their_definition_on_the_torus() {
+        use rand::{Rng, SeedableRng};
+        let mesh = crate::common::inputs::trimesh(&crate::fixtures::torus_mesh()).unwrap();
+        let torus = Solid::new(1, Arc::new(mesh), crate::fixtures::collision_torus_pose());
+        let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let centre = torus.aabb.center();
+        let reach = torus.aabb.half_extents() * 1.3;
+        let (mut partial, mut differ) = (0, 0);
+        for _ in 0..4_000 {
+            let mut u = |h: f32| r.random_range(-h..h);
+            let at = centre + Vec3::new(u(reach.x), u(reach.y), u(reach.z));
+            let axis = Vec3::new(u(1.0), u(1.0), u(1.0)).normalize_or(Vec3::Z);
+            let pose = Pose::from_parts(at, parry3d::math::Rotation::from_axis_angle(axis, u(3.0)));
+            let half = Vec3::new(0.005 + u(0.004).abs(), 0.01 + u(0.01).abs(), 0.02);
+            for n in [1, 4] {
+                let (fast, want) = (
+                    fraction_inside(&torus, &pose, half, n),
+                    fraction_by_definition(&torus, &pose, half, n),
+                );
+                partial += (n == 4 && want > 0.0 && want < 1.0) as u32;
+                differ += (fast != want) as u32;
+                assert!(
+                    (fast - want).abs() <= 1.0 / 64.0,
+                    "{fast} vs {want} at {pose:?}"
+                );
+            }
+        }
+        // The sample must cross the surface often, and stepping in the mesh's frame may move a
+        // point by rounding only: at most a handful of the 4,000 boxes may differ by one point.
+        assert!(partial > 400, "{partial} boxes cross the surface");
+        assert!(differ <= 4, "{differ} of 8,000 fractions differ");
+    }
+
+    #[test]
+    fn verdicts_match_the_exact_test_first_order() {
+        // `check` asks the occupancy grid before the triangles; asking the triangles first for
+        // every box, and the fraction only of the boxes that touch, must give the same verdict
+        // and overlaps on the benchmark's 1,000 poses around the torus (with a box beside it,
+        // so that other solids count too).
+        let mesh = crate::common::inputs::trimesh(&crate::fixtures::torus_mesh()).unwrap();
+        let torus = Solid::new(1, Arc::new(mesh), crate::fixtures::collision_torus_pose());
+        let scene = Scene {
+            solids: vec![
+                torus,
+                solid_box(2, [0.03, 0.03, 0.03], Vec3::new(0.1, 0.0, 0.03)),
+            ],
+            table_half: 0.6,
+        };
+        let gripper = fetch();
+        let (mut passes, mut partial) = (0, 0);
+        for pose in crate::fixtures::collision_poses() {
+            let got = check(&scene, 1, &gripper, &pose, 4);
+            let t = &scene.solids[0];
+            let mut overlap = Vec::new();
+            let mut first = None;
+            let mut passed = 0;
+            for b in &gripper.boxes {
+                let half = Vec3::from_array(b.size.map(|x| x as f32 / 2.0));
+                let cub = Cuboid::new(half);
+                let bp =
+                    pose * Pose::from_translation(Vec3::from_array(b.centre.map(|x| x as f32)));
+                let touches = t.touches(&bp, &cub);
+                let f = if touches {
+                    fraction_by_definition(t, &bp, half, 4)
+                } else {
+                    0.0
+                };
+                partial += (f > 0.0 && f < 1.0) as u32;
+                overlap.push(f);
+                let ok = match b.role {
+                    Role::Closing => touches,
+                    _ => {
+                        !touches
+                            && !scene.solids[1].touches(&bp, &cub)
+                            && !below_table(&bp, half, scene.table_half)
+                    }
+                };
+                passed += ok as u32;
+                if !ok && first.is_none() {
+                    first = Some(b.name.clone());
+                }
+            }
+            assert_eq!(got.overlap, overlap, "{pose:?}");
+            assert_eq!(got.pass, first.is_none(), "{pose:?}");
+            assert_eq!(got.quality, passed as f32 / 4.0, "{pose:?}");
+            passes += got.pass as u32;
+        }
+        assert!(
+            passes >= 5 && partial > 300,
+            "{passes} passes, {partial} partial overlaps"
+        );
     }
 
     #[test]

@@ -41,8 +41,14 @@ pub struct Occupancy {
     cell: Vec3,
     inv_cell: Vec3,
     n: [usize; 3],
-    /// One bit per cell: the reference point is inside.
-    inside: Vec<u64>,
+    /// Two bits per cell, 32 cells a word: bit 2·(c mod 32) says the reference point is
+    /// inside, the bit above it that triangles meet the cell. A query in a cell without
+    /// triangles (most queries) reads this array alone, which is a sixteenth of `start`'s
+    /// size and so stays in cache.
+    bits: Vec<u64>,
+    /// The mesh is closed: containment is by parity, exact up to floating-point ties (not
+    /// from a voxel fill, exact to a cell).
+    closed: bool,
     /// CSR of the triangles meeting each cell: `tris[start[c]..start[c + 1]]`.
     start: Vec<u32>,
     tris: Vec<u32>,
@@ -67,11 +73,12 @@ impl Occupancy {
             cell,
             inv_cell: Vec3::ONE / cell,
             n,
-            inside: vec![0; (n[0] * n[1] * n[2]).div_ceil(64)],
+            bits: vec![0; (n[0] * n[1] * n[2]).div_ceil(32)],
+            closed: is_closed(mesh),
             start: Vec::new(),
             tris: Vec::new(),
         };
-        if is_closed(mesh) {
+        if occ.closed {
             occ.fill_states(mesh);
             occ.fill_triangles(mesh);
         } else {
@@ -97,12 +104,16 @@ impl Occupancy {
                 for i in 0..self.n[0] {
                     if fill.solid(i, j, k) {
                         let c = self.index(i, j, k);
-                        self.inside[c / 64] |= 1 << (c % 64);
+                        self.set_inside(c);
                     }
                 }
             }
         }
         self.start = vec![0; self.n[0] * self.n[1] * self.n[2] + 1];
+    }
+
+    fn set_inside(&mut self, c: usize) {
+        self.bits[c / 32] |= 1 << (2 * (c % 32));
     }
 
     fn index(&self, i: usize, j: usize, k: usize) -> usize {
@@ -143,7 +154,7 @@ impl Occupancy {
                     }
                     if below % 2 == 1 {
                         let c = self.index(i, j, k);
-                        self.inside[c / 64] |= 1 << (c % 64);
+                        self.set_inside(c);
                     }
                 }
             }
@@ -181,6 +192,11 @@ impl Occupancy {
         for c in 0..cells {
             start[c + 1] += start[c];
         }
+        for c in 0..cells {
+            if start[c + 1] > start[c] {
+                self.bits[c / 32] |= 2 << (2 * (c % 32));
+            }
+        }
         let mut fill = start.clone();
         let mut tris = vec![0u32; pairs.len()];
         for &(c, t) in &pairs {
@@ -200,6 +216,11 @@ impl Occupancy {
         ]
     }
 
+    /// Whether containment is exact (the mesh is closed) rather than from a voxel fill.
+    pub fn is_exact(&self) -> bool {
+        self.closed
+    }
+
     /// The grid's box (the mesh's, slightly padded).
     pub fn bounds(&self) -> Aabb {
         Aabb::new(
@@ -214,6 +235,7 @@ impl Occupancy {
     }
 
     /// Whether `p` (in the mesh's frame) is inside the `mesh` this grid was built for.
+    #[inline]
     pub fn contains(&self, mesh: &TriMesh, p: Vec3) -> bool {
         let q = (p - self.min) * self.inv_cell;
         if q.x < 0.0
@@ -227,11 +249,25 @@ impl Occupancy {
         }
         let (i, j, k) = (q.x as usize, q.y as usize, q.z as usize);
         let c = self.index(i, j, k);
-        let state = self.inside[c / 64] >> (c % 64) & 1 == 1;
-        let tris = &self.tris[self.start[c] as usize..self.start[c + 1] as usize];
-        if tris.is_empty() {
+        let cell = self.bits[c / 32] >> (2 * (c % 32));
+        let state = cell & 1 == 1;
+        if cell & 2 == 0 {
             return state;
         }
+        state ^ self.crosses_odd(mesh, p, c, (i, j, k))
+    }
+
+    /// In a surface cell `c`: whether the segment from the cell's reference point to `p`
+    /// crosses the cell's triangles an odd number of times.
+    #[inline(never)]
+    fn crosses_odd(
+        &self,
+        mesh: &TriMesh,
+        p: Vec3,
+        c: usize,
+        (i, j, k): (usize, usize, usize),
+    ) -> bool {
+        let tris = &self.tris[self.start[c] as usize..self.start[c + 1] as usize];
         let r = self.reference(i, j, k);
         let d = p - r;
         let mut crossings = 0;
@@ -241,12 +277,12 @@ impl Occupancy {
                 crossings += 1;
             }
         }
-        state ^ (crossings % 2 == 1)
+        crossings % 2 == 1
     }
 
     /// Cells and triangle references, for reporting memory.
     pub fn heap_bytes(&self) -> usize {
-        self.inside.len() * 8 + self.start.len() * 4 + self.tris.len() * 4
+        self.bits.len() * 8 + self.start.len() * 4 + self.tris.len() * 4
     }
 }
 
