@@ -12,7 +12,10 @@
 //! containment in the target's oriented mesh. Each sample stands for one cell; the estimate is
 //! exact when no cell is cut by the surface, and is off by at most the fraction of cells the
 //! surface cuts (≤ 1 − (1 − 2/n)³ of the box for n samples per axis, in the worst case). A box
-//! that does not touch the target has overlap 0 without sampling.
+//! that does not touch the target has overlap 0. For a closed target the samples come first: a
+//! box with one inside meets the target, so the triangles are tested only for boxes with none
+//! (the same answers as testing first; an open target's fill-based containment is exact only to
+//! a cell, so there the triangles come first).
 //!
 //! Collision quality = checks passed / 4 (two fingers, base, closing region), as the released
 //! code; the first failing check is the reason. An object stops being checked once
