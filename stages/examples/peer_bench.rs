@@ -291,18 +291,8 @@ fn main() {
         });
         let single = fixtures::single_cube();
         let cube_pose = fixtures::top_down(0.0, 0.0, 0.05);
-        let r1 = run(
-            &single,
-            1,
-            &g,
-            &cube_pose,
-            Procedure::Tug,
-            &tp,
-            &mut NoObserver,
-        )
-        .unwrap();
-        let s1 = median_secs(reps, || {
-            std::hint::black_box(run(
+        let cube = || {
+            run(
                 &single,
                 1,
                 &g,
@@ -310,7 +300,11 @@ fn main() {
                 Procedure::Tug,
                 &tp,
                 &mut NoObserver,
-            ));
+            )
+        };
+        let r1 = cube().unwrap();
+        let s1 = median_secs(reps, || {
+            std::hint::black_box(cube());
         });
         ours.insert(
         "trials".into(),
