@@ -27,6 +27,7 @@ if [ -z "$out" ]; then
   trap 'rm -rf "$out"' EXIT
 fi
 mkdir -p "$out"
+rm -f "$out"/peer-*.json   # a reused --out must not join an earlier run's peers to this one
 cargo run --quiet --release -p graspforge-stages --example peer_bench -- "$out" $quick --only "$only"
 for peer in rays_open3d fps_fpsample collision_fcl trials_pybullet; do
   case ",$only," in *",${peer%%_*},"*) ;; *) continue ;; esac

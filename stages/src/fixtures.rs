@@ -27,6 +27,20 @@ pub fn torus_mesh() -> RawMesh {
     builtin::torus(0.06, 0.02, 100, 50)
 }
 
+/// The torus with a 5 × 20 mm patch of its underside missing: a mesh that is not closed, whose
+/// containment comes from a voxel fill.
+pub fn holed_torus_mesh() -> RawMesh {
+    let closed = torus_mesh();
+    let mut open = closed.clone();
+    open.triangles.retain(|t| {
+        !t.iter().all(|&i| {
+            let v = closed.vertices[i as usize];
+            v[2] < -0.0195 && v[0] > 0.05 && v[1].abs() < 0.01
+        })
+    });
+    open
+}
+
 /// A built-in mesh as parry3d's (`inputs::trimesh`, with the pseudo-normals containment needs).
 pub fn parry_mesh(m: &RawMesh) -> TriMesh {
     crate::inputs::trimesh(m).expect("a valid built-in mesh")

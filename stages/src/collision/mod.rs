@@ -14,8 +14,8 @@
 //! surface cuts (≤ 1 − (1 − 2/n)³ of the box for n samples per axis, in the worst case). A box
 //! that does not touch the target has overlap 0. For a closed target the samples come first: a
 //! box with one inside meets the target, so the triangles are tested only for boxes with none
-//! (the same answers as testing first; an open target's fill-based containment is exact only to
-//! a cell, so there the triangles come first).
+//! (the same verdicts as testing them first; an open target's fill-based containment is exact
+//! only to a cell, so there the triangles come first).
 //!
 //! Collision quality = checks passed / 4 (two fingers, base, closing region), as the released
 //! code; the first failing check is the reason. An object stops being checked once
@@ -239,11 +239,16 @@ fn below_table(pose: &Pose, half: Vec3, table_half: f32) -> bool {
     })
 }
 
-/// The fraction of the box's n³ cell centres that lie inside `t`. The centres are stepped in
-/// the mesh's frame (one pose composed per box, three additions per point) and looked up in
-/// the occupancy grid directly; a box whose reach misses the grid has none inside.
+/// The fraction of the box's n³ cell centres that lie inside `t`. For a closed target the
+/// centres are stepped in the mesh's frame (one pose composed per box, three additions per
+/// point) and looked up in the occupancy grid directly, and a box whose reach misses the grid
+/// has none inside. An open target's grid counts its padding's surface cells as inside, so
+/// there each centre is carried to the world and tested against the solid's box first.
 fn fraction_inside(t: &Solid, pose: &Pose, half: Vec3, n: u32) -> f32 {
     let n = n.max(1);
+    if !t.occupancy.is_exact() {
+        return fraction_in_world(t, pose, half, n);
+    }
     let rel = t.pose.inv_mul(pose);
     let step = half * (2.0 / n as f32);
     let (dx, dy, dz) = (
@@ -270,6 +275,22 @@ fn fraction_inside(t: &Solid, pose: &Pose, half: Vec3, n: u32) -> f32 {
                 if t.occupancy.contains(&t.mesh, pj + dz * k as f32) {
                     inside += 1;
                 }
+            }
+        }
+    }
+    inside as f32 / (n * n * n) as f32
+}
+
+/// The overlap fraction by its definition: each of the n³ cell centres carried to the world
+/// and tested there.
+fn fraction_in_world(t: &Solid, pose: &Pose, half: Vec3, n: u32) -> f32 {
+    let f = |m: u32, h: f32| -h + (2.0 * m as f32 + 1.0) * h / n as f32;
+    let mut inside = 0;
+    for i in 0..n {
+        for j in 0..n {
+            for k in 0..n {
+                let p = *pose * Vec3::new(f(i, half.x), f(j, half.y), f(k, half.z));
+                inside += t.contains(p) as u32;
             }
         }
     }
@@ -512,22 +533,6 @@ mod tests {
         assert!(hits > 2000 && hits < 18_000, "{hits}");
     }
 
-    /// The overlap fraction by its definition: each of the n³ cell centres carried to the
-    /// world and tested there.
-    fn fraction_by_definition(t: &Solid, pose: &Pose, half: Vec3, n: u32) -> f32 {
-        let f = |m: u32, h: f32| -h + (2.0 * m as f32 + 1.0) * h / n as f32;
-        let mut inside = 0;
-        for i in 0..n {
-            for j in 0..n {
-                for k in 0..n {
-                    let p = *pose * Vec3::new(f(i, half.x), f(j, half.y), f(k, half.z));
-                    inside += t.contains(p) as u32;
-                }
-            }
-        }
-        inside as f32 / (n * n * n) as f32
-    }
-
     #[test]
     fn overlap_fractions_match_their_definition_on_the_torus() {
         use rand::{Rng, SeedableRng};
@@ -546,7 +551,7 @@ mod tests {
             for n in [1, 4] {
                 let (fast, want) = (
                     fraction_inside(&torus, &pose, half, n),
-                    fraction_by_definition(&torus, &pose, half, n),
+                    fraction_in_world(&torus, &pose, half, n),
                 );
                 partial += (n == 4 && want > 0.0 && want < 1.0) as u32;
                 differ += (fast != want) as u32;
@@ -562,13 +567,12 @@ mod tests {
         assert!(differ <= 4, "{differ} of 8,000 fractions differ");
     }
 
-    #[test]
-    fn verdicts_match_the_exact_test_first_order() {
-        // `check` asks the occupancy grid before the triangles; asking the triangles first for
-        // every box, and the fraction only of the boxes that touch, must give the same verdict
-        // and overlaps on the benchmark's 1,000 poses around the torus (with a box beside it,
-        // so that other solids count too).
-        let mesh = crate::common::inputs::trimesh(&crate::fixtures::torus_mesh()).unwrap();
+    /// `check` on the benchmark's 1,000 poses around `mesh` (with a box beside it, so that
+    /// other solids count too) against testing the triangles first for every box and sampling
+    /// only the boxes that touch: the same verdict, quality, reason and overlaps. Returns
+    /// (passes, boxes with a partial overlap, boxes that touch with no sample inside).
+    fn same_as_triangles_first(mesh: graspforge_datasets::mesh::RawMesh) -> (u32, u32, u32) {
+        let mesh = crate::common::inputs::trimesh(&mesh).unwrap();
         let torus = Solid::new(1, Arc::new(mesh), crate::fixtures::collision_torus_pose());
         let scene = Scene {
             solids: vec![
@@ -578,25 +582,24 @@ mod tests {
             table_half: 0.6,
         };
         let gripper = fetch();
-        let (mut passes, mut partial) = (0, 0);
+        let (mut passes, mut partial, mut grazing) = (0, 0, 0);
         for pose in crate::fixtures::collision_poses() {
             let got = check(&scene, 1, &gripper, &pose, 4);
             let t = &scene.solids[0];
-            let mut overlap = Vec::new();
-            let mut first = None;
-            let mut passed = 0;
+            let (mut overlap, mut reason, mut passed) = (Vec::new(), None, 0);
             for b in &gripper.boxes {
                 let half = Vec3::from_array(b.size.map(|x| x as f32 / 2.0));
                 let cub = Cuboid::new(half);
-                let bp =
-                    pose * Pose::from_translation(Vec3::from_array(b.centre.map(|x| x as f32)));
+                let centre = Vec3::from_array(b.centre.map(|x| x as f32));
+                let bp = pose * Pose::from_translation(centre);
                 let touches = t.touches(&bp, &cub);
                 let f = if touches {
-                    fraction_by_definition(t, &bp, half, 4)
+                    fraction_in_world(t, &bp, half, 4)
                 } else {
                     0.0
                 };
                 partial += (f > 0.0 && f < 1.0) as u32;
+                grazing += (touches && f == 0.0) as u32;
                 overlap.push(f);
                 let ok = match b.role {
                     Role::Closing => touches,
@@ -607,19 +610,36 @@ mod tests {
                     }
                 };
                 passed += ok as u32;
-                if !ok && first.is_none() {
-                    first = Some(b.name.clone());
+                if !ok && reason.is_none() {
+                    let what = if b.role == Role::Closing {
+                        "empty"
+                    } else {
+                        "collision"
+                    };
+                    reason = Some(format!("{}_{what}", b.name));
                 }
             }
             assert_eq!(got.overlap, overlap, "{pose:?}");
-            assert_eq!(got.pass, first.is_none(), "{pose:?}");
+            assert_eq!(got.reason, reason, "{pose:?}");
+            assert_eq!(got.pass, reason.is_none(), "{pose:?}");
             assert_eq!(got.quality, passed as f32 / 4.0, "{pose:?}");
             passes += got.pass as u32;
         }
+        (passes, partial, grazing)
+    }
+
+    #[test]
+    fn verdicts_match_the_exact_test_first_order() {
+        // Closed: the grid is asked first, and the triangles only for boxes with no sample
+        // inside, which must occur (boxes that graze the surface between samples).
+        let (passes, partial, grazing) = same_as_triangles_first(crate::fixtures::torus_mesh());
         assert!(
-            passes >= 5 && partial > 300,
-            "{passes} passes, {partial} partial overlaps"
+            passes >= 5 && partial > 300 && grazing > 0,
+            "{passes} {partial} {grazing}"
         );
+        // Open (containment from a voxel fill): the triangles come first, as before.
+        let (passes, partial, _) = same_as_triangles_first(crate::fixtures::holed_torus_mesh());
+        assert!(passes >= 5 && partial > 300, "{passes} {partial}");
     }
 
     #[test]

@@ -380,15 +380,10 @@ mod tests {
     /// with the closed torus everywhere more than two cells from its surface.
     #[test]
     fn an_open_mesh_takes_containment_from_its_voxel_fill() {
-        use graspforge_datasets::builtin;
-        let closed = builtin::torus(0.06, 0.02, 100, 50);
-        let mut open = closed.clone();
-        open.triangles.retain(|t| {
-            !t.iter().all(|&i| {
-                let v = closed.vertices[i as usize];
-                v[2] < -0.0195 && v[0] > 0.05 && v[1].abs() < 0.01
-            })
-        });
+        let (closed, open) = (
+            crate::fixtures::torus_mesh(),
+            crate::fixtures::holed_torus_mesh(),
+        );
         assert!(open.triangles.len() < closed.triangles.len());
         let (closed, open) = (mesh(closed), mesh(open));
         assert!(is_closed(&closed) && !is_closed(&open));
