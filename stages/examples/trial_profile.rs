@@ -50,7 +50,7 @@ impl Observer for PhaseClock {
         for pair in w.narrow_phase.contact_pairs() {
             pairs += 1;
             points += pair
-                .manifolds()
+                .solver_manifolds()
                 .iter()
                 .map(|m| m.data.solver_contacts.len() as u64)
                 .sum::<u64>();
