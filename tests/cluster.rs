@@ -40,23 +40,39 @@ fn moto() -> Option<PathBuf> {
     p
 }
 
+/// A loopback port that was free and that no other test of this binary has been given. The
+/// tests run in parallel, and a relay that is cut frees its port for a while before it binds it
+/// again, so the OS alone could hand that port to another test's server (whose start would
+/// then find the relay listening there, and its server gone).
 fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
+    static GIVEN: Mutex<std::collections::BTreeSet<u16>> =
+        Mutex::new(std::collections::BTreeSet::new());
+    loop {
+        let port = TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        if GIVEN.lock().unwrap().insert(port) {
+            return port;
+        }
+    }
 }
 
-fn wait_for_port(port: u16) {
+/// Wait until `child` listens on `port`: true, or false if it exited first.
+fn listening(child: &mut Child, port: u16) -> bool {
     let t0 = Instant::now();
     while TcpStream::connect(("127.0.0.1", port)).is_err() {
+        if child.try_wait().expect("the server's status").is_some() {
+            return false;
+        }
         assert!(
             t0.elapsed() < Duration::from_secs(60),
             "nothing listens on 127.0.0.1:{port}"
         );
         std::thread::sleep(Duration::from_millis(100));
     }
+    true
 }
 
 /// One raw HTTP/1.1 request to the server (moto accepts unsigned requests): the status
@@ -202,17 +218,25 @@ struct Server {
 
 impl Server {
     fn start(bin: &Path) -> Server {
-        let port = free_port();
-        let child = Command::new(bin)
-            .args(["-H", "127.0.0.1", "-p", &port.to_string()])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("moto_server starts");
-        wait_for_port(port);
-        let s = Server { child, port };
-        assert_eq!(http(port, "PUT", &format!("/{BUCKET}"), b"").0, 200);
-        s
+        // A port can still be taken between `free_port` and the server's bind (by a process
+        // outside the tests): a server that exits instead of listening is started again on
+        // another port.
+        for _ in 0..3 {
+            let port = free_port();
+            let child = Command::new(bin)
+                .args(["-H", "127.0.0.1", "-p", &port.to_string()])
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .expect("moto_server starts");
+            let mut s = Server { child, port };
+            if !listening(&mut s.child, port) {
+                continue;
+            }
+            assert_eq!(http(port, "PUT", &format!("/{BUCKET}"), b"").0, 200);
+            return s;
+        }
+        panic!("moto_server did not stay up on three free ports");
     }
 }
 
