@@ -188,14 +188,10 @@ impl Occupancy {
         let mut start = vec![0u32; cells + 1];
         for &(c, _) in &pairs {
             start[c as usize + 1] += 1;
+            self.bits[c as usize / 32] |= 2 << (2 * (c as usize % 32));
         }
         for c in 0..cells {
             start[c + 1] += start[c];
-        }
-        for c in 0..cells {
-            if start[c + 1] > start[c] {
-                self.bits[c / 32] |= 2 << (2 * (c % 32));
-            }
         }
         let mut fill = start.clone();
         let mut tris = vec![0u32; pairs.len()];
@@ -235,7 +231,6 @@ impl Occupancy {
     }
 
     /// Whether `p` (in the mesh's frame) is inside the `mesh` this grid was built for.
-    #[inline]
     pub fn contains(&self, mesh: &TriMesh, p: Vec3) -> bool {
         let q = (p - self.min) * self.inv_cell;
         if q.x < 0.0
@@ -259,7 +254,6 @@ impl Occupancy {
 
     /// In a surface cell `c`: whether the segment from the cell's reference point to `p`
     /// crosses the cell's triangles an odd number of times.
-    #[inline(never)]
     fn crosses_odd(
         &self,
         mesh: &TriMesh,
