@@ -155,6 +155,16 @@ graspforge_pipeline::params! {
         /// `released_duration` (0 = never decide early). Measured to change no outcome
         /// (docs/reference.md, "Physics").
         pub released_decided_margin: f64 = 0.01, unit "m", range 0.0..;
+        /// A phase that only holds its loads (`tug`'s lift and each pull, `released`'s
+        /// descent) ends at once when every dynamic body has moved rigidly with the table or
+        /// with the palm for `steady_time`: no point of a body faster than this relative to its
+        /// frame and, where the two frames move apart, no contact between them. That state is
+        /// an equilibrium of the phase's constant loads, so it is carried to the phase's end
+        /// (the palm's bodies placed where the palm ends) instead of simulated (0 = always
+        /// simulate). Measured, not proven: docs/reference.md ("Physics").
+        pub steady_speed: f64 = 0.003, unit "m/s", range 0.0..;
+        /// How long a state must stay steady (`steady_speed`) before its phase is skipped.
+        pub steady_time: f64 = 0.05, unit "s", range 0.0..;
     }
 }
 

@@ -31,7 +31,9 @@
 //! with the solver's iteration count. docs/reference.md ("Physics") has the study behind every
 //! default.
 //!
-//! A trial ends as soon as its outcome is decided.
+//! A trial ends as soon as its outcome is decided, and a phase that only holds its loads (the
+//! lift, each pull, the descent) ends as soon as the target is steady (`steady_speed`): the
+//! gripper and a held target are then carried to where the palm ends the phase.
 
 use super::SimulateParams;
 use crate::common::inputs::SceneSupport;
@@ -194,6 +196,9 @@ struct World {
     joints: [ImpulseJointHandle; 2],
     /// (instance, body, start pose), target first.
     objects: Vec<(u32, RigidBodyHandle, Vec3)>,
+    /// Every dynamic body (objects and fingers) and its reach: the farthest any of its points
+    /// is from its centre of mass, m, so that |v| + |ω| · reach bounds its points' speed.
+    dynamic: Vec<(RigidBodyHandle, f32)>,
     steps: u32,
     /// The last step at which each finger touched the target, and how many steps a touch
     /// is remembered.
@@ -341,6 +346,7 @@ fn build(
     );
     let grasp_point = *pose * Vec3::new(0.0, 0.0, 0.03);
     let mut objects = Vec::new();
+    let mut dynamic = Vec::new();
     let tb = scene.bodies.iter().find(|b| b.instance == target)?;
     let reach = (p.influence_margin > 0.0).then(|| reachable(scene, tb, g, pose, start, p));
     for b in std::iter::once(tb).chain(scene.bodies.iter().filter(|b| b.instance != target)) {
@@ -363,6 +369,17 @@ fn build(
             };
         let h = insert_object(&mut w, b, near, p);
         objects.push((b.instance, h, b.pose.translation));
+        if near {
+            let reach = b
+                .shapes
+                .iter()
+                .map(|s| {
+                    let a = s.compute_local_aabb();
+                    a.mins.abs().max(a.maxs.abs()).length()
+                })
+                .fold(0.0, f32::max);
+            dynamic.push((h, reach));
+        }
     }
     let palm = w.insert_body(RigidBodyBuilder::kinematic_position_based().pose(*start));
     let mut palm_colliders = Vec::new();
@@ -402,6 +419,7 @@ fn build(
             .motor_max_force(g.finger_force);
         joints.push(w.insert_impulse_joint(palm, fb, joint));
         fingers.push(fb);
+        dynamic.push((fb, half.length()));
     }
     Some(World {
         w,
@@ -414,6 +432,7 @@ fn build(
         table_half: th,
         joints: [joints[0], joints[1]],
         objects,
+        dynamic,
         steps: 0,
         last_touch: [None; 2],
         memory_steps: (p.contact_memory / p.dt).round() as u32,
@@ -440,6 +459,80 @@ impl World {
             !b.is_dynamic()
                 || (b.translation().is_finite() && b.linvel().length() < p.explode_speed as f32)
         })
+    }
+    /// Whether the target is steady (`steady_speed`), and with what: `Some(true)` if the
+    /// target and both fingers move rigidly with the palm (at `palm_vel`) and no contact joins
+    /// them or the palm to anything else; `Some(false)` if no gripper part touches the
+    /// target and it rests in the simulation's frame (where the table stands still) among
+    /// bodies at rest. No point of a body may be faster than `steady_speed` relative to its
+    /// frame. The rest of the scene may still move: it is not touching the target.
+    fn steady(&self, p: &SimulateParams, palm_vel: Vec3) -> Option<bool> {
+        let eps = p.steady_speed as f32;
+        let t = self.target();
+        let reach =
+            |h: RigidBodyHandle| self.dynamic.iter().find(|d| d.0 == h).map_or(0.0, |d| d.1);
+        // How fast a point of `h` can move relative to a frame moving at `v`.
+        let speed = |h: RigidBodyHandle, v: Vec3| {
+            let b = &self.w.bodies[h];
+            (b.linvel() - v).length() + b.angvel().length() * reach(h)
+        };
+        let gripper = |h: RigidBodyHandle| h == self.palm || self.fingers.contains(&h);
+        let parent = |c: ColliderHandle| self.w.colliders[c].parent();
+        let held = self.fingers.iter().any(|&f| self.touches_body(f, t));
+        let parts = |h: RigidBodyHandle| self.w.bodies[h].colliders().iter().copied();
+        let touching = |h: RigidBodyHandle| {
+            parts(h).flat_map(move |c| {
+                self.w
+                    .contact_pairs_with(c)
+                    .filter(|pair| pair.has_any_active_contact())
+                    .map(move |pair| {
+                        let other = if pair.collider1 == c {
+                            pair.collider2
+                        } else {
+                            pair.collider1
+                        };
+                        parent(other)
+                    })
+            })
+        };
+        if held {
+            let group = |b: Option<RigidBodyHandle>| b.is_some_and(|b| b == t || gripper(b));
+            let steady = speed(t, palm_vel) <= eps
+                && self.fingers.iter().all(|&f| speed(f, palm_vel) <= eps)
+                && [t, self.palm, self.fingers[0], self.fingers[1]]
+                    .into_iter()
+                    .all(|h| touching(h).all(group));
+            steady.then_some(true)
+        } else {
+            let at_rest = |b: Option<RigidBodyHandle>| {
+                b.is_some_and(|b| {
+                    let body = &self.w.bodies[b];
+                    !gripper(b) && (!body.is_dynamic() || speed(b, Vec3::ZERO) <= eps)
+                })
+            };
+            let steady = speed(t, Vec3::ZERO) <= eps && touching(t).all(at_rest);
+            steady.then_some(false)
+        }
+    }
+    /// Whether a gripper body (finger or palm) has an active contact with body `b`.
+    fn touches_body(&self, gripper: RigidBodyHandle, b: RigidBodyHandle) -> bool {
+        self.w.bodies[gripper]
+            .colliders()
+            .iter()
+            .any(|&c| self.touches(c, b))
+    }
+    /// Carry a steady state (`steady`) to its phase's end: the palm and the fingers go `ahead`
+    /// farther, with the target if it is held; the rest stays.
+    fn carry(&mut self, held: bool, ahead: Vec3) {
+        let t = self.target();
+        let moved = [self.palm, self.fingers[0], self.fingers[1]]
+            .into_iter()
+            .chain(held.then_some(t));
+        for h in moved.collect::<Vec<_>>() {
+            let b = &mut self.w.bodies[h];
+            let at = b.translation() + ahead;
+            b.set_translation(at, true);
+        }
     }
     /// Whether finger `k` touched the target within the contact memory.
     fn on_target(&self, k: usize) -> bool {
@@ -594,6 +687,38 @@ impl World {
             .iter()
             .map(|&(_, b, p0)| (self.world_at(b) - p0).length())
             .fold(0.0, f32::max)
+    }
+}
+
+/// Counts the steps in a row at which a phase's state was steady (`World::steady`).
+struct Steady {
+    need: u32,
+    run: u32,
+    last: Option<bool>,
+}
+
+impl Steady {
+    fn new(p: &SimulateParams) -> Self {
+        Steady {
+            need: (p.steady_time / p.dt).ceil().max(1.0) as u32,
+            run: 0,
+            last: None,
+        }
+    }
+    /// After a step: once the target has been steady the same way for `steady_time`, whether
+    /// it is held (`World::steady`), else None (always None when `steady_speed` is 0).
+    fn check(&mut self, s: &World, p: &SimulateParams, palm_vel: Vec3) -> Option<bool> {
+        if p.steady_speed <= 0.0 {
+            return None;
+        }
+        let now = s.steady(p, palm_vel);
+        self.run = match now {
+            Some(_) if now == self.last => self.run + 1,
+            Some(_) => 1,
+            None => 0,
+        };
+        self.last = now;
+        if self.run >= self.need { now } else { None }
     }
 }
 
@@ -768,11 +893,18 @@ pub fn run(
             let up = b.linvel() + Vec3::Z * v;
             b.set_linvel(up, true);
         }
+        let mut steady = Steady::new(p);
         for i in 1..=n {
             s.frame_drop = v * dt * i as f32;
             let at = Pose::from_parts(pose.translation + Vec3::Z * s.frame_drop, pose.rotation);
             s.w.bodies[s.palm].set_next_kinematic_position(at);
             step!(Phase::LowerTable);
+            if let Some(held) = steady.check(&s, p, Vec3::Z * v) {
+                let rest = v * dt * (n - i) as f32;
+                s.carry(held, Vec3::Z * rest);
+                s.frame_drop += rest;
+                break;
+            }
             // Decided early: the target has fallen `released_decided_margin` past the
             // threshold and neither finger touches it (within `contact_memory`, as `grip`
             // counts a touch). A measured rule, not a proof: a body pushed by a held neighbour
@@ -793,6 +925,7 @@ pub fn run(
     let zl = s.target_z();
     let n = (lift / (p.lift_speed as f32 * dt)).ceil().max(1.0) as u32;
     let mut loose = 0;
+    let mut steady = Steady::new(p);
     for i in 1..=n {
         let at = Pose::from_parts(
             pose.translation + Vec3::Z * (lift * i as f32 / n as f32),
@@ -806,6 +939,10 @@ pub fn run(
         if loose as f32 * dt > 0.1 {
             res.slip_distance = lift * i as f32 / n as f32 - (s.target_z() - zl);
             return finish(&s, res, Outcome::Slipped);
+        }
+        if steady.check(&s, p, Vec3::Z * (lift / n as f32 / dt)) == Some(true) {
+            s.carry(true, Vec3::Z * (lift * (n - i) as f32 / n as f32));
+            break;
         }
     }
     let risen = s.target_z() - zl;
@@ -826,6 +963,7 @@ pub fn run(
     let n = (p.tug_duration as f32 / dt).ceil() as u32;
     for d in pulls {
         let f = d.normalize() * (p.tug_g as f32 * 9.81 * m);
+        let mut steady = Steady::new(p);
         for _ in 0..n {
             let t = s.target();
             let b = &mut s.w.bodies[t];
@@ -836,6 +974,9 @@ pub fn run(
             let (on, _) = s.grip();
             if !on[0] && !on[1] {
                 return finish(&s, res, Outcome::Dropped);
+            }
+            if steady.check(&s, p, Vec3::ZERO) == Some(true) {
+                break;
             }
         }
         let (on, _) = s.grip();
@@ -880,10 +1021,14 @@ mod tests {
 
     /// `released` stops lowering the table once the target has fallen past the threshold clear
     /// of the fingers: every known-answer case gets the outcome the whole descent gives, no
-    /// success is cut short, and the failures end sooner.
+    /// success is cut short, and the failures end sooner (with no steady phase cut short,
+    /// which is tested on its own below).
     #[test]
     fn a_released_trial_decided_early_keeps_its_outcome() {
-        let early = SimulateParams::default();
+        let early = SimulateParams {
+            steady_speed: 0.0,
+            ..SimulateParams::default()
+        };
         assert!(early.released_decided_margin > 0.0);
         let full = SimulateParams {
             released_decided_margin: 0.0,
@@ -918,6 +1063,36 @@ mod tests {
             sooner.contains("empty") && sooner.contains("dropped"),
             "decided early: {sooner:?}"
         );
+    }
+
+    /// A holding phase carried to its end once steady (`steady_speed`) gives every
+    /// known-answer case the outcome the whole simulated phase gives (every step simulated, no
+    /// early decision of any kind), to within a millimetre of the same heights, and the held
+    /// ones take fewer steps under both procedures.
+    #[test]
+    fn a_steady_phase_carried_to_its_end_keeps_its_outcome() {
+        let steady = SimulateParams::default();
+        assert!(steady.steady_speed > 0.0);
+        let full = SimulateParams {
+            steady_speed: 0.0,
+            released_decided_margin: 0.0,
+            ..steady.clone()
+        };
+        let mut sooner = std::collections::BTreeSet::new();
+        for c in all() {
+            let (a, b) = (run_case(&c, &full), run_case(&c, &steady));
+            assert_eq!(a.outcome, b.outcome, "{}: {a:?} / {b:?}", c.name);
+            assert!(b.steps <= a.steps, "{}: {a:?} / {b:?}", c.name);
+            assert!(
+                (a.height_change - b.height_change).abs() < 1e-3,
+                "{}: {a:?} / {b:?}",
+                c.name
+            );
+            if b.outcome == Outcome::Success && b.steps < a.steps {
+                sooner.insert(format!("{:?}", c.procedure));
+            }
+        }
+        assert_eq!(sooner.len(), 2, "successes carried early: {sooner:?}");
     }
 
     /// `released` is simulated in the table's frame and reports in the world's: a held cube
@@ -956,9 +1131,24 @@ mod tests {
         let mut beside = from_above(0.05, 0.03);
         beside.translation.y += 0.1;
         let missed = run(&s, 1, &g, &beside, Procedure::Released, &p, &mut NoObserver).unwrap();
+        let whole = SimulateParams {
+            steady_speed: 0.0,
+            released_decided_margin: 0.0,
+            ..p.clone()
+        };
+        let all_steps = run(
+            &s,
+            1,
+            &g,
+            &beside,
+            Procedure::Released,
+            &whole,
+            &mut NoObserver,
+        );
         assert_eq!(missed.outcome, Outcome::Empty, "{missed:?}");
         assert!(
-            missed.height_change < p.released_threshold as f32 && missed.steps < held.steps,
+            missed.height_change < p.released_threshold as f32
+                && missed.steps < all_steps.unwrap().steps,
             "{missed:?}"
         );
     }
