@@ -156,12 +156,13 @@ graspforge_pipeline::params! {
         /// (docs/reference.md, "Physics").
         pub released_decided_margin: f64 = 0.01, unit "m", range 0.0..;
         /// A phase that only holds its loads (`tug`'s lift and each pull, `released`'s
-        /// descent) ends at once when every dynamic body has moved rigidly with the table or
-        /// with the palm for `steady_time`: no point of a body faster than this relative to its
-        /// frame and, where the two frames move apart, no contact between them. That state is
-        /// an equilibrium of the phase's constant loads, so it is carried to the phase's end
-        /// (the palm's bodies placed where the palm ends) instead of simulated (0 = always
-        /// simulate). Measured, not proven: docs/reference.md ("Physics").
+        /// descent) ends at once when the target has been steady for `steady_time`: held, it
+        /// and both fingers move rigidly with the palm, no point faster than this relative to
+        /// it, and nothing but the gripper touches them; or, in `released`, it rests among
+        /// resting bodies with the gripper wholly above it. That is an equilibrium of the
+        /// phase's constant loads, so the palm, the fingers and a held target are carried to
+        /// where the palm ends the phase, and the rest of the scene is frozen for the skipped
+        /// time (0 = always simulate). Measured, not proven: docs/reference.md ("Physics").
         pub steady_speed: f64 = 0.003, unit "m/s", range 0.0..;
         /// How long a state must stay steady (`steady_speed`) before its phase is skipped.
         pub steady_time: f64 = 0.05, unit "s", range 0.0..;

@@ -138,7 +138,8 @@ impl GripperModel {
 pub struct TrialResult {
     pub outcome: Outcome,
     pub steps: u32,
-    /// Simulated time until the outcome was decided, s.
+    /// Simulated time until the outcome was decided, s (a steady phase's carried time is
+    /// not simulated, so not counted: `steady_speed`).
     pub decide_time: f32,
     /// Target displacement while the fingers closed, m.
     pub closing_displacement: f32,
@@ -158,7 +159,9 @@ impl TrialResult {
 
 /// Called after every step (rapier-style hook; no-op by default). `frame_drop`: how far the
 /// simulation's frame has gone down in the world (`released` simulates the table's descent in
-/// the table's frame), so a point of `world` is that much lower in the world.
+/// the table's frame), so a point of `world` is that much lower in the world. A steady phase
+/// carried to its end (`steady_speed`) is not stepped: the next step an observer sees has the
+/// gripper where the phase left it.
 pub trait Observer {
     fn step(
         &mut self,
@@ -462,9 +465,9 @@ impl World {
     }
     /// Whether the target is steady (`steady_speed`), and with what: `Some(true)` if the
     /// target and both fingers move rigidly with the palm (at `palm_vel`) and no contact joins
-    /// them or the palm to anything else; `Some(false)` if no gripper part touches the
-    /// target and it rests in the simulation's frame (where the table stands still) among
-    /// bodies at rest. No point of a body may be faster than `steady_speed` relative to its
+    /// them or the palm to anything else; `Some(false)` if the target rests in the
+    /// simulation's frame (where the table stands still) among bodies at rest, and the
+    /// gripper, rising, holding nothing, its fingers still, is wholly above it. No point of a body may be faster than `steady_speed` relative to its
     /// frame. The rest of the scene may still move: it is not touching the target.
     fn steady(&self, p: &SimulateParams, palm_vel: Vec3) -> Option<bool> {
         let eps = p.steady_speed as f32;
@@ -510,7 +513,26 @@ impl World {
                     !gripper(b) && (!body.is_dynamic() || speed(b, Vec3::ZERO) <= eps)
                 })
             };
-            let steady = speed(t, Vec3::ZERO) <= eps && touching(t).all(at_rest);
+            // The gripper must be clear of the target for good: rising (it only rises in the
+            // phases that carry), wholly above the target, its fingers still on the palm, and
+            // holding nothing (a body it carried would be left behind).
+            let lowest = |cs: &mut dyn Iterator<Item = &ColliderHandle>| {
+                cs.map(|&c| self.w.colliders[c].compute_aabb().mins.z)
+                    .fold(f32::INFINITY, f32::min)
+            };
+            let top = parts(t)
+                .map(|c| self.w.colliders[c].compute_aabb().maxs.z)
+                .fold(f32::NEG_INFINITY, f32::max);
+            let above = palm_vel.z > 0.0
+                && lowest(&mut self.palm_colliders.iter().chain(&self.finger_colliders)) > top;
+            let holds_nothing = [self.palm, self.fingers[0], self.fingers[1]]
+                .into_iter()
+                .all(|h| touching(h).all(|b| b.is_none_or(|b| !self.w.bodies[b].is_dynamic())));
+            let steady = above
+                && speed(t, Vec3::ZERO) <= eps
+                && self.fingers.iter().all(|&f| speed(f, palm_vel) <= eps)
+                && holds_nothing
+                && touching(t).all(at_rest);
             steady.then_some(false)
         }
     }
@@ -1068,9 +1090,24 @@ mod tests {
     /// A holding phase carried to its end once steady (`steady_speed`) gives every
     /// known-answer case the outcome the whole simulated phase gives (every step simulated, no
     /// early decision of any kind), to within a millimetre of the same heights, and the held
-    /// ones take fewer steps under both procedures.
+    /// ones take fewer steps under both procedures, in `tug`'s lift as well as its pulls.
     #[test]
     fn a_steady_phase_carried_to_its_end_keeps_its_outcome() {
+        struct Phases(std::collections::BTreeMap<String, u32>);
+        impl Observer for Phases {
+            fn step(&mut self, _: &PhysicsWorld, phase: Phase, _: RigidBodyHandle, _: f32) {
+                *self.0.entry(format!("{phase:?}")).or_default() += 1;
+            }
+        }
+        let phases = |c: &Case, p: &SimulateParams| {
+            let q = SimulateParams {
+                object_friction: c.object_friction,
+                ..p.clone()
+            };
+            let mut o = Phases(Default::default());
+            run(&c.scene, 1, &fetch(), &c.pose, c.procedure, &q, &mut o).unwrap();
+            o.0
+        };
         let steady = SimulateParams::default();
         assert!(steady.steady_speed > 0.0);
         let full = SimulateParams {
@@ -1090,9 +1127,26 @@ mod tests {
             );
             if b.outcome == Outcome::Success && b.steps < a.steps {
                 sooner.insert(format!("{:?}", c.procedure));
+                let (pa, pb) = (phases(&c, &full), phases(&c, &steady));
+                for (phase, n) in pb {
+                    if n < pa[&phase] {
+                        sooner.insert(format!("phase {phase}"));
+                    }
+                }
             }
         }
-        assert_eq!(sooner.len(), 2, "successes carried early: {sooner:?}");
+        for carried in [
+            "Tug",
+            "Released",
+            "phase Lift",
+            "phase Tug",
+            "phase LowerTable",
+        ] {
+            assert!(
+                sooner.contains(carried),
+                "{carried} never carried early: {sooner:?}"
+            );
+        }
     }
 
     /// `released` is simulated in the table's frame and reports in the world's: a held cube
