@@ -467,8 +467,9 @@ impl World {
     /// target and both fingers move rigidly with the palm (at `palm_vel`) and no contact joins
     /// them or the palm to anything else; `Some(false)` if the target rests in the
     /// simulation's frame (where the table stands still) among bodies at rest, and the
-    /// gripper, rising, holding nothing, its fingers still, is wholly above it. No point of a body may be faster than `steady_speed` relative to its
-    /// frame. The rest of the scene may still move: it is not touching the target.
+    /// gripper, rising, holding nothing, its fingers still, is wholly above it. No point of a
+    /// body may be faster than `steady_speed` relative to its frame. The rest of the scene
+    /// may still move: it is not touching the target.
     fn steady(&self, p: &SimulateParams, palm_vel: Vec3) -> Option<bool> {
         let eps = p.steady_speed as f32;
         let t = self.target();
