@@ -481,24 +481,10 @@ impl World {
             (b.linvel() - v).length() + b.angvel().length() * reach(h)
         };
         let gripper = |h: RigidBodyHandle| h == self.palm || self.fingers.contains(&h);
-        let parent = |c: ColliderHandle| self.w.colliders[c].parent();
         let held = self.fingers.iter().any(|&f| self.touches_body(f, t));
         let parts = |h: RigidBodyHandle| self.w.bodies[h].colliders().iter().copied();
-        let touching = |h: RigidBodyHandle| {
-            parts(h).flat_map(move |c| {
-                self.w
-                    .contact_pairs_with(c)
-                    .filter(|pair| pair.has_any_active_contact())
-                    .map(move |pair| {
-                        let other = if pair.collider1 == c {
-                            pair.collider2
-                        } else {
-                            pair.collider1
-                        };
-                        parent(other)
-                    })
-            })
-        };
+        // The bodies `h` touches, one per contact pair.
+        let touching = |h: RigidBodyHandle| parts(h).flat_map(|c| self.partners(c));
         if held {
             let group = |b: Option<RigidBodyHandle>| b.is_some_and(|b| b == t || gripper(b));
             let steady = speed(t, palm_vel) <= eps
@@ -516,23 +502,26 @@ impl World {
             };
             // The gripper must be clear of the target for good: rising (it only rises in the
             // phases that carry), wholly above the target, its fingers still on the palm, and
-            // holding nothing (a body it carried would be left behind).
-            let lowest = |cs: &mut dyn Iterator<Item = &ColliderHandle>| {
-                cs.map(|&c| self.w.colliders[c].compute_aabb().mins.z)
-                    .fold(f32::INFINITY, f32::min)
+            // holding nothing (a body it carried would be left behind). Cheapest tests first.
+            let above = || {
+                let top = parts(t)
+                    .map(|c| self.w.colliders[c].compute_aabb().maxs.z)
+                    .fold(f32::NEG_INFINITY, f32::max);
+                self.palm_colliders
+                    .iter()
+                    .chain(&self.finger_colliders)
+                    .all(|&c| self.w.colliders[c].compute_aabb().mins.z > top)
             };
-            let top = parts(t)
-                .map(|c| self.w.colliders[c].compute_aabb().maxs.z)
-                .fold(f32::NEG_INFINITY, f32::max);
-            let above = palm_vel.z > 0.0
-                && lowest(&mut self.palm_colliders.iter().chain(&self.finger_colliders)) > top;
-            let holds_nothing = [self.palm, self.fingers[0], self.fingers[1]]
-                .into_iter()
-                .all(|h| touching(h).all(|b| b.is_none_or(|b| !self.w.bodies[b].is_dynamic())));
-            let steady = above
+            let holds_nothing = || {
+                [self.palm, self.fingers[0], self.fingers[1]]
+                    .into_iter()
+                    .all(|h| touching(h).all(|b| b.is_none_or(|b| !self.w.bodies[b].is_dynamic())))
+            };
+            let steady = palm_vel.z > 0.0
                 && speed(t, Vec3::ZERO) <= eps
                 && self.fingers.iter().all(|&f| speed(f, palm_vel) <= eps)
-                && holds_nothing
+                && above()
+                && holds_nothing()
                 && touching(t).all(at_rest);
             steady.then_some(false)
         }
@@ -547,11 +536,10 @@ impl World {
     /// Carry a steady state (`steady`) to its phase's end: the palm and the fingers go `ahead`
     /// farther, with the target if it is held; the rest stays.
     fn carry(&mut self, held: bool, ahead: Vec3) {
-        let t = self.target();
         let moved = [self.palm, self.fingers[0], self.fingers[1]]
             .into_iter()
-            .chain(held.then_some(t));
-        for h in moved.collect::<Vec<_>>() {
+            .chain(held.then_some(self.target()));
+        for h in moved {
             let b = &mut self.w.bodies[h];
             let at = b.translation() + ahead;
             b.set_translation(at, true);
@@ -599,15 +587,25 @@ impl World {
             (travel, speed)
         })
     }
+    /// The body of every collider that `collider` has an active contact with.
+    fn partners(
+        &self,
+        collider: ColliderHandle,
+    ) -> impl Iterator<Item = Option<RigidBodyHandle>> + '_ {
+        self.w
+            .contact_pairs_with(collider)
+            .filter(|pair| pair.has_any_active_contact())
+            .map(move |pair| {
+                let other = if pair.collider1 == collider {
+                    pair.collider2
+                } else {
+                    pair.collider1
+                };
+                self.w.colliders[other].parent()
+            })
+    }
     fn touches(&self, collider: ColliderHandle, body: RigidBodyHandle) -> bool {
-        self.w.contact_pairs_with(collider).any(|pair| {
-            let other = if pair.collider1 == collider {
-                pair.collider2
-            } else {
-                pair.collider1
-            };
-            pair.has_any_active_contact() && self.w.colliders[other].parent() == Some(body)
-        })
+        self.partners(collider).any(|b| b == Some(body))
     }
     /// Which of the fingers touch the target (within `contact_memory`); whether they touch
     /// another object.
