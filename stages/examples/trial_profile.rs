@@ -229,11 +229,15 @@ fn main() -> Result<(), Box<dyn Error>> {
         for &procedure in &procedures {
             let mut clock = PhaseClock::default();
             let mut outcomes = Vec::new();
+            // Every measured field of every trial, to tell a bit-exact change from one that
+            // only keeps the outcomes.
+            let mut digest = std::hash::DefaultHasher::new();
             let t0 = Instant::now();
             for (scene, t, pose) in &trials {
                 clock.last = Some(Instant::now());
                 clock.first = true;
                 let r = run(scene, *t, &g, pose, procedure, &p, &mut clock).unwrap();
+                std::hash::Hash::hash(&format!("{r:?}"), &mut digest);
                 outcomes.push(r.outcome);
             }
             let total = t0.elapsed().as_secs_f64();
@@ -257,11 +261,12 @@ fn main() -> Result<(), Box<dyn Error>> {
                 None => String::new(),
             };
             println!(
-                "  {name}: {:.2} ms a trial, {:.1} steps a trial, {:.1} µs a step, {successes} of {} succeed{agree}",
+                "  {name}: {:.2} ms a trial, {:.1} steps a trial, {:.1} µs a step, {successes} of {} succeed{agree}; results digest {:016x}",
                 total * 1e3 / trials.len() as f64,
                 steps as f64 / trials.len() as f64,
                 total * 1e6 / steps as f64,
-                trials.len()
+                trials.len(),
+                std::hash::Hasher::finish(&digest)
             );
             for (phase, (n, s, dynamic, points, pairs)) in &clock.per {
                 let per = |x: u64| x as f64 / *n as f64;
