@@ -92,6 +92,8 @@ fn argmax(d: &[f32]) -> usize {
 
 /// Points per bucket of [`fps_bucketed`].
 const BUCKET: usize = 128;
+/// Buckets per group of [`fps_bucketed`].
+const GROUP: usize = 16;
 
 /// Exact FPS, the same picks as [`fps`], for large clouds: points are grouped into buckets of
 /// at most `BUCKET` by a kd split (widest axis, median), each bucket keeping its bounding box
@@ -100,7 +102,9 @@ const BUCKET: usize = 128;
 /// distance, which is at least the point's running distance, so nothing there could change
 /// (float rounding is monotone, so the bound holds as computed). Distances are computed as
 /// [`fps`] computes them and ties go to the lowest index, so the picks are identical; late
-/// picks touch a few buckets instead of every point.
+/// picks touch a few buckets instead of every point. Buckets are visited in groups of `GROUP`
+/// with the same test on the group's box and largest distance, so a pick looks at a few
+/// groups' buckets instead of every bucket.
 pub fn fps_bucketed(x: &[f32], y: &[f32], z: &[f32], k: usize, start: usize) -> Vec<u32> {
     let n = x.len();
     assert!(
@@ -111,46 +115,53 @@ pub fn fps_bucketed(x: &[f32], y: &[f32], z: &[f32], k: usize, start: usize) -> 
     if n <= 8 * BUCKET || k == 0 {
         return fps(x, y, z, k, start);
     }
-    // kd split into buckets; each bucket's members in ascending index order.
-    let mut order: Vec<u32> = (0..n as u32).collect();
+    // kd split into buckets; each bucket's members in ascending index order. The split works
+    // on packed copies of the points, so that every pass over a node reads memory in order.
+    #[derive(Clone, Copy)]
+    struct Packed {
+        c: [f32; 3],
+        i: u32,
+    }
+    let mut pts: Vec<Packed> = (0..n)
+        .map(|i| Packed {
+            c: [x[i], y[i], z[i]],
+            i: i as u32,
+        })
+        .collect();
     let mut ranges = Vec::new();
     let mut todo = vec![(0usize, n)];
-    let coord = |axis: usize, i: u32| match axis {
-        0 => x[i as usize],
-        1 => y[i as usize],
-        _ => z[i as usize],
-    };
     while let Some((a, b)) = todo.pop() {
+        let node = &mut pts[a..b];
         if b - a <= BUCKET {
-            order[a..b].sort_unstable();
+            node.sort_unstable_by_key(|p| p.i);
             ranges.push((a, b));
             continue;
         }
-        let span = |axis: usize| {
-            let (lo, hi) = order[a..b]
-                .iter()
-                .fold((f32::MAX, f32::MIN), |(lo, hi), &i| {
-                    let v = coord(axis, i);
-                    (lo.min(v), hi.max(v))
-                });
-            hi - lo
-        };
+        let (mut lo, mut hi) = ([f32::MAX; 3], [f32::MIN; 3]);
+        for p in node.iter() {
+            for axis in 0..3 {
+                lo[axis] = lo[axis].min(p.c[axis]);
+                hi[axis] = hi[axis].max(p.c[axis]);
+            }
+        }
         let axis = (0..3)
-            .max_by(|&p, &q| span(p).total_cmp(&span(q)))
+            .max_by(|&p, &q| (hi[p] - lo[p]).total_cmp(&(hi[q] - lo[q])))
             .unwrap_or(0);
         let mid = (a + b) / 2;
-        order[a..b].select_nth_unstable_by(mid - a, |&i, &j| {
-            coord(axis, i).total_cmp(&coord(axis, j)).then(i.cmp(&j))
+        node.select_nth_unstable_by(mid - a, |p, q| {
+            p.c[axis].total_cmp(&q.c[axis]).then(p.i.cmp(&q.i))
         });
         todo.push((mid, b));
         todo.push((a, mid));
     }
     ranges.sort_unstable();
+    let order: Vec<u32> = pts.iter().map(|p| p.i).collect();
     let (bx, by, bz): (Vec<f32>, Vec<f32>, Vec<f32>) = (
-        order.iter().map(|&i| x[i as usize]).collect(),
-        order.iter().map(|&i| y[i as usize]).collect(),
-        order.iter().map(|&i| z[i as usize]).collect(),
+        pts.iter().map(|p| p.c[0]).collect(),
+        pts.iter().map(|p| p.c[1]).collect(),
+        pts.iter().map(|p| p.c[2]).collect(),
     );
+    drop(pts);
     struct Bucket {
         range: (usize, usize),
         lo: [f32; 3],
@@ -179,44 +190,86 @@ pub fn fps_bucketed(x: &[f32], y: &[f32], z: &[f32], k: usize, start: usize) -> 
             }
         })
         .collect();
+    // Groups of `GROUP` consecutive buckets (neighbours in the kd order, so a subtree's
+    // leaves), each with the union of their boxes and the best of their maxima: a group whose
+    // box is no closer to a pick than its best maximum holds no bucket that could change.
+    struct Group {
+        buckets: (usize, usize),
+        lo: [f32; 3],
+        hi: [f32; 3],
+        max: f32,
+        /// The point (original index) of the group's first maximum.
+        idx: u32,
+    }
+    let mut groups: Vec<Group> = (0..buckets.len())
+        .step_by(GROUP)
+        .map(|a| {
+            let b = (a + GROUP).min(buckets.len());
+            let (mut lo, mut hi) = ([f32::MAX; 3], [f32::MIN; 3]);
+            for bk in &buckets[a..b] {
+                for axis in 0..3 {
+                    lo[axis] = lo[axis].min(bk.lo[axis]);
+                    hi[axis] = hi[axis].max(bk.hi[axis]);
+                }
+            }
+            Group {
+                buckets: (a, b),
+                lo,
+                hi,
+                max: f32::INFINITY,
+                idx: 0,
+            }
+        })
+        .collect();
+    // The squared distance from a pick to a box (0 inside); float rounding is monotone, so a
+    // box inside another is never computed farther than it.
+    let box_gap = |c: [f32; 3], lo: &[f32; 3], hi: &[f32; 3]| {
+        let gap = |axis: usize| (lo[axis] - c[axis]).max(c[axis] - hi[axis]).max(0.0);
+        let (gx, gy, gz) = (gap(0), gap(1), gap(2));
+        gx * gx + gy * gy + gz * gz
+    };
+    // The first maximum: the greater distance, or the lower index at equal distances.
+    let better = |m: f32, i: u32, best: (f32, u32)| m > best.0 || (m == best.0 && i < best.1);
     let mut d = vec![f32::INFINITY; n];
     let mut out = Vec::with_capacity(k);
     let mut cur = start.min(n - 1);
     for _ in 0..k {
         out.push(cur as u32);
-        let (cx, cy, cz) = (x[cur], y[cur], z[cur]);
-        for bk in buckets.iter_mut() {
-            let gap = |c: f32, lo: f32, hi: f32| (lo - c).max(c - hi).max(0.0);
-            let (gx, gy, gz) = (
-                gap(cx, bk.lo[0], bk.hi[0]),
-                gap(cy, bk.lo[1], bk.hi[1]),
-                gap(cz, bk.lo[2], bk.hi[2]),
-            );
-            if gx * gx + gy * gy + gz * gz >= bk.max {
+        let c = [x[cur], y[cur], z[cur]];
+        for g in groups.iter_mut() {
+            if box_gap(c, &g.lo, &g.hi) >= g.max {
                 continue;
             }
-            let (a, b) = bk.range;
-            for (((di, xi), yi), zi) in d[a..b]
-                .iter_mut()
-                .zip(&bx[a..b])
-                .zip(&by[a..b])
-                .zip(&bz[a..b])
-            {
-                let (dx, dy, dz) = (xi - cx, yi - cy, zi - cz);
-                *di = di.min(dx * dx + dy * dy + dz * dz);
+            let mut best = (f32::NEG_INFINITY, u32::MAX);
+            for bk in &mut buckets[g.buckets.0..g.buckets.1] {
+                if box_gap(c, &bk.lo, &bk.hi) < bk.max {
+                    let (a, b) = bk.range;
+                    for (((di, xi), yi), zi) in d[a..b]
+                        .iter_mut()
+                        .zip(&bx[a..b])
+                        .zip(&by[a..b])
+                        .zip(&bz[a..b])
+                    {
+                        let (dx, dy, dz) = (xi - c[0], yi - c[1], zi - c[2]);
+                        *di = di.min(dx * dx + dy * dy + dz * dz);
+                    }
+                    let j = a + argmax(&d[a..b]);
+                    bk.max = d[j];
+                    bk.arg = j;
+                }
+                if better(bk.max, order[bk.arg], best) {
+                    best = (bk.max, order[bk.arg]);
+                }
             }
-            let j = a + argmax(&d[a..b]);
-            bk.max = d[j];
-            bk.arg = j;
+            (g.max, g.idx) = best;
         }
-        let mut best: Option<(f32, u32)> = None;
-        for bk in &buckets {
-            let idx = order[bk.arg];
-            if best.is_none_or(|(m, i)| bk.max > m || (bk.max == m && idx < i)) {
-                best = Some((bk.max, idx));
+        let mut best = (f32::NEG_INFINITY, u32::MAX);
+        for g in &groups {
+            if better(g.max, g.idx, best) {
+                best = (g.max, g.idx);
             }
         }
-        cur = best.map_or(0, |b| b.1 as usize);
+        cur = best.1 as usize;
     }
     out
 }
