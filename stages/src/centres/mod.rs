@@ -18,6 +18,7 @@ use graspforge_schemas::{BatchBuilder, centres as schema, clouds as cschema};
 
 use crate::clouds::{SceneClouds, Which};
 use crate::common::arrays::fixed_f64;
+use crate::common::bounds::Bounds;
 
 pub const NAME: &str = names::CENTRES;
 
@@ -137,15 +138,13 @@ pub fn fps_bucketed(x: &[f32], y: &[f32], z: &[f32], k: usize, start: usize) -> 
             ranges.push((a, b));
             continue;
         }
-        let (mut lo, mut hi) = ([f32::MAX; 3], [f32::MIN; 3]);
+        let mut span = Bounds::EMPTY;
         for p in node.iter() {
-            for axis in 0..3 {
-                lo[axis] = lo[axis].min(p.c[axis]);
-                hi[axis] = hi[axis].max(p.c[axis]);
-            }
+            span.grow(&Bounds::point(p.c));
         }
+        let width = |axis: usize| span.max[axis] - span.min[axis];
         let axis = (0..3)
-            .max_by(|&p, &q| (hi[p] - lo[p]).total_cmp(&(hi[q] - lo[q])))
+            .max_by(|&p, &q| width(p).total_cmp(&width(q)))
             .unwrap_or(0);
         let mid = (a + b) / 2;
         node.select_nth_unstable_by(mid - a, |p, q| {
@@ -164,8 +163,7 @@ pub fn fps_bucketed(x: &[f32], y: &[f32], z: &[f32], k: usize, start: usize) -> 
     drop(pts);
     struct Bucket {
         range: (usize, usize),
-        lo: [f32; 3],
-        hi: [f32; 3],
+        bounds: Bounds,
         max: f32,
         /// Position (in bucket order) of the first point at `max`.
         arg: usize,
@@ -173,18 +171,13 @@ pub fn fps_bucketed(x: &[f32], y: &[f32], z: &[f32], k: usize, start: usize) -> 
     let mut buckets: Vec<Bucket> = ranges
         .iter()
         .map(|&(a, b)| {
-            let mut lo = [f32::MAX; 3];
-            let mut hi = [f32::MIN; 3];
+            let mut bounds = Bounds::EMPTY;
             for i in a..b {
-                for (axis, v) in [bx[i], by[i], bz[i]].into_iter().enumerate() {
-                    lo[axis] = lo[axis].min(v);
-                    hi[axis] = hi[axis].max(v);
-                }
+                bounds.grow(&Bounds::point([bx[i], by[i], bz[i]]));
             }
             Bucket {
                 range: (a, b),
-                lo,
-                hi,
+                bounds,
                 max: f32::INFINITY,
                 arg: a,
             }
@@ -195,8 +188,7 @@ pub fn fps_bucketed(x: &[f32], y: &[f32], z: &[f32], k: usize, start: usize) -> 
     // box is no closer to a pick than its best maximum holds no bucket that could change.
     struct Group {
         buckets: (usize, usize),
-        lo: [f32; 3],
-        hi: [f32; 3],
+        bounds: Bounds,
         max: f32,
         /// The point (original index) of the group's first maximum.
         idx: u32,
@@ -205,29 +197,18 @@ pub fn fps_bucketed(x: &[f32], y: &[f32], z: &[f32], k: usize, start: usize) -> 
         .step_by(GROUP)
         .map(|a| {
             let b = (a + GROUP).min(buckets.len());
-            let (mut lo, mut hi) = ([f32::MAX; 3], [f32::MIN; 3]);
+            let mut bounds = Bounds::EMPTY;
             for bk in &buckets[a..b] {
-                for axis in 0..3 {
-                    lo[axis] = lo[axis].min(bk.lo[axis]);
-                    hi[axis] = hi[axis].max(bk.hi[axis]);
-                }
+                bounds.grow(&bk.bounds);
             }
             Group {
                 buckets: (a, b),
-                lo,
-                hi,
+                bounds,
                 max: f32::INFINITY,
                 idx: 0,
             }
         })
         .collect();
-    // The squared distance from a pick to a box (0 inside); float rounding is monotone, so a
-    // box inside another is never computed farther than it.
-    let box_gap = |c: [f32; 3], lo: &[f32; 3], hi: &[f32; 3]| {
-        let gap = |axis: usize| (lo[axis] - c[axis]).max(c[axis] - hi[axis]).max(0.0);
-        let (gx, gy, gz) = (gap(0), gap(1), gap(2));
-        gx * gx + gy * gy + gz * gz
-    };
     // The first maximum: the greater distance, or the lower index at equal distances.
     let better = |m: f32, i: u32, best: (f32, u32)| m > best.0 || (m == best.0 && i < best.1);
     let mut d = vec![f32::INFINITY; n];
@@ -237,12 +218,12 @@ pub fn fps_bucketed(x: &[f32], y: &[f32], z: &[f32], k: usize, start: usize) -> 
         out.push(cur as u32);
         let c = [x[cur], y[cur], z[cur]];
         for g in groups.iter_mut() {
-            if box_gap(c, &g.lo, &g.hi) >= g.max {
+            if g.bounds.gap(c) >= g.max {
                 continue;
             }
             let mut best = (f32::NEG_INFINITY, u32::MAX);
             for bk in &mut buckets[g.buckets.0..g.buckets.1] {
-                if box_gap(c, &bk.lo, &bk.hi) < bk.max {
+                if bk.bounds.gap(c) < bk.max {
                     let (a, b) = bk.range;
                     for (((di, xi), yi), zi) in d[a..b]
                         .iter_mut()

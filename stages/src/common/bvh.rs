@@ -14,6 +14,8 @@
 use parry3d::math::Vector as Vec3;
 use parry3d::shape::TriMesh;
 
+use super::bounds::Bounds;
+
 /// Rays traced together by `SceneGeometry::render_into`: a tile of `TILE` × `TILE` pixels.
 pub const TILE: usize = 4;
 pub const PACKET: usize = TILE * TILE;
@@ -71,34 +73,6 @@ pub struct Rays<const N: usize> {
     pub dir: [[f32; N]; 3],
 }
 
-#[derive(Clone, Copy)]
-struct Bounds {
-    min: [f32; 3],
-    max: [f32; 3],
-}
-
-impl Bounds {
-    const EMPTY: Bounds = Bounds {
-        min: [f32::INFINITY; 3],
-        max: [f32::NEG_INFINITY; 3],
-    };
-    fn grow(&mut self, o: &Bounds) {
-        for a in 0..3 {
-            self.min[a] = self.min[a].min(o.min[a]);
-            self.max[a] = self.max[a].max(o.max[a]);
-        }
-    }
-    /// Half the surface area (the SAH's weight); 0 for an empty box.
-    fn half_area(&self) -> f32 {
-        let d = [
-            (self.max[0] - self.min[0]).max(0.0),
-            (self.max[1] - self.min[1]).max(0.0),
-            (self.max[2] - self.min[2]).max(0.0),
-        ];
-        d[0] * d[1] + d[1] * d[2] + d[2] * d[0]
-    }
-}
-
 impl MeshBvh {
     pub fn new(mesh: &TriMesh) -> MeshBvh {
         let vs = mesh.vertices();
@@ -142,7 +116,7 @@ impl MeshBvh {
                 for &i in &ids[s..e] {
                     b.grow(&boxes[i as usize]);
                     let c = centre[i as usize];
-                    cb.grow(&Bounds { min: c, max: c });
+                    cb.grow(&Bounds::point(c));
                 }
                 nodes[ni].min = b.min;
                 nodes[ni].max = b.max;

@@ -5,6 +5,7 @@
 
 pub mod arrays;
 pub mod bodies;
+pub(crate) mod bounds;
 pub mod bvh;
 pub mod camera;
 pub mod choices;
