@@ -183,8 +183,8 @@ pub fn fps_bucketed(x: &[f32], y: &[f32], z: &[f32], k: usize, start: usize) -> 
             }
         })
         .collect();
-    // Groups of `GROUP` consecutive buckets (neighbours in the kd order, so a subtree's
-    // leaves), each with the union of their boxes and the best of their maxima: a group whose
+    // Groups of `GROUP` consecutive buckets (neighbours in the kd order, so mostly a
+    // subtree's leaves), each with the union of their boxes and the best of their maxima: a group whose
     // box is no closer to a pick than its best maximum holds no bucket that could change.
     struct Group {
         buckets: (usize, usize),
@@ -205,7 +205,13 @@ pub fn fps_bucketed(x: &[f32], y: &[f32], z: &[f32], k: usize, start: usize) -> 
                 buckets: (a, b),
                 bounds,
                 max: f32::INFINITY,
-                idx: 0,
+                // Its lowest index, the first maximum while every distance is infinite: a
+                // group whose gap overflows to infinity is skipped even by the first pick.
+                idx: buckets[a..b]
+                    .iter()
+                    .map(|bk| order[bk.arg])
+                    .min()
+                    .unwrap_or(u32::MAX),
             }
         })
         .collect();
@@ -486,8 +492,35 @@ mod tests {
             }
         }
         grid.extend(grid.clone());
+        // Half the points 1e20 m away: squared gaps overflow to infinity, so even the first
+        // pick skips those buckets and groups.
+        let far: Vec<[f32; 3]> = cloud(4096, 6)
+            .into_iter()
+            .enumerate()
+            .map(|(i, p)| {
+                if i % 2 == 1 {
+                    [p[0] + 1e20, p[1], p[2]]
+                } else {
+                    p
+                }
+            })
+            .collect();
+        // Many groups of duplicates, and more picks than distinct points: the last picks tie
+        // at distance 0 across groups.
+        let mut cube = Vec::new();
+        for i in 0..16 {
+            for j in 0..16 {
+                for l in 0..16 {
+                    cube.push([i as f32 * 0.01, j as f32 * 0.01, l as f32 * 0.01]);
+                }
+            }
+        }
+        cube.extend(cube.clone());
         for (name, p, k) in [
             ("uniform", cloud(20_000, 4), 300),
+            ("short-last-group", cloud(2056, 7), 200),
+            ("far", far, 64),
+            ("cube-duplicates", cube, 4200),
             ("uniform-small-k", cloud(5_000, 5), 7),
             ("shell", shell, 1000),
             ("grid", grid, 2000),
