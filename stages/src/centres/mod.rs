@@ -91,6 +91,18 @@ fn argmax(d: &[f32]) -> usize {
     if bi == usize::MAX { 0 } else { bi }
 }
 
+/// The first maximum of (distance, point index) pairs: the greatest distance, and of equal
+/// distances the lowest index, as [`fps`]'s scan finds it.
+fn first_max(items: impl Iterator<Item = (f32, u32)>) -> (f32, u32) {
+    items.fold((f32::NEG_INFINITY, u32::MAX), |best, (m, i)| {
+        if m > best.0 || (m == best.0 && i < best.1) {
+            (m, i)
+        } else {
+            best
+        }
+    })
+}
+
 /// Points per bucket of [`fps_bucketed`].
 const BUCKET: usize = 128;
 /// Buckets per group of [`fps_bucketed`].
@@ -201,22 +213,17 @@ pub fn fps_bucketed(x: &[f32], y: &[f32], z: &[f32], k: usize, start: usize) -> 
             for bk in &buckets[a..b] {
                 bounds.grow(&bk.bounds);
             }
+            // Every distance is still infinite, so this is the group's lowest index: a group
+            // whose gap overflows to infinity is skipped even by the first pick.
+            let (max, idx) = first_max(buckets[a..b].iter().map(|bk| (bk.max, order[bk.arg])));
             Group {
                 buckets: (a, b),
                 bounds,
-                max: f32::INFINITY,
-                // Its lowest index, the first maximum while every distance is infinite: a
-                // group whose gap overflows to infinity is skipped even by the first pick.
-                idx: buckets[a..b]
-                    .iter()
-                    .map(|bk| order[bk.arg])
-                    .min()
-                    .unwrap_or(u32::MAX),
+                max,
+                idx,
             }
         })
         .collect();
-    // The first maximum: the greater distance, or the lower index at equal distances.
-    let better = |m: f32, i: u32, best: (f32, u32)| m > best.0 || (m == best.0 && i < best.1);
     let mut d = vec![f32::INFINITY; n];
     let mut out = Vec::with_capacity(k);
     let mut cur = start.min(n - 1);
@@ -227,8 +234,8 @@ pub fn fps_bucketed(x: &[f32], y: &[f32], z: &[f32], k: usize, start: usize) -> 
             if g.bounds.gap(c) >= g.max {
                 continue;
             }
-            let mut best = (f32::NEG_INFINITY, u32::MAX);
-            for bk in &mut buckets[g.buckets.0..g.buckets.1] {
+            let members = &mut buckets[g.buckets.0..g.buckets.1];
+            for bk in members.iter_mut() {
                 if bk.bounds.gap(c) < bk.max {
                     let (a, b) = bk.range;
                     for (((di, xi), yi), zi) in d[a..b]
@@ -244,19 +251,10 @@ pub fn fps_bucketed(x: &[f32], y: &[f32], z: &[f32], k: usize, start: usize) -> 
                     bk.max = d[j];
                     bk.arg = j;
                 }
-                if better(bk.max, order[bk.arg], best) {
-                    best = (bk.max, order[bk.arg]);
-                }
             }
-            (g.max, g.idx) = best;
+            (g.max, g.idx) = first_max(members.iter().map(|bk| (bk.max, order[bk.arg])));
         }
-        let mut best = (f32::NEG_INFINITY, u32::MAX);
-        for g in &groups {
-            if better(g.max, g.idx, best) {
-                best = (g.max, g.idx);
-            }
-        }
-        cur = best.1 as usize;
+        cur = first_max(groups.iter().map(|g| (g.max, g.idx))).1 as usize;
     }
     out
 }
