@@ -3,7 +3,12 @@ top-down grasp per object of the 15-object clutter scene (the same convex parts,
 masses and grasps as ours). The same phases and parameters as graspforge's trial: settle,
 approach from `pregrasp_offset` back (collided if a gripper part penetrates more than 5 mm),
 close until the fingers stall, lift `lift_height`, then five `tug_duration` pulls at
-`tug_g` x the target's weight; a trial ends as soon as its outcome is decided. PyBullet's
+`tug_g` x the target's weight; a trial ends as soon as its outcome is decided. With
+`grip_compliance` > 0 (graspforge's shared-travel hold), once both fingers touch something both
+are position-controlled to one shared travel, advancing at the closing speed and at most the
+compliance past their mean travel. PyBullet's position motors are velocity constraints, not
+springs, so here the hold squeezes at the force limit and keeps the pair within the compliance
+of one travel. PyBullet's
 defaults otherwise (50 solver iterations), at our time step. The scene is built once and
 each trial starts from restoreState, as a careful PyBullet user would. Prints JSON.
 
@@ -92,6 +97,28 @@ class World:
         pb.stepSimulation(physicsClientId=self.c)
         self.steps += 1
 
+    def finger_states(self):
+        return [pb.getJointState(self.g, j, physicsClientId=self.c)[:2] for j in (0, 1)]
+
+    def drive(self, squeeze):
+        """Set the fingers' motors for this step: independent velocity motors, or once both
+        fingers touch something (with `grip_compliance` > 0) one shared travel target."""
+        tr, c = self.tr, self.c
+        eps = tr.get("grip_compliance", 0.0)
+        if eps > 0 and self.hold is None and all(
+                len(pb.getContactPoints(bodyA=self.g, linkIndexA=j, physicsClientId=c)) > 0 for j in (0, 1)):
+            self.hold = sum(s[0] for s in self.finger_states()) / 2
+        if self.hold is None:
+            for j in (0, 1):
+                pb.setJointMotorControl2(self.g, j, pb.VELOCITY_CONTROL, targetVelocity=tr["closing_speed"],
+                                         force=squeeze, physicsClientId=c)
+            return
+        mean = sum(s[0] for s in self.finger_states()) / 2
+        self.hold = min(self.hold + tr["closing_speed"] * tr["dt"], mean + eps, tr["stroke"])
+        for j in (0, 1):
+            pb.setJointMotorControl2(self.g, j, pb.POSITION_CONTROL, targetPosition=self.hold,
+                                     force=squeeze, physicsClientId=c)
+
     def touching(self, target):
         on = [len(pb.getContactPoints(self.g, target, j, -1, physicsClientId=self.c)) > 0 for j in (0, 1)]
         return on
@@ -100,6 +127,7 @@ class World:
         tr, c = self.tr, self.c
         pb.restoreState(self.state, physicsClientId=c)
         self.steps = 0
+        self.hold = None
         b = self.bodies[target]
         dt = tr["dt"]
         for _ in range(int(np.ceil(tr["settle_time"] / dt))):
@@ -121,9 +149,7 @@ class World:
         squeeze = min(tr["finger_force"], tr["grip_force_per_weight"] * 9.81 * m)
         stalled, stall_steps = 0, int(np.ceil(0.05 / dt))
         for _ in range(int(np.ceil(tr["close_timeout"] / dt))):
-            for j in (0, 1):
-                pb.setJointMotorControl2(self.g, j, pb.VELOCITY_CONTROL, targetVelocity=tr["closing_speed"],
-                                         force=squeeze, physicsClientId=c)
+            self.drive(squeeze)
             self.step()
             st = [pb.getJointState(self.g, j, physicsClientId=c) for j in (0, 1)]
             if all(s[0] >= tr["stroke"] - 1e-4 for s in st):
@@ -138,6 +164,8 @@ class World:
         for i in range(1, n + 1):
             at = np.array(pos) + np.array([0, 0, tr["lift_height"] * i / n])
             pb.changeConstraint(self.fix, at.tolist(), quat, maxForce=1000, physicsClientId=c)
+            if self.hold is not None:
+                self.drive(squeeze)
             self.step()
             loose = 0 if any(self.touching(b)) else loose + 1
             if loose * dt > 0.1:
@@ -150,6 +178,8 @@ class World:
             for _ in range(int(np.ceil(tr["tug_duration"] / dt))):
                 pos_b = pb.getBasePositionAndOrientation(b, physicsClientId=c)[0]
                 pb.applyExternalForce(b, -1, f.tolist(), pos_b, pb.WORLD_FRAME, physicsClientId=c)
+                if self.hold is not None:
+                    self.drive(squeeze)
                 self.step()
                 if not any(self.touching(b)):
                     return "dropped"

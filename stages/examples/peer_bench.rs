@@ -356,6 +356,7 @@ fn main() {
             "finger_force": g.finger_force, "closing_speed": g.closing_speed,
             "finger_mass": g.finger_mass, "finger_friction": g.finger_friction, "stroke": g.stroke,
             "grip_force_per_weight": tp.grip_force_per_weight,
+            "grip_compliance": tp.grip_compliance,
             "single": {"half": 0.025, "mass": 0.1, "friction": 1.0, "grasp": [0.0, 0.0, 0.02]},
         });
     }

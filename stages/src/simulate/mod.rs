@@ -80,10 +80,23 @@ graspforge_pipeline::params! {
         /// One Coulomb friction constraint per contact point (true) instead of rapier's default
         /// simplified model (one per group of four contacts plus a twist constraint).
         pub coulomb_friction: bool = true, unit "flag";
-        /// Coupling of the two fingers (1/s): a finger ahead of the other by x closes `x` × this
-        /// slower, as a parallel gripper's linked fingers do (0 = independent fingers, whose pair
-        /// with a held object floats freely along the closing axis).
+        /// Coupling of the two fingers while each closes on its own (before the shared-travel
+        /// hold, `grip_compliance`, or throughout without it), 1/s: a finger ahead of the other
+        /// by x closes `x` × this slower. It acts through the motors' target speeds, so it
+        /// cannot hold two fingers that are both at their force limit (0 = none).
         pub finger_coupling: f64 = 0.0, unit "1/s", range 0.0..;
+        /// Once both fingers touch something, hold them to one shared travel, as a parallel
+        /// gripper's controller holds one width (0 = independent fingers throughout, each a
+        /// force-limited velocity motor). Both motors then target the same travel, at most this
+        /// far (m) past the fingers' mean travel, with a stiffness of the squeeze ÷ this: each
+        /// finger squeezes with the set force, and a motion of the pair along the closing axis
+        /// meets twice that stiffness. See docs/reference.md, "the close's end".
+        pub grip_compliance: f64 = 0.001, unit "m", range 0.0..;
+        /// Damping ratio of the shared-travel hold, on a finger's mass (`grip_compliance`).
+        pub grip_damping_ratio: f64 = 1.0, unit "1", range 0.0..;
+        /// Force limit of each finger under the shared-travel hold, × the squeeze
+        /// (`grip_compliance`).
+        pub grip_force_cap: f64 = 3.0, unit "1", range POSITIVE;
         /// The fingers close with at most this many times the target's weight (0 = the gripper's
         /// full force). A rigid Coulomb grip holds whatever the squeeze above its threshold
         /// (μ · 2F ≥ the load), while 60 N on a gram-scale object is beyond what the contact

@@ -1,7 +1,10 @@
 //! One grasp trial in physics (rapier3d): the scene's objects at their settled poses, the table,
 //! and a gripper built from its TOML description — a kinematic palm carrying the base boxes and
-//! two dynamic fingers on prismatic joints with velocity motors limited to the gripper's finger
-//! force. Stateless: `run` builds a fresh world from prebuilt shapes (`TrialScene`), so a
+//! two dynamic fingers on prismatic joints with motors limited to the gripper's finger force.
+//! Each finger closes at the gripper's closing speed until both touch something; then both
+//! are held to one shared travel (`grip_compliance`), as a parallel gripper's controller holds
+//! one width, so the fingers and what they hold cannot swing or drift along the closing axis
+//! together. Stateless: `run` builds a fresh world from prebuilt shapes (`TrialScene`), so a
 //! trial's label depends only on its inputs, never on the trials before it. Building the world
 //! costs microseconds against the hundreds of steps a trial takes.
 //!
@@ -185,6 +188,17 @@ pub const OBJECTS: Group = Group::GROUP_1;
 pub const GRIPPER: Group = Group::GROUP_2;
 pub const TABLE: Group = Group::GROUP_3;
 
+/// The fingers held to one travel (`grip_compliance`).
+#[derive(Clone, Copy)]
+struct SharedTravel {
+    /// Both fingers have touched something since the close began: the hold is on (until
+    /// then each finger closes on its own, so a finger that lags its motor cannot stop the
+    /// close short of the object).
+    on: bool,
+    /// The travel both motors target, m.
+    target: f32,
+}
+
 struct World {
     w: PhysicsWorld,
     table: RigidBodyHandle,
@@ -207,6 +221,9 @@ struct World {
     /// is remembered.
     last_touch: [Option<u32>; 2],
     memory_steps: u32,
+    /// The shared-travel hold (`grip_compliance`), from the start of the close; None when the
+    /// fingers are independent.
+    shared: Option<SharedTravel>,
     /// How far the table has gone down (`released`), m. The world is simulated in the table's
     /// frame (`run` says why), where the table stands still: world heights are this much
     /// lower than the simulation's.
@@ -439,6 +456,7 @@ fn build(
         steps: 0,
         last_touch: [None; 2],
         memory_steps: (p.contact_memory / p.dt).round() as u32,
+        shared: None,
         frame_drop: 0.0,
     })
 }
@@ -559,11 +577,47 @@ impl World {
             }
         }
     }
-    /// Close the fingers at `speed` with at most `force` each, coupled as a parallel gripper's
-    /// are: a finger ahead of the other is slowed by `coupling` × the difference in travel
-    /// (1/s), so the fingers and what they hold cannot drift together along the closing axis.
-    fn close_fingers(&mut self, g: &GripperModel, speed: f32, force: f32, coupling: f32) {
+    /// Close the fingers at `speed` with a squeeze of `force` each. Independent fingers
+    /// (`grip_compliance` 0) are each a velocity motor limited to `force`, and a finger ahead
+    /// of the other is slowed by `finger_coupling` × the difference in travel (1/s). Under the
+    /// shared-travel hold, once both fingers touch something, both motors target one travel,
+    /// advancing at `speed` and at most `grip_compliance` past the fingers' mean travel, with a
+    /// stiffness of `force` ÷ the compliance: the squeeze is `force`, and the pair's common
+    /// motion meets twice that stiffness.
+    fn close_fingers(&mut self, g: &GripperModel, p: &SimulateParams, speed: f32, force: f32) {
         let st = self.finger_state(g);
+        if let Some(mut hold) = self.shared {
+            let mean = (st[0].0 + st[1].0) * 0.5;
+            if !hold.on
+                && self
+                    .finger_colliders
+                    .iter()
+                    .all(|&c| self.partners(c).next().is_some())
+            {
+                hold = SharedTravel {
+                    on: true,
+                    target: mean,
+                };
+            }
+            if hold.on {
+                let eps = p.grip_compliance as f32;
+                let stiffness = force / eps;
+                let damping =
+                    2.0 * p.grip_damping_ratio as f32 * (stiffness * g.finger_mass).sqrt();
+                let dt = p.dt as f32;
+                hold.target = (hold.target + speed * dt).min(mean + eps).min(g.stroke);
+                self.shared = Some(hold);
+                for j in self.joints {
+                    if let Some(j) = self.w.impulse_joints.get_mut(j, true) {
+                        j.data
+                            .set_motor(JointAxis::LinX, hold.target, 0.0, stiffness, damping)
+                            .set_motor_max_force(JointAxis::LinX, p.grip_force_cap as f32 * force);
+                    }
+                }
+                return;
+            }
+        }
+        let coupling = p.finger_coupling as f32;
         for k in 0..2 {
             let ahead = st[k].0 - st[1 - k].0;
             let v = speed - coupling * ahead;
@@ -841,6 +895,12 @@ pub fn run(
     }
     // Close until both fingers stall or reach the end of their stroke.
     s.w.bodies[s.palm].set_next_kinematic_position(*pose);
+    if p.grip_compliance > 0.0 {
+        s.shared = Some(SharedTravel {
+            on: false,
+            target: 0.0,
+        });
+    }
     let stall_steps = (p.stall_time as f32 / dt).ceil() as u32;
     let mut stalled = 0;
     let close_steps = (p.close_timeout as f32 / dt).ceil() as u32;
@@ -858,7 +918,7 @@ pub fn run(
         } else {
             1.0
         };
-        s.close_fingers(g, g.closing_speed, squeeze * ramp, p.finger_coupling as f32);
+        s.close_fingers(g, p, g.closing_speed, squeeze * ramp);
         step!(Phase::Close);
         let st = s.finger_state(g);
 
@@ -919,6 +979,11 @@ pub fn run(
             s.frame_drop = v * dt * i as f32;
             let at = Pose::from_parts(pose.translation + Vec3::Z * s.frame_drop, pose.rotation);
             s.w.bodies[s.palm].set_next_kinematic_position(at);
+            // The shared-travel hold's target follows the fingers (independent fingers keep
+            // the motors the close left them with).
+            if s.shared.is_some() {
+                s.close_fingers(g, p, g.closing_speed, squeeze);
+            }
             step!(Phase::LowerTable);
             if let Some(held) = steady.check(&s, p, Vec3::Z * v) {
                 let rest = v * dt * (n - i) as f32;
@@ -953,7 +1018,7 @@ pub fn run(
             pose.rotation,
         );
         s.w.bodies[s.palm].set_next_kinematic_position(at);
-        s.close_fingers(g, g.closing_speed, squeeze, p.finger_coupling as f32);
+        s.close_fingers(g, p, g.closing_speed, squeeze);
         step!(Phase::Lift);
         let (on, _) = s.grip();
         loose = if on[0] || on[1] { 0 } else { loose + 1 };
@@ -990,7 +1055,7 @@ pub fn run(
             let b = &mut s.w.bodies[t];
             b.reset_forces(true);
             b.add_force(f, true);
-            s.close_fingers(g, g.closing_speed, squeeze, p.finger_coupling as f32);
+            s.close_fingers(g, p, g.closing_speed, squeeze);
             step!(Phase::Tug);
             let (on, _) = s.grip();
             if !on[0] && !on[1] {
@@ -1038,6 +1103,89 @@ mod tests {
             }
         }
         assert!(wrong.is_empty(), "{}", wrong.join("\n"));
+    }
+
+    /// Every known answer holds with independent fingers (`grip_compliance` 0), at the other
+    /// compliance measured in docs/reference.md (2 mm), and at a damping ratio of 0.2, whose
+    /// motors lag their target: the hold starts only once both fingers touch, so a lagging
+    /// finger cannot stall the close short of the object (the defaults are the test above).
+    #[test]
+    fn every_known_answer_holds_with_other_finger_drives() {
+        for (compliance, zeta) in [(0.0, 1.0), (0.002, 1.0), (0.001, 0.2)] {
+            let p = SimulateParams {
+                grip_compliance: compliance,
+                grip_damping_ratio: zeta,
+                ..SimulateParams::default()
+            };
+            let wrong: Vec<String> = all()
+                .iter()
+                .filter_map(|c| {
+                    let r = run_case(c, &p);
+                    (!(c.holds)(&r)).then(|| {
+                        format!(
+                            "{} ({:?}): want {}, got {r:?}",
+                            c.name, c.procedure, c.expect
+                        )
+                    })
+                })
+                .collect();
+            assert!(
+                wrong.is_empty(),
+                "at {compliance} m, ζ {zeta}:\n{}",
+                wrong.join("\n")
+            );
+        }
+    }
+
+    /// Held to one travel, the fingers and the box between them do not drift along the
+    /// closing axis under the pulls along it: the pull (the box's weight, 1 N) meets twice the
+    /// hold's stiffness (60 N ÷ 1 mm). Independent fingers, both at their force limit, hold
+    /// nothing against such a pull, and the same measurement sees the pair drift.
+    #[test]
+    fn the_shared_travel_hold_keeps_a_held_box_on_the_closing_axis() {
+        struct Drift {
+            start: Option<Vec3>,
+            most: f32,
+        }
+        impl Observer for Drift {
+            fn step(&mut self, w: &PhysicsWorld, phase: Phase, t: RigidBodyHandle, _: f32) {
+                if phase == Phase::Tug {
+                    let x = w.bodies[t].translation();
+                    let s = *self.start.get_or_insert(x);
+                    self.most = self.most.max((x.x - s.x).abs());
+                }
+            }
+        }
+        let drift = |p: &SimulateParams| {
+            let mut o = Drift {
+                start: None,
+                most: 0.0,
+            };
+            let pose = crate::fixtures::top_down(0.0, 0.0, 0.05);
+            let r = run(
+                &crate::fixtures::single_cube(),
+                1,
+                &fetch(),
+                &pose,
+                Procedure::Tug,
+                p,
+                &mut o,
+            )
+            .unwrap();
+            assert_eq!(r.outcome, Outcome::Success, "{r:?}");
+            o.most
+        };
+        let held = drift(&SimulateParams::default());
+        assert!(SimulateParams::default().grip_compliance > 0.0);
+        let free = drift(&SimulateParams {
+            grip_compliance: 0.0,
+            ..SimulateParams::default()
+        });
+        assert!(held < 0.0005, "held: {held} m along the closing axis");
+        assert!(
+            free > 10.0 * held.max(1e-5),
+            "independent: {free} m, held: {held} m"
+        );
     }
 
     /// `released` stops lowering the table once the target has fallen past the threshold clear
