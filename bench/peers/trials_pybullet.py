@@ -164,8 +164,7 @@ class World:
         for i in range(1, n + 1):
             at = np.array(pos) + np.array([0, 0, tr["lift_height"] * i / n])
             pb.changeConstraint(self.fix, at.tolist(), quat, maxForce=1000, physicsClientId=c)
-            if self.hold is not None:
-                self.drive(squeeze)
+            self.drive(squeeze)
             self.step()
             loose = 0 if any(self.touching(b)) else loose + 1
             if loose * dt > 0.1:
@@ -178,8 +177,7 @@ class World:
             for _ in range(int(np.ceil(tr["tug_duration"] / dt))):
                 pos_b = pb.getBasePositionAndOrientation(b, physicsClientId=c)[0]
                 pb.applyExternalForce(b, -1, f.tolist(), pos_b, pb.WORLD_FRAME, physicsClientId=c)
-                if self.hold is not None:
-                    self.drive(squeeze)
+                self.drive(squeeze)
                 self.step()
                 if not any(self.touching(b)):
                     return "dropped"

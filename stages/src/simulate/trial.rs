@@ -979,8 +979,8 @@ pub fn run(
             s.frame_drop = v * dt * i as f32;
             let at = Pose::from_parts(pose.translation + Vec3::Z * s.frame_drop, pose.rotation);
             s.w.bodies[s.palm].set_next_kinematic_position(at);
-            // The shared-travel hold's target follows the fingers (independent fingers keep
-            // the motors the close left them with).
+            // The shared-travel hold's target follows the fingers, and a hold not yet on can
+            // still start (with `grip_compliance` 0 the motors keep what the close left them).
             if s.shared.is_some() {
                 s.close_fingers(g, p, g.closing_speed, squeeze);
             }
