@@ -105,15 +105,15 @@ class World:
         fingers touch something (with `grip_compliance` > 0) one shared travel target."""
         tr, c = self.tr, self.c
         eps = tr.get("grip_compliance", 0.0)
+        mean = sum(s[0] for s in self.finger_states()) / 2
         if eps > 0 and self.hold is None and all(
                 len(pb.getContactPoints(bodyA=self.g, linkIndexA=j, physicsClientId=c)) > 0 for j in (0, 1)):
-            self.hold = sum(s[0] for s in self.finger_states()) / 2
+            self.hold = mean
         if self.hold is None:
             for j in (0, 1):
                 pb.setJointMotorControl2(self.g, j, pb.VELOCITY_CONTROL, targetVelocity=tr["closing_speed"],
                                          force=squeeze, physicsClientId=c)
             return
-        mean = sum(s[0] for s in self.finger_states()) / 2
         self.hold = min(self.hold + tr["closing_speed"] * tr["dt"], mean + eps, tr["stroke"])
         for j in (0, 1):
             pb.setJointMotorControl2(self.g, j, pb.POSITION_CONTROL, targetPosition=self.hold,

@@ -188,15 +188,17 @@ pub const OBJECTS: Group = Group::GROUP_1;
 pub const GRIPPER: Group = Group::GROUP_2;
 pub const TABLE: Group = Group::GROUP_3;
 
-/// The fingers held to one travel (`grip_compliance`).
-#[derive(Clone, Copy)]
-struct SharedTravel {
-    /// Both fingers have touched something since the close began: the hold is on (until
-    /// then each finger closes on its own, so a finger that lags its motor cannot stop the
-    /// close short of the object).
-    on: bool,
-    /// The travel both motors target, m.
-    target: f32,
+/// How the fingers are driven (`grip_compliance`).
+#[derive(Clone, Copy, PartialEq)]
+enum FingerDrive {
+    /// Each finger closes on its own: before the close, and throughout with no hold.
+    Independent,
+    /// The hold is set for this trial, but not both fingers have touched something yet, so
+    /// each still closes on its own (a finger that lags its motor cannot stop the close short
+    /// of the object).
+    Waiting,
+    /// Both fingers have touched something: both motors target this one travel, m.
+    Held(f32),
 }
 
 struct World {
@@ -221,9 +223,9 @@ struct World {
     /// is remembered.
     last_touch: [Option<u32>; 2],
     memory_steps: u32,
-    /// The shared-travel hold (`grip_compliance`), from the start of the close; None when the
-    /// fingers are independent.
-    shared: Option<SharedTravel>,
+    /// The fingers' drive: the shared-travel hold (`grip_compliance`) waits from the start
+    /// of the close.
+    drive: FingerDrive,
     /// How far the table has gone down (`released`), m. The world is simulated in the table's
     /// frame (`run` says why), where the table stands still: world heights are this much
     /// lower than the simulation's.
@@ -456,7 +458,7 @@ fn build(
         steps: 0,
         last_touch: [None; 2],
         memory_steps: (p.contact_memory / p.dt).round() as u32,
-        shared: None,
+        drive: FingerDrive::Independent,
         frame_drop: 0.0,
     })
 }
@@ -586,36 +588,29 @@ impl World {
     /// motion meets twice that stiffness.
     fn close_fingers(&mut self, g: &GripperModel, p: &SimulateParams, speed: f32, force: f32) {
         let st = self.finger_state(g);
-        if let Some(mut hold) = self.shared {
-            let mean = (st[0].0 + st[1].0) * 0.5;
-            if !hold.on
-                && self
-                    .finger_colliders
-                    .iter()
-                    .all(|&c| self.partners(c).next().is_some())
-            {
-                hold = SharedTravel {
-                    on: true,
-                    target: mean,
-                };
-            }
-            if hold.on {
-                let eps = p.grip_compliance as f32;
-                let stiffness = force / eps;
-                let damping =
-                    2.0 * p.grip_damping_ratio as f32 * (stiffness * g.finger_mass).sqrt();
-                let dt = p.dt as f32;
-                hold.target = (hold.target + speed * dt).min(mean + eps).min(g.stroke);
-                self.shared = Some(hold);
-                for j in self.joints {
-                    if let Some(j) = self.w.impulse_joints.get_mut(j, true) {
-                        j.data
-                            .set_motor(JointAxis::LinX, hold.target, 0.0, stiffness, damping)
-                            .set_motor_max_force(JointAxis::LinX, p.grip_force_cap as f32 * force);
-                    }
+        let mean = (st[0].0 + st[1].0) * 0.5;
+        if self.drive == FingerDrive::Waiting
+            && self
+                .finger_colliders
+                .iter()
+                .all(|&c| self.partners(c).next().is_some())
+        {
+            self.drive = FingerDrive::Held(mean);
+        }
+        if let FingerDrive::Held(last) = self.drive {
+            let eps = p.grip_compliance as f32;
+            let stiffness = force / eps;
+            let damping = 2.0 * p.grip_damping_ratio as f32 * (stiffness * g.finger_mass).sqrt();
+            let target = (last + speed * p.dt as f32).min(mean + eps).min(g.stroke);
+            self.drive = FingerDrive::Held(target);
+            for j in self.joints {
+                if let Some(j) = self.w.impulse_joints.get_mut(j, true) {
+                    j.data
+                        .set_motor(JointAxis::LinX, target, 0.0, stiffness, damping)
+                        .set_motor_max_force(JointAxis::LinX, p.grip_force_cap as f32 * force);
                 }
-                return;
             }
+            return;
         }
         let coupling = p.finger_coupling as f32;
         for k in 0..2 {
@@ -896,10 +891,7 @@ pub fn run(
     // Close until both fingers stall or reach the end of their stroke.
     s.w.bodies[s.palm].set_next_kinematic_position(*pose);
     if p.grip_compliance > 0.0 {
-        s.shared = Some(SharedTravel {
-            on: false,
-            target: 0.0,
-        });
+        s.drive = FingerDrive::Waiting;
     }
     let stall_steps = (p.stall_time as f32 / dt).ceil() as u32;
     let mut stalled = 0;
@@ -981,7 +973,7 @@ pub fn run(
             s.w.bodies[s.palm].set_next_kinematic_position(at);
             // The shared-travel hold's target follows the fingers, and a hold not yet on can
             // still start (with `grip_compliance` 0 the motors keep what the close left them).
-            if s.shared.is_some() {
+            if s.drive != FingerDrive::Independent {
                 s.close_fingers(g, p, g.closing_speed, squeeze);
             }
             step!(Phase::LowerTable);
@@ -1089,19 +1081,25 @@ mod tests {
     use super::super::cases::*;
     use super::*;
 
+    /// The known-answer cases whose trial under `p` does not give their label, described.
+    fn wrong_answers(p: &SimulateParams) -> Vec<String> {
+        all()
+            .iter()
+            .filter_map(|c| {
+                let r = run_case(c, p);
+                (!(c.holds)(&r)).then(|| {
+                    format!(
+                        "{} ({:?}): want {}, got {r:?}",
+                        c.name, c.procedure, c.expect
+                    )
+                })
+            })
+            .collect()
+    }
+
     #[test]
     fn every_known_answer_trial_gets_its_label() {
-        let p = SimulateParams::default();
-        let mut wrong = Vec::new();
-        for c in all() {
-            let r = run_case(&c, &p);
-            if !(c.holds)(&r) {
-                wrong.push(format!(
-                    "{} ({:?}): want {}, got {r:?}",
-                    c.name, c.procedure, c.expect
-                ));
-            }
-        }
+        let wrong = wrong_answers(&SimulateParams::default());
         assert!(wrong.is_empty(), "{}", wrong.join("\n"));
     }
 
@@ -1117,18 +1115,7 @@ mod tests {
                 grip_damping_ratio: zeta,
                 ..SimulateParams::default()
             };
-            let wrong: Vec<String> = all()
-                .iter()
-                .filter_map(|c| {
-                    let r = run_case(c, &p);
-                    (!(c.holds)(&r)).then(|| {
-                        format!(
-                            "{} ({:?}): want {}, got {r:?}",
-                            c.name, c.procedure, c.expect
-                        )
-                    })
-                })
-                .collect();
+            let wrong = wrong_answers(&p);
             assert!(
                 wrong.is_empty(),
                 "at {compliance} m, ζ {zeta}:\n{}",
