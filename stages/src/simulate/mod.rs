@@ -155,6 +155,16 @@ graspforge_pipeline::params! {
         /// (18% of a step in clutter), and without it 99.7% of `tug` and 99.8% of `released`
         /// scores stay the same on real-object scenes (docs/reference.md, "Physics").
         pub ccd: bool = false, unit "flag";
+        /// How far (m) rapier's broad phase fattens each collider's box to keep its pairs
+        /// between steps (rapier: 4% of its length unit, 0.04 at the unit of 1 m). Every pair
+        /// of fattened boxes that overlap is a narrow-phase pair, looked at each step whether
+        /// it touches or not: at 4 cm a step in clutter has about 550 pairs for 95 solver
+        /// contacts. Set through rapier's length unit, with every length rapier scales by that
+        /// unit (slop, prediction, recycle distance, corrective and top speeds, sleep speed)
+        /// set back to its value at the unit of 1 m. At 1.5 cm trials are 1.45× faster and the
+        /// labels agree with the fine reference as well as rapier's 4 cm; at 5 mm 1.75× faster
+        /// but about 2 points fewer `tug` scores agree (docs/reference.md, "Physics").
+        pub broad_phase_skin: f64 = 0.015, unit "m", range POSITIVE;
         /// A body faster than this (or non-finite) makes the trial `unstable`.
         pub explode_speed: f64 = 20.0, unit "m/s", range POSITIVE;
         /// `released`: table speed (m/s, 0.002 m per 0.01 s step), duration (s), height threshold.

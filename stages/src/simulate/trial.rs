@@ -182,6 +182,9 @@ impl Observer for NoObserver {}
 /// Finger motor damping (N·s/m, force-based): the motor saturates at the finger force as soon
 /// as a finger is held back by more than finger_force / damping of its speed.
 const MOTOR_DAMPING: f32 = 1e5;
+/// rapier 0.36's broad phase fattens each leaf's box by this fraction of its length unit
+/// (`BroadPhaseBvh::CHANGE_DETECTION_FACTOR`, private to rapier).
+const BROAD_PHASE_SKIN_PER_UNIT: f64 = 0.04;
 
 /// Collision groups: observers tell the gripper and the table from objects by them.
 pub const OBJECTS: Group = Group::GROUP_1;
@@ -357,6 +360,17 @@ fn build(
     }
     // rapier's default (0.02 m) makes speculative contacts push bodies centimetres apart.
     ip.normalized_prediction_distance = p.contact_prediction as f32;
+    // The broad phase's skin is 4% of rapier's length unit; every other length rapier scales
+    // by that unit is set back to its value at the unit of 1 m.
+    let unit = (p.broad_phase_skin / BROAD_PHASE_SKIN_PER_UNIT) as f32;
+    if unit != 1.0 {
+        ip.length_unit = unit;
+        ip.normalized_allowed_linear_error /= unit;
+        ip.normalized_prediction_distance /= unit;
+        ip.normalized_max_corrective_velocity /= unit;
+        ip.normalized_max_linear_velocity /= unit;
+        ip.normalized_contact_recycle_distance /= unit;
+    }
     let groups = |m: Group, f: Group| InteractionGroups::new(m, f, InteractionTestMode::And);
     let th = scene.support.table_half as f32;
     let table = w.insert_body(RigidBodyBuilder::fixed().translation(Vec3::new(0.0, 0.0, -0.05)));
@@ -442,6 +456,11 @@ fn build(
         joints.push(w.insert_impulse_joint(palm, fb, joint));
         fingers.push(fb);
         dynamic.push((fb, half.length()));
+    }
+    if unit != 1.0 {
+        for &(h, _) in &dynamic {
+            w.bodies[h].activation_mut().normalized_linear_threshold /= unit;
+        }
     }
     Some(World {
         w,
@@ -1124,6 +1143,20 @@ mod tests {
         }
     }
 
+    /// Every known answer holds at rapier's own broad-phase skin (4 cm) and at 5 mm, so the
+    /// default's labels do not hang on which idle pairs the narrow phase looks at.
+    #[test]
+    fn every_known_answer_holds_at_other_broad_phase_skins() {
+        for skin in [0.04, 0.005] {
+            let p = SimulateParams {
+                broad_phase_skin: skin,
+                ..SimulateParams::default()
+            };
+            let wrong = wrong_answers(&p);
+            assert!(wrong.is_empty(), "at {skin} m:\n{}", wrong.join("\n"));
+        }
+    }
+
     /// Held to one travel, the fingers and the box between them do not drift along the
     /// closing axis under the pulls along it: the pull (the box's weight, 1 N) meets twice the
     /// hold's stiffness (60 N ÷ 1 mm). Independent fingers, both at their force limit, hold
@@ -1411,6 +1444,99 @@ mod tests {
             let r = run(&s, 1, &fetch(), &pose, Procedure::Tug, &p, &mut NoObserver).unwrap();
             assert_eq!(r.outcome, Outcome::Collided, "{mass} kg: {r:?}");
         }
+    }
+
+    /// The broad phase's skin only decides which pairs of colliders the narrow phase looks
+    /// at: every length rapier scales by its length unit stays where it is, the pairs that
+    /// touch are the same, and a tighter skin than rapier's drops the idle pairs of boxes 2 cm
+    /// apart.
+    #[test]
+    fn the_broad_phase_skin_changes_only_the_idle_pairs() {
+        let at = |x: f32, y: f32| Vec3::new(x, y, 0.025);
+        let bodies = (0..6u32)
+            .map(|k| {
+                block(
+                    k + 1,
+                    [0.025; 3],
+                    0.1,
+                    1.0,
+                    at(0.07 * k as f32, 0.07 * (k % 2) as f32),
+                )
+            })
+            .collect();
+        let s = TrialScene {
+            bodies,
+            support: SceneSupport::default(),
+        };
+        let pose = from_above(0.05, 0.03);
+        let world = |skin: f64| {
+            let p = SimulateParams {
+                broad_phase_skin: skin,
+                influence_margin: 0.0,
+                ..SimulateParams::default()
+            };
+            let mut s = build(&s, 1, &fetch(), &pose, &pose, &p).unwrap();
+            // rapier finds the broad phase's pairs from the second step on.
+            for _ in 0..3 {
+                s.w.step();
+            }
+            s
+        };
+        let (wide, tight) = (world(0.04), world(0.004));
+        let ip = |s: &World| {
+            let i = &s.w.integration_parameters;
+            [
+                i.allowed_linear_error(),
+                i.prediction_distance(),
+                i.max_corrective_velocity(),
+                i.max_linear_velocity(),
+                i.contact_recycle_distance(),
+            ]
+        };
+        let (a, b) = (ip(&wide), ip(&tight));
+        for k in 0..a.len() {
+            assert!(
+                (a[k] - b[k]).abs() <= 1e-6 * a[k],
+                "length {k}: {} and {}",
+                a[k],
+                b[k]
+            );
+        }
+        assert!(tight.w.integration_parameters.length_unit < 0.2);
+        let sleep = |s: &World| {
+            let unit = s.w.integration_parameters.length_unit;
+            s.dynamic
+                .iter()
+                .map(|&(h, _)| s.w.bodies[h].activation().normalized_linear_threshold * unit)
+                .collect::<Vec<_>>()
+        };
+        let (a, b) = (sleep(&wide), sleep(&tight));
+        assert_eq!(a.len(), 8, "six boxes and two fingers are dynamic");
+        assert!(
+            a.iter().zip(&b).all(|(x, y)| (x - y).abs() <= 1e-6 * x),
+            "{a:?} {b:?}"
+        );
+        let pairs = |s: &World, active: bool| {
+            let mut v: Vec<_> =
+                s.w.narrow_phase
+                    .contact_pairs()
+                    .filter(|c| !active || c.has_any_active_contact())
+                    .map(|c| {
+                        let (a, b) = (c.collider1.into_raw_parts(), c.collider2.into_raw_parts());
+                        (a.min(b), a.max(b))
+                    })
+                    .collect();
+            v.sort();
+            v
+        };
+        assert_eq!(pairs(&wide, true), pairs(&tight, true));
+        assert!(pairs(&wide, true).len() >= 6, "each box rests on the table");
+        assert!(
+            pairs(&tight, false).len() < pairs(&wide, false).len(),
+            "{} pairs with a 4 mm skin, {} with 4 cm",
+            pairs(&tight, false).len(),
+            pairs(&wide, false).len()
+        );
     }
 
     /// The influence region on a row of touching boxes running away from the target along
