@@ -458,8 +458,12 @@ fn build(
         dynamic.push((fb, half.length()));
     }
     if unit != 1.0 {
-        for &(h, _) in &dynamic {
-            w.bodies[h].activation_mut().normalized_linear_threshold /= unit;
+        // Every body that is not fixed: the dynamic ones and the kinematic palm, which the
+        // island manager's speed test reads too.
+        for (_, b) in w.bodies.iter_mut() {
+            if !b.is_fixed() {
+                b.activation_mut().normalized_linear_threshold /= unit;
+            }
         }
     }
     Some(World {
@@ -1505,13 +1509,14 @@ mod tests {
         assert!(tight.w.integration_parameters.length_unit < 0.2);
         let sleep = |s: &World| {
             let unit = s.w.integration_parameters.length_unit;
-            s.dynamic
+            s.w.bodies
                 .iter()
-                .map(|&(h, _)| s.w.bodies[h].activation().normalized_linear_threshold * unit)
+                .filter(|(_, b)| !b.is_fixed())
+                .map(|(_, b)| b.activation().normalized_linear_threshold * unit)
                 .collect::<Vec<_>>()
         };
         let (a, b) = (sleep(&wide), sleep(&tight));
-        assert_eq!(a.len(), 8, "six boxes and two fingers are dynamic");
+        assert_eq!(a.len(), 9, "six boxes, two fingers and the palm move");
         assert!(
             a.iter().zip(&b).all(|(x, y)| (x - y).abs() <= 1e-6 * x),
             "{a:?} {b:?}"
@@ -1537,6 +1542,35 @@ mod tests {
             pairs(&tight, false).len(),
             pairs(&wide, false).len()
         );
+        // The skin is the length asked for: two boxes 2.5 cm apart make a pair when each box
+        // is fattened by 1.5 cm (and half the 2 mm prediction), not when by 1 cm.
+        let apart = |skin: f64| {
+            let s = TrialScene {
+                bodies: vec![
+                    block(1, [0.025; 3], 0.1, 1.0, at(0.0, 0.0)),
+                    block(2, [0.025; 3], 0.1, 1.0, at(0.075, 0.0)),
+                ],
+                support: SceneSupport::default(),
+            };
+            let far = Pose::from_translation(Vec3::new(0.0, 0.4, 0.3));
+            let p = SimulateParams {
+                broad_phase_skin: skin,
+                influence_margin: 0.0,
+                ..SimulateParams::default()
+            };
+            let mut s = build(&s, 1, &fetch(), &far, &far, &p).unwrap();
+            for _ in 0..3 {
+                s.w.step();
+            }
+            let (a, b) = (s.objects[0].1, s.objects[1].1);
+            s.w.narrow_phase.contact_pairs().any(|c| {
+                let body = |h: ColliderHandle| s.w.colliders[h].parent();
+                let (p, q) = (body(c.collider1), body(c.collider2));
+                (p, q) == (Some(a), Some(b)) || (p, q) == (Some(b), Some(a))
+            })
+        };
+        assert!(apart(0.015), "a 1.5 cm skin pairs boxes 2.5 cm apart");
+        assert!(!apart(0.01), "a 1 cm skin does not pair boxes 2.5 cm apart");
     }
 
     /// The influence region on a row of touching boxes running away from the target along
