@@ -1450,6 +1450,22 @@ mod tests {
         }
     }
 
+    /// The world of a trial on `scene` with the gripper at `pose`, every object dynamic, at a
+    /// broad-phase skin of `skin`, after three steps (rapier finds the broad phase's pairs
+    /// from the second step on).
+    fn stepped(scene: &TrialScene, pose: &Pose, skin: f64) -> World {
+        let p = SimulateParams {
+            broad_phase_skin: skin,
+            influence_margin: 0.0,
+            ..SimulateParams::default()
+        };
+        let mut s = build(scene, 1, &fetch(), pose, pose, &p).unwrap();
+        for _ in 0..3 {
+            s.w.step();
+        }
+        s
+    }
+
     /// The broad phase's skin only decides which pairs of colliders the narrow phase looks
     /// at: every length rapier scales by its length unit stays where it is, the pairs that
     /// touch are the same, and a tighter skin than rapier's drops the idle pairs of boxes 2 cm
@@ -1473,20 +1489,7 @@ mod tests {
             support: SceneSupport::default(),
         };
         let pose = from_above(0.05, 0.03);
-        let world = |skin: f64| {
-            let p = SimulateParams {
-                broad_phase_skin: skin,
-                influence_margin: 0.0,
-                ..SimulateParams::default()
-            };
-            let mut s = build(&s, 1, &fetch(), &pose, &pose, &p).unwrap();
-            // rapier finds the broad phase's pairs from the second step on.
-            for _ in 0..3 {
-                s.w.step();
-            }
-            s
-        };
-        let (wide, tight) = (world(0.04), world(0.004));
+        let (wide, tight) = (stepped(&s, &pose, 0.04), stepped(&s, &pose, 0.004));
         let ip = |s: &World| {
             let i = &s.w.integration_parameters;
             [
@@ -1553,15 +1556,7 @@ mod tests {
                 support: SceneSupport::default(),
             };
             let far = Pose::from_translation(Vec3::new(0.0, 0.4, 0.3));
-            let p = SimulateParams {
-                broad_phase_skin: skin,
-                influence_margin: 0.0,
-                ..SimulateParams::default()
-            };
-            let mut s = build(&s, 1, &fetch(), &far, &far, &p).unwrap();
-            for _ in 0..3 {
-                s.w.step();
-            }
+            let s = stepped(&s, &far, skin);
             let (a, b) = (s.objects[0].1, s.objects[1].1);
             s.w.narrow_phase.contact_pairs().any(|c| {
                 let body = |h: ColliderHandle| s.w.colliders[h].parent();
