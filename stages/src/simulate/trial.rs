@@ -360,17 +360,6 @@ fn build(
     }
     // rapier's default (0.02 m) makes speculative contacts push bodies centimetres apart.
     ip.normalized_prediction_distance = p.contact_prediction as f32;
-    // The broad phase's skin is 4% of rapier's length unit; every other length rapier scales
-    // by that unit is set back to its value at the unit of 1 m.
-    let unit = (p.broad_phase_skin / BROAD_PHASE_SKIN_PER_UNIT) as f32;
-    if unit != 1.0 {
-        ip.length_unit = unit;
-        ip.normalized_allowed_linear_error /= unit;
-        ip.normalized_prediction_distance /= unit;
-        ip.normalized_max_corrective_velocity /= unit;
-        ip.normalized_max_linear_velocity /= unit;
-        ip.normalized_contact_recycle_distance /= unit;
-    }
     let groups = |m: Group, f: Group| InteractionGroups::new(m, f, InteractionTestMode::And);
     let th = scene.support.table_half as f32;
     let table = w.insert_body(RigidBodyBuilder::fixed().translation(Vec3::new(0.0, 0.0, -0.05)));
@@ -457,15 +446,7 @@ fn build(
         fingers.push(fb);
         dynamic.push((fb, half.length()));
     }
-    if unit != 1.0 {
-        // Every body that is not fixed: the dynamic ones and the kinematic palm, which the
-        // island manager's speed test reads too.
-        for (_, b) in w.bodies.iter_mut() {
-            if !b.is_fixed() {
-                b.activation_mut().normalized_linear_threshold /= unit;
-            }
-        }
-    }
+    set_broad_phase_skin(&mut w, p.broad_phase_skin);
     Some(World {
         w,
         table,
@@ -484,6 +465,30 @@ fn build(
         drive: FingerDrive::Independent,
         frame_drop: 0.0,
     })
+}
+
+/// Set the broad phase's skin, 4% of rapier's length unit, through that unit, and set every
+/// other length rapier scales by it back to its value at the unit of 1 m: the integration
+/// parameters' and the sleep speed of every body that is not fixed (the dynamic ones and the
+/// kinematic palm, which the island manager's speed test reads too). Called once the bodies
+/// are in.
+fn set_broad_phase_skin(w: &mut PhysicsWorld, skin: f64) {
+    let unit = (skin / BROAD_PHASE_SKIN_PER_UNIT) as f32;
+    if unit == 1.0 {
+        return;
+    }
+    let ip = &mut w.integration_parameters;
+    ip.length_unit = unit;
+    ip.normalized_allowed_linear_error /= unit;
+    ip.normalized_prediction_distance /= unit;
+    ip.normalized_max_corrective_velocity /= unit;
+    ip.normalized_max_linear_velocity /= unit;
+    ip.normalized_contact_recycle_distance /= unit;
+    for (_, b) in w.bodies.iter_mut() {
+        if !b.is_fixed() {
+            b.activation_mut().normalized_linear_threshold /= unit;
+        }
+    }
 }
 
 impl World {
