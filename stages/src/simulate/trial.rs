@@ -37,6 +37,10 @@
 //! A trial ends as soon as its outcome is decided, and a phase that only holds its loads (the
 //! lift, each pull, the descent) ends as soon as the target is steady (`steady_speed`): the
 //! gripper and a held target are then carried to where the palm ends the phase.
+//!
+//! A touch (two contact points closer than rapier's prediction distance) and a penetration are
+//! read from the bodies' poses now (`World::gaps`), not from rapier's contact state, which a
+//! recycled pair keeps from its last full update for up to 5 cm of drift.
 
 use super::SimulateParams;
 use crate::common::inputs::SceneSupport;
@@ -46,9 +50,10 @@ use graspforge_datasets::gripper::{Gripper, Role};
 use parry3d::math::{Pose, Vector as Vec3};
 use rapier3d::glamx::Mat3;
 use rapier3d::prelude::{
-    CoefficientCombineRule, ColliderBuilder, ColliderHandle, Group, ImpulseJointHandle,
-    InteractionGroups, InteractionTestMode, JointAxis, MassProperties, MotorModel, PhysicsWorld,
-    PrismaticJointBuilder, RigidBodyBuilder, RigidBodyHandle, SharedShape, SpringCoefficients,
+    CoefficientCombineRule, ColliderBuilder, ColliderHandle, ContactPair, Group,
+    ImpulseJointHandle, InteractionGroups, InteractionTestMode, JointAxis, MassProperties,
+    MotorModel, PhysicsWorld, PrismaticJointBuilder, RigidBodyBuilder, RigidBodyHandle,
+    SharedShape, SpringCoefficients,
 };
 
 pub use super::outcome::{Outcome, Phase, Procedure};
@@ -226,6 +231,8 @@ struct World {
     /// is remembered.
     last_touch: [Option<u32>; 2],
     memory_steps: u32,
+    /// Closer than this, two contact points touch (rapier's prediction distance), m.
+    touch_distance: f32,
     /// The fingers' drive: the shared-travel hold (`grip_compliance`) waits from the start
     /// of the close.
     drive: FingerDrive,
@@ -447,6 +454,7 @@ fn build(
         dynamic.push((fb, half.length()));
     }
     set_broad_phase_skin(&mut w, p.broad_phase_skin);
+    let touch_distance = w.integration_parameters.prediction_distance();
     Some(World {
         w,
         table,
@@ -462,6 +470,7 @@ fn build(
         steps: 0,
         last_touch: [None; 2],
         memory_steps: (p.contact_memory / p.dt).round() as u32,
+        touch_distance,
         drive: FingerDrive::Independent,
         frame_drop: 0.0,
     })
@@ -664,14 +673,39 @@ impl World {
             (travel, speed)
         })
     }
-    /// The body of every collider that `collider` has an active contact with.
+    /// The gap at each contact point of `pair` with the colliders where they are now, m
+    /// (negative: penetration). Rapier recycles a pair that has barely moved since its last
+    /// full contact update: it keeps that update's points and their gaps (`dist`) until the
+    /// pair has drifted its recycle distance (5 cm) or a body has turned about 11°, so `dist`
+    /// and `has_any_active_contact` can be centimetres out of date. The points stay as they
+    /// are, fixed on each shape as the solver's are, and the gap along the manifold's normal is
+    /// measured afresh, as parry's `ContactManifold::update_separations` does.
+    fn gaps<'a>(&'a self, pair: &'a ContactPair) -> impl Iterator<Item = f32> + 'a {
+        let pose = |c: ColliderHandle, sub: Option<&Pose>| {
+            let at = *self.w.colliders[c].position();
+            sub.map_or(at, |s| at * *s)
+        };
+        pair.manifolds().iter().flat_map(move |m| {
+            let pos12 = pose(pair.collider1, m.subshape_pos1())
+                .inv_mul(&pose(pair.collider2, m.subshape_pos2()));
+            m.points
+                .iter()
+                .map(move |pt| (pos12 * pt.local_p2 - pt.local_p1).dot(m.local_n1))
+        })
+    }
+    /// Whether `pair` touches now: one of its contact points is closer than rapier's
+    /// prediction distance (what makes a point a solver contact) at the colliders' poses now.
+    fn touching_now(&self, pair: &ContactPair) -> bool {
+        self.gaps(pair).any(|gap| gap < self.touch_distance)
+    }
+    /// The body of every collider that `collider` touches now (`touching_now`).
     fn partners(
         &self,
         collider: ColliderHandle,
     ) -> impl Iterator<Item = Option<RigidBodyHandle>> + '_ {
         self.w
             .contact_pairs_with(collider)
-            .filter(|pair| pair.has_any_active_contact())
+            .filter(|pair| self.touching_now(pair))
             .map(move |pair| {
                 let other = if pair.collider1 == collider {
                     pair.collider2
@@ -695,26 +729,20 @@ impl World {
         });
         (on_target, on_other)
     }
-    /// Every contact point of a gripper part with an object or the table.
-    fn gripper_contacts(
-        &self,
-    ) -> impl Iterator<Item = &rapier3d::prelude::TrackedContact<rapier3d::prelude::ContactData>>
-    {
+    /// The gap now (`gaps`) at every contact point of a gripper part with an object or the
+    /// table, m.
+    fn gripper_gaps(&self) -> impl Iterator<Item = f32> + '_ {
         self.palm_colliders
             .iter()
             .chain(self.finger_colliders.iter())
             .flat_map(|&c| self.w.contact_pairs_with(c))
-            .flat_map(|pair| pair.manifolds().iter())
-            .flat_map(|m| m.points.iter())
+            .flat_map(|pair| self.gaps(pair))
     }
     /// Deepest penetration of a gripper part into an object or the table, m. The palm is
     /// kinematic and the table fixed, and rapier computes no contacts between two such bodies,
     /// so the palm boxes' depth below the table top is measured geometrically.
     fn gripper_penetration(&self) -> f32 {
-        let contacts = self
-            .gripper_contacts()
-            .map(|pt| -pt.dist)
-            .fold(0.0, f32::max);
+        let contacts = self.gripper_gaps().map(|gap| -gap).fold(0.0, f32::max);
         let table = &self.w.bodies[self.table];
         let top = table.translation().z + 0.05;
         let palm = *self.w.bodies[self.palm].position();
@@ -1571,6 +1599,67 @@ mod tests {
         };
         assert!(apart(0.015), "a 1.5 cm skin pairs boxes 2.5 cm apart");
         assert!(!apart(0.01), "a 1 cm skin does not pair boxes 2.5 cm apart");
+    }
+
+    /// A touch is read from where the bodies are now, not from rapier's recycled contact
+    /// state: a box lifted 1 cm off the table (inside rapier's 5 cm recycle window, so the pair
+    /// keeps its old contact points) no longer touches it, and a box pushed 3 mm into the table
+    /// reads as deep as it still is after the step's push back out, where rapier's recycled
+    /// gaps still say it rests.
+    #[test]
+    fn a_touch_is_read_from_the_poses_now() {
+        let s = TrialScene {
+            bodies: vec![block(1, [0.025; 3], 0.1, 1.0, Vec3::new(0.0, 0.0, 0.025))],
+            support: SceneSupport::default(),
+        };
+        let far = Pose::from_translation(Vec3::new(0.0, 0.4, 0.3));
+        // Rapier's reading, ours, the deepest gap now, the height of the box's lowest corner
+        // above the table (the true gap), and the deepest gap rapier kept.
+        let on_table = |s: &World| {
+            let c = s.w.bodies[s.target()].colliders()[0];
+            let table = s.w.bodies[s.table].colliders()[0];
+            let pair = s.w.narrow_phase.contact_pair(c, table).unwrap();
+            let deepest = s.gaps(pair).fold(f32::MAX, f32::min);
+            let kept = pair.manifolds().iter().flat_map(|m| &m.points);
+            let kept = kept.map(|pt| pt.dist).fold(f32::MAX, f32::min);
+            let gap = s.w.colliders[c].compute_aabb().mins.z;
+            (
+                pair.has_any_active_contact(),
+                s.touching_now(pair),
+                deepest,
+                gap,
+                kept,
+            )
+        };
+        let shifted = |dz: f32| {
+            let mut s = stepped(&s, &far, 0.04);
+            for _ in 0..20 {
+                s.w.step();
+            }
+            let (rapier, now, deepest, gap, _) = on_table(&s);
+            assert!(rapier && now, "resting");
+            assert!((deepest - gap).abs() < 1e-4, "resting: {deepest} {gap}");
+            let t = s.target();
+            let b = &mut s.w.bodies[t];
+            let at = b.translation() + Vec3::Z * dz;
+            b.set_translation(at, true);
+            b.set_linvel(Vec3::ZERO, true);
+            s.w.gravity = Vec3::ZERO;
+            s.w.step();
+            on_table(&s)
+        };
+        let (rapier, now, deepest, gap, kept) = shifted(0.01);
+        assert!(
+            rapier,
+            "rapier recycles the pair and still reports the contact"
+        );
+        assert!(kept.abs() < 1e-3, "rapier's kept gap: {kept}");
+        assert!(!now && gap > 0.009, "lifted: {gap}");
+        assert!((deepest - gap).abs() < 1e-4, "lifted: {deepest} {gap}");
+        let (_, now, deepest, gap, kept) = shifted(-0.003);
+        assert!(kept.abs() < 1e-3, "rapier's kept gap: {kept}");
+        assert!(now && gap < -5e-4, "pushed in: {gap}");
+        assert!((deepest - gap).abs() < 1e-4, "pushed in: {deepest} {gap}");
     }
 
     /// The influence region on a row of touching boxes running away from the target along
