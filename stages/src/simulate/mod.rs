@@ -308,7 +308,9 @@ impl Stage for Simulate {
     /// The stage's static facts, in one place.
     const INFO: StageInfo = StageInfo {
         name: NAME,
-        version: 2,
+        // 3: touches and penetrations read from the poses now (`trial::World::gaps`), which
+        // changes labels without changing a parameter, so stored trials are rebuilt.
+        version: 3,
         description: "dynamic grasp trials (rapier3d) of the candidates that passed collision: tug and released procedures",
         inputs: &[
             names::OBJECTS,
