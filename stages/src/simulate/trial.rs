@@ -679,18 +679,26 @@ impl World {
     /// pair has drifted its recycle distance (5 cm) or a body has turned about 11°, so `dist`
     /// and `has_any_active_contact` can be centimetres out of date. The points stay as they
     /// are, fixed on each shape as the solver's are, and the gap along the manifold's normal is
-    /// measured afresh, as parry's `ContactManifold::update_separations` does.
+    /// measured afresh, as parry's `ContactManifold::update_separations` does, less the
+    /// colliders' contact skins as rapier counts them. A collider's pose is its body's pose now
+    /// (rapier moves colliders only in a step, and `carry` moves bodies between steps).
     fn gaps<'a>(&'a self, pair: &'a ContactPair) -> impl Iterator<Item = f32> + 'a {
         let pose = |c: ColliderHandle, sub: Option<&Pose>| {
-            let at = *self.w.colliders[c].position();
+            let co = &self.w.colliders[c];
+            let at = match (co.parent(), co.position_wrt_parent()) {
+                (Some(b), Some(rel)) => *self.w.bodies[b].position() * *rel,
+                _ => *co.position(),
+            };
             sub.map_or(at, |s| at * *s)
         };
+        let skins = self.w.colliders[pair.collider1].contact_skin()
+            + self.w.colliders[pair.collider2].contact_skin();
         pair.manifolds().iter().flat_map(move |m| {
             let pos12 = pose(pair.collider1, m.subshape_pos1())
                 .inv_mul(&pose(pair.collider2, m.subshape_pos2()));
             m.points
                 .iter()
-                .map(move |pt| (pos12 * pt.local_p2 - pt.local_p1).dot(m.local_n1))
+                .map(move |pt| (pos12 * pt.local_p2 - pt.local_p1).dot(m.local_n1) - skins)
         })
     }
     /// Whether `pair` touches now: one of its contact points is closer than rapier's
