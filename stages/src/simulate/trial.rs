@@ -231,8 +231,6 @@ struct World {
     /// is remembered.
     last_touch: [Option<u32>; 2],
     memory_steps: u32,
-    /// Closer than this, two contact points touch (rapier's prediction distance), m.
-    touch_distance: f32,
     /// The fingers' drive: the shared-travel hold (`grip_compliance`) waits from the start
     /// of the close.
     drive: FingerDrive,
@@ -454,7 +452,6 @@ fn build(
         dynamic.push((fb, half.length()));
     }
     set_broad_phase_skin(&mut w, p.broad_phase_skin);
-    let touch_distance = w.integration_parameters.prediction_distance();
     Some(World {
         w,
         table,
@@ -470,7 +467,6 @@ fn build(
         steps: 0,
         last_touch: [None; 2],
         memory_steps: (p.contact_memory / p.dt).round() as u32,
-        touch_distance,
         drive: FingerDrive::Independent,
         frame_drop: 0.0,
     })
@@ -704,7 +700,8 @@ impl World {
     /// Whether `pair` touches now: one of its contact points is closer than rapier's
     /// prediction distance (what makes a point a solver contact) at the colliders' poses now.
     fn touching_now(&self, pair: &ContactPair) -> bool {
-        self.gaps(pair).any(|gap| gap < self.touch_distance)
+        let touch = self.w.integration_parameters.prediction_distance();
+        self.gaps(pair).any(|gap| gap < touch)
     }
     /// The body of every collider that `collider` touches now (`touching_now`).
     fn partners(
