@@ -45,7 +45,11 @@ impl Observer for PhaseClock {
     fn step(&mut self, w: &PhysicsWorld, phase: Phase, _target: RigidBodyHandle, _drop: f32) {
         let now = Instant::now();
         let dt = self.last.map_or(0.0, |l| (now - l).as_secs_f64());
-        let dynamic = w.bodies.iter().filter(|(_, b)| b.is_dynamic()).count() as u64;
+        let dynamic = w
+            .bodies
+            .iter()
+            .filter(|(_, b)| b.is_dynamic() && !b.is_sleeping())
+            .count() as u64;
         let (mut points, mut pairs) = (0u64, 0u64);
         for pair in w.narrow_phase.contact_pairs() {
             pairs += 1;
@@ -271,7 +275,7 @@ fn main() -> Result<(), Box<dyn Error>> {
             for (phase, (n, s, dynamic, points, pairs)) in &clock.per {
                 let per = |x: u64| x as f64 / *n as f64;
                 println!(
-                    "    {phase:<11} {:>7.1} steps a trial {:>7.1} µs a step {:>6.2} dynamic bodies {:>7.1} solver contacts {:>7.1} pairs",
+                    "    {phase:<11} {:>7.1} steps a trial {:>7.1} µs a step {:>6.2} awake bodies {:>7.1} solver contacts {:>7.1} pairs",
                     *n as f64 / trials.len() as f64,
                     s * 1e6 / *n as f64,
                     per(*dynamic),
