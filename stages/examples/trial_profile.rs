@@ -37,7 +37,7 @@ use rapier3d::prelude::{PhysicsWorld, RigidBodyHandle};
 struct PhaseClock {
     last: Option<Instant>,
     first: bool,
-    /// phase → (steps, seconds, dynamic bodies, contact points, contact pairs; summed over steps)
+    /// phase → (steps, seconds, awake dynamic bodies, contact points, contact pairs; summed over steps)
     per: BTreeMap<String, (u64, f64, u64, u64, u64)>,
 }
 

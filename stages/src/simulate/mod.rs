@@ -165,20 +165,6 @@ graspforge_pipeline::params! {
         /// labels agree with the fine reference as well as rapier's 4 cm; at 5 mm 1.75× faster
         /// but about 2 points fewer `tug` scores agree (docs/reference.md, "Physics").
         pub broad_phase_skin: f64 = 0.015, unit "m", range POSITIVE;
-        /// A dynamic body whose farthest point drifts slower than `sleep_speed` for this long
-        /// (s) sleeps, as its whole island must: rapier leaves it out of the solver and the
-        /// narrow and broad phases until a moving body touches it, a joint pulls it, or the
-        /// trial sets its velocity. An object that rests through the settle and that nothing
-        /// moving touches sleeps from the approach on, and its residual creep (about 1 mm/s
-        /// from the solver) stops. Rapier's default is 0.5 s, at which bystanders slept only
-        /// late in a `tug` trial. At 0.05 s a candidate costs about 1.5x less, and on three
-        /// samples of 300 the labels agree with the fine reference as well: 76.7% of `tug`
-        /// scores as at 0.5 s, 79.7 against 78.7% of `released` ones (docs/reference.md,
-        /// "Physics", "sleeping").
-        pub sleep_time: f64 = 0.05, unit "s", range 0.0..;
-        /// The drift speed (m/s) of a body's farthest point below which it can sleep
-        /// (`sleep_time`; rapier's default is 0.05 at the unit of 1 m, 0.4 mm a step here).
-        pub sleep_speed: f64 = 0.01, unit "m/s", range 0.0..;
         /// A body faster than this (or non-finite) makes the trial `unstable`.
         pub explode_speed: f64 = 20.0, unit "m/s", range POSITIVE;
         /// `released`: table speed (m/s, 0.002 m per 0.01 s step), duration (s), height threshold.
@@ -324,8 +310,7 @@ impl Stage for Simulate {
         name: NAME,
         // 3: touches and penetrations read from the poses now (`trial::World::gaps`), which
         // changes labels without changing a parameter, so stored trials are rebuilt.
-        // 4: bystanders sleep from the approach on (`sleep_time`, `sleep_speed`).
-        version: 4,
+        version: 3,
         description: "dynamic grasp trials (rapier3d) of the candidates that passed collision: tug and released procedures",
         inputs: &[
             names::OBJECTS,

@@ -451,15 +451,6 @@ fn build(
         fingers.push(fb);
         dynamic.push((fb, half.length()));
     }
-    // Sleeping (`sleep_time`, `sleep_speed`): the speed at rapier's unit of 1 m, which the
-    // skin's unit then scales as it does every length.
-    for (_, b) in w.bodies.iter_mut() {
-        if b.is_dynamic() {
-            let a = b.activation_mut();
-            a.time_until_sleep = p.sleep_time as f32;
-            a.normalized_linear_threshold = p.sleep_speed as f32;
-        }
-    }
     set_broad_phase_skin(&mut w, p.broad_phase_skin);
     Some(World {
         w,
@@ -1680,87 +1671,6 @@ mod tests {
     /// the closing axis: the target and its neighbour are dynamic, the row is dynamic from the
     /// target up to some box and fixed beyond it, a box far off on its own is fixed, and a
     /// wider margin reaches farther along the row.
-    /// A body at rest sleeps once it has been still for `sleep_time` (the settle's length by
-    /// default), so a bystander costs nothing from the approach on, and a sleeping body wakes
-    /// when the gripper touches it: the target, asleep during the approach (the fingers start
-    /// 5 cm back), is gripped and lifted. With a `sleep_time` longer than the trial nothing
-    /// sleeps, and both give the same outcome.
-    #[test]
-    fn a_resting_object_sleeps_until_the_gripper_touches_it() {
-        #[derive(Default)]
-        struct Sleep {
-            /// (phase, target asleep, bystander asleep) at each step.
-            steps: Vec<(Phase, bool, bool)>,
-            bystander: Option<RigidBodyHandle>,
-        }
-        impl Observer for Sleep {
-            fn step(&mut self, w: &PhysicsWorld, phase: Phase, t: RigidBodyHandle, _: f32) {
-                let other = *self.bystander.get_or_insert_with(|| {
-                    w.bodies
-                        .iter()
-                        .find(|(_, b)| b.is_dynamic() && b.translation().x > 0.1)
-                        .expect("the bystander is dynamic")
-                        .0
-                });
-                self.steps.push((
-                    phase,
-                    w.bodies[t].is_sleeping(),
-                    w.bodies[other].is_sleeping(),
-                ));
-            }
-        }
-        let at = |x: f32| Vec3::new(x, 0.0, 0.025);
-        let scene = TrialScene {
-            bodies: vec![
-                block(1, [0.025; 3], 0.1, 1.0, at(0.0)),
-                block(2, [0.025; 3], 0.1, 1.0, at(0.15)),
-            ],
-            support: SceneSupport::default(),
-        };
-        let trial = |sleep_time: f64| {
-            let p = SimulateParams {
-                sleep_time,
-                influence_margin: 0.0,
-                ..SimulateParams::default()
-            };
-            let mut o = Sleep::default();
-            let r = run(
-                &scene,
-                1,
-                &fetch(),
-                &from_above(0.05, 0.03),
-                Procedure::Tug,
-                &p,
-                &mut o,
-            )
-            .unwrap();
-            (r, o.steps)
-        };
-        let p = SimulateParams::default();
-        assert!(p.sleep_time > 0.0 && p.sleep_time <= p.settle_time);
-        let (r, steps) = trial(p.sleep_time);
-        assert_eq!(r.outcome, Outcome::Success, "{r:?}");
-        let asleep_from = steps
-            .iter()
-            .position(|s| s.2)
-            .expect("the bystander sleeps");
-        let settle = (p.settle_time / p.dt).ceil() as usize;
-        assert!(asleep_from <= settle + 1, "asleep from step {asleep_from}");
-        assert!(steps[asleep_from..].iter().all(|s| s.2), "it stays asleep");
-        assert!(
-            steps.iter().any(|s| s.0 == Phase::Approach && s.1),
-            "the target sleeps before the fingers reach it"
-        );
-        assert!(
-            steps.iter().filter(|s| s.0 == Phase::Lift).all(|s| !s.1),
-            "the gripped target is awake"
-        );
-        let (awake, steps) = trial(10.0);
-        assert!(steps.iter().all(|s| !s.1 && !s.2), "nothing sleeps in 10 s");
-        assert_eq!(awake.outcome, r.outcome, "{awake:?}");
-        assert!((awake.height_change - r.height_change).abs() < 0.005);
-    }
-
     #[test]
     fn only_the_objects_a_trial_can_reach_are_dynamic() {
         let p = SimulateParams::default();
