@@ -45,7 +45,7 @@ impl Observer for PhaseClock {
     fn step(&mut self, w: &PhysicsWorld, phase: Phase, _target: RigidBodyHandle, _drop: f32) {
         let now = Instant::now();
         let dt = self.last.map_or(0.0, |l| (now - l).as_secs_f64());
-        let dynamic = w
+        let awake = w
             .bodies
             .iter()
             .filter(|(_, b)| b.is_dynamic() && !b.is_sleeping())
@@ -69,7 +69,7 @@ impl Observer for PhaseClock {
         let e = self.per.entry(name).or_default();
         e.0 += 1;
         e.1 += dt;
-        e.2 += dynamic;
+        e.2 += awake;
         e.3 += points;
         e.4 += pairs;
         self.last = Some(Instant::now());
@@ -272,13 +272,13 @@ fn main() -> Result<(), Box<dyn Error>> {
                 trials.len(),
                 std::hash::Hasher::finish(&digest)
             );
-            for (phase, (n, s, dynamic, points, pairs)) in &clock.per {
+            for (phase, (n, s, awake, points, pairs)) in &clock.per {
                 let per = |x: u64| x as f64 / *n as f64;
                 println!(
                     "    {phase:<11} {:>7.1} steps a trial {:>7.1} µs a step {:>6.2} awake bodies {:>7.1} solver contacts {:>7.1} pairs",
                     *n as f64 / trials.len() as f64,
                     s * 1e6 / *n as f64,
-                    per(*dynamic),
+                    per(*awake),
                     per(*points),
                     per(*pairs),
                 );

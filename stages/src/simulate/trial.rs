@@ -727,10 +727,11 @@ impl World {
     /// another object.
     fn grip(&self) -> ([bool; 2], bool) {
         let on_target = [self.on_target(0), self.on_target(1)];
+        // One pass over each finger's pairs, not one per object.
         let on_other = self.finger_colliders.iter().any(|&c| {
-            self.objects[1..]
-                .iter()
-                .any(|&(_, b, _)| self.touches(c, b))
+            self.partners(c)
+                .flatten()
+                .any(|b| self.objects[1..].iter().any(|o| o.1 == b))
         });
         (on_target, on_other)
     }
@@ -801,15 +802,16 @@ impl World {
     /// Largest displacement of an object a gripper part touches now (an object that creeps
     /// on its own, untouched, is not the gripper's doing).
     fn pushed_displacement(&self) -> f32 {
-        let gripper: Vec<ColliderHandle> = self
+        // The bodies the gripper touches, read once, not once per object.
+        let touched: Vec<RigidBodyHandle> = self
             .palm_colliders
             .iter()
             .chain(self.finger_colliders.iter())
-            .copied()
+            .flat_map(|&c| self.partners(c).flatten())
             .collect();
         self.objects
             .iter()
-            .filter(|&&(_, b, _)| gripper.iter().any(|&c| self.touches(c, b)))
+            .filter(|&&(_, b, _)| touched.contains(&b))
             .map(|&(_, b, p0)| (self.world_at(b) - p0).length())
             .fold(0.0, f32::max)
     }
