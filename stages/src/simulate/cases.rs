@@ -116,6 +116,25 @@ fn cone(r: f32, h: f32, mass: f32, friction: f32) -> TrialScene {
     )
 }
 
+/// An upright square pyramid (base half-width `a`, height `h`) on the table, its faces
+/// towards ±x and ±y; a face is atan(a / h) from vertical.
+fn square_pyramid(a: f32, h: f32, mass: f32, friction: f32) -> TrialScene {
+    // The centre of mass is h/4 above the base.
+    let mut pts = vec![Vec3::new(0.0, 0.0, 0.75 * h)];
+    for (x, y) in [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)] {
+        pts.push(Vec3::new(a * x, a * y, -0.25 * h));
+    }
+    let s2 = 4.0 * a * a;
+    let side = mass * (s2 / 20.0 + 3.0 * h * h / 80.0);
+    hull(
+        &pts,
+        mass,
+        Vec3::new(side, side, mass * s2 / 10.0),
+        friction,
+        Vec3::new(0.0, 0.0, 0.25 * h),
+    )
+}
+
 /// A 6 cm × 10 cm tall 32-sided prism (a convex part, as `objects` gives) of 2 kg.
 pub fn cylinder() -> TrialScene {
     let pts: Vec<Vec3> = (0..64)
@@ -260,12 +279,30 @@ pub fn all() -> Vec<Case> {
             expect: "success",
             holds: success,
         });
+        // The finger faces meet the cone along their bottom edges, at a point each: the
+        // pinch axis must pass above the centre of mass (h/4) for the cone to hang from it,
+        // so the fingertips sit at half height. The friction angle decides a vertical lift
+        // (`released`) only: two point contacts leave the cone free to swing about the pinch
+        // axis, and `tug`'s lateral pulls swing it by up to 63°, so its `tug` label flips
+        // with the integrator: with nothing asleep it is dropped at the defaults and at a
+        // quarter of the step, and held at half the step, at 16 iterations and at the fine
+        // reference (docs/reference.md, "Known answers"). The square pyramid below meets each
+        // finger along a line, which holds the swing (it turns 2–12°), and is the `tug` case
+        // of a light wedge.
+        if procedure == Procedure::Released {
+            v.push(Case {
+                name: "a 2 g cone (half-angle 18°, below the friction angle 39°) pinched above its centre of mass",
+                scene: cone(0.02, 0.06, 0.002, 0.8),
+                pose: from_above(0.06, 0.03),
+                procedure,
+                object_friction: -1.0,
+                expect: "success",
+                holds: success,
+            });
+        }
         v.push(Case {
-            // The finger faces meet the cone along their bottom edges, at a point each:
-            // the pinch axis must pass above the centre of mass (h/4) for the cone to
-            // hang from it, so the fingertips sit at half height.
-            name: "a 2 g cone (half-angle 18°, below the friction angle 39°) pinched above its centre of mass",
-            scene: cone(0.02, 0.06, 0.002, 0.8),
+            name: "a 2 g square pyramid (faces 18° from vertical, below the friction angle 39°) pinched on two faces above its centre of mass",
+            scene: square_pyramid(0.0195, 0.06, 0.002, 0.8),
             pose: from_above(0.06, 0.03),
             procedure,
             object_friction: -1.0,
