@@ -165,6 +165,23 @@ graspforge_pipeline::params! {
         /// labels agree with the fine reference as well as rapier's 4 cm; at 5 mm 1.75× faster
         /// but about 2 points fewer `tug` scores agree (docs/reference.md, "Physics").
         pub broad_phase_skin: f64 = 0.015, unit "m", range POSITIVE;
+        /// A dynamic body whose points all move slower than about `sleep_speed` for this long
+        /// (s) sleeps, with its island: rapier leaves it out of the solver and the narrow and
+        /// broad phases until something wakes it. The fingers never sleep, and before every
+        /// step the trial wakes each sleeping body the gripper could touch in that step
+        /// (`trial::World::wake_near_gripper`), so the gripper never meets a sleeping body,
+        /// which rapier would solve a step late and whose palm contact it could leave out of
+        /// the solver while the pair is recycled.
+        /// A bystander that rests through the settle and that nothing moving nears sleeps
+        /// from the approach on. Rapier's default is 0.5 s, at which bystanders slept only
+        /// late in a `tug` trial. Must be above zero (at zero every body would sleep at once)
+        /// (docs/reference.md, "Physics", `sleep_time`).
+        pub sleep_time: f64 = 0.05, unit "s", range POSITIVE;
+        /// The speed (m/s) under which a body can sleep (`sleep_time`). Rapier compares half
+        /// a step's drift of a body's farthest point with this speed times the step, so a body
+        /// slower than twice it sleeps: 2 cm/s at 0.01. Rapier's default is 0.05 at its unit
+        /// of 1 m; 0 keeps every body awake.
+        pub sleep_speed: f64 = 0.01, unit "m/s", range 0.0..;
         /// A body faster than this (or non-finite) makes the trial `unstable`.
         pub explode_speed: f64 = 20.0, unit "m/s", range POSITIVE;
         /// `released`: table speed (m/s, 0.002 m per 0.01 s step), duration (s), height threshold.
@@ -310,7 +327,11 @@ impl Stage for Simulate {
         name: NAME,
         // 3: touches and penetrations read from the poses now (`trial::World::gaps`), which
         // changes labels without changing a parameter, so stored trials are rebuilt.
-        version: 3,
+        // 4 (5f928d1, reverted in 88afe63): bystanders slept from the approach on.
+        // 5: bystanders sleep from the approach on (`sleep_time`, `sleep_speed`), and the
+        // gripper wakes a sleeping body before it can touch it; past 4 so that a store
+        // written by the reverted 4 is rebuilt.
+        version: 5,
         description: "dynamic grasp trials (rapier3d) of the candidates that passed collision: tug and released procedures",
         inputs: &[
             names::OBJECTS,

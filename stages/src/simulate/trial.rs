@@ -47,13 +47,14 @@ use crate::common::inputs::SceneSupport;
 use std::sync::Arc;
 
 use graspforge_datasets::gripper::{Gripper, Role};
+use parry3d::bounding_volume::{Aabb, BoundingVolume};
 use parry3d::math::{Pose, Vector as Vec3};
 use rapier3d::glamx::Mat3;
 use rapier3d::prelude::{
     CoefficientCombineRule, ColliderBuilder, ColliderHandle, ContactPair, Group,
     ImpulseJointHandle, InteractionGroups, InteractionTestMode, JointAxis, MassProperties,
-    MotorModel, PhysicsWorld, PrismaticJointBuilder, RigidBodyBuilder, RigidBodyHandle,
-    SharedShape, SpringCoefficients,
+    MotorModel, PhysicsWorld, PrismaticJointBuilder, QueryFilter, RigidBodyBuilder,
+    RigidBodyHandle, SharedShape, SpringCoefficients,
 };
 
 pub use super::outcome::{Outcome, Phase, Procedure};
@@ -209,6 +210,10 @@ enum FingerDrive {
     Held(f32),
 }
 
+/// How much nearer than rapier's prediction distance a sleeping body is woken before the
+/// gripper could touch it (`World::wake_near_gripper`), m.
+const WAKE_MARGIN: f32 = 0.001;
+
 struct World {
     w: PhysicsWorld,
     table: RigidBodyHandle,
@@ -238,6 +243,10 @@ struct World {
     /// frame (`run` says why), where the table stands still: world heights are this much
     /// lower than the simulation's.
     frame_drop: f32,
+    /// The bodies `wake_near_gripper` wakes this step and the gripper parts' boxes it
+    /// grows (kept for their allocations).
+    wake: Vec<RigidBodyHandle>,
+    wake_parts: Vec<Aabb>,
 }
 
 /// Insert object `b` into `w` at its pose: dynamic with its mass properties (or fixed), one
@@ -451,6 +460,22 @@ fn build(
         fingers.push(fb);
         dynamic.push((fb, half.length()));
     }
+    // Sleeping (`sleep_time`, `sleep_speed`): the speed at rapier's unit of 1 m, which the
+    // skin's unit then scales as it does every length. The fingers never sleep (a negative
+    // threshold, which no drift is below), so neither does the island of the gripper and
+    // what it touches: rapier would otherwise put it to sleep inside a step once the palm had
+    // stood still for its half second (a long close), zeroing its velocities for that step.
+    for (h, b) in w.bodies.iter_mut() {
+        if b.is_dynamic() {
+            let a = b.activation_mut();
+            a.time_until_sleep = p.sleep_time as f32;
+            a.normalized_linear_threshold = if fingers.contains(&h) {
+                -1.0
+            } else {
+                p.sleep_speed as f32
+            };
+        }
+    }
     set_broad_phase_skin(&mut w, p.broad_phase_skin);
     Some(World {
         w,
@@ -469,6 +494,8 @@ fn build(
         memory_steps: (p.contact_memory / p.dt).round() as u32,
         drive: FingerDrive::Independent,
         frame_drop: 0.0,
+        wake: Vec::new(),
+        wake_parts: Vec::new(),
     })
 }
 
@@ -501,6 +528,7 @@ impl World {
         self.objects[0].1
     }
     fn step(&mut self, p: &SimulateParams, obs: &mut dyn Observer, phase: Phase) -> bool {
+        self.wake_near_gripper();
         self.w.step();
         self.steps += 1;
         let t = self.target();
@@ -515,6 +543,64 @@ impl World {
             !b.is_dynamic()
                 || (b.translation().is_finite() && b.linvel().length() < p.explode_speed as f32)
         })
+    }
+    /// Wake every sleeping body the gripper could touch this step, before the step. Rapier
+    /// wakes a sleeping body only once a step's narrow phase has found its first contact, so
+    /// that step would solve the body without its contacts; and a new contact of the
+    /// kinematic palm with a sleeping body gets a solver mark that rapier keeps while it
+    /// recycles the pair, which can leave the palm's contact out of the solver for the rest
+    /// of the trial (docs/reference.md, "Physics", `sleep_time`). The narrow phase finds a
+    /// step's contacts at the poses the step starts from, within rapier's prediction
+    /// distance, and a sleeping body does not move, so the gripper can touch it this step
+    /// only if their boxes are that near now. Every sleeping body whose box comes within the
+    /// prediction distance and a millimetre of a gripper part's box is woken, each step (the
+    /// palm's box swept to where it is sent this step, a finger's grown by twice the
+    /// farthest its points move in a step and the palm's move: more than the contact needs).
+    /// The bodies are found in the broad phase's tree, whose boxes hold a sleeping body's,
+    /// not among the narrow phase's pairs, which miss a pair the step's broad phase adds.
+    fn wake_near_gripper(&mut self) {
+        let ip = &self.w.integration_parameters;
+        let (dt, near) = (ip.dt, ip.prediction_distance() + WAKE_MARGIN);
+        let palm = &self.w.bodies[self.palm];
+        let palm_move = (palm.next_position().translation - palm.translation()).length();
+        let mut parts = std::mem::take(&mut self.wake_parts);
+        parts.clear();
+        for &c in &self.palm_colliders {
+            let co = &self.w.colliders[c];
+            let local = co.position_wrt_parent().copied().unwrap_or(Pose::IDENTITY);
+            let swept = co.compute_swept_aabb(&(*palm.next_position() * local));
+            parts.push(swept.loosened(near));
+        }
+        for (k, &c) in self.finger_colliders.iter().enumerate() {
+            let f = &self.w.bodies[self.fingers[k]];
+            let reach = self
+                .dynamic
+                .iter()
+                .find(|d| d.0 == self.fingers[k])
+                .map_or(0.0, |d| d.1);
+            let step = (f.linvel().length() + f.angvel().length() * reach) * dt;
+            let grown = near + palm_move + 2.0 * step;
+            parts.push(self.w.colliders[c].compute_aabb().loosened(grown));
+        }
+        let all = parts.iter().fold(Aabb::new_invalid(), |a, b| a.merged(b));
+        let mut asleep = std::mem::take(&mut self.wake);
+        for (_, co) in self
+            .w
+            .intersect_aabb_conservative(all, QueryFilter::default())
+        {
+            if let Some(b) = co.parent()
+                && self.w.bodies[b].is_sleeping()
+            {
+                let at = co.compute_aabb();
+                if parts.iter().any(|r| at.intersects(r)) {
+                    asleep.push(b);
+                }
+            }
+        }
+        for b in asleep.drain(..) {
+            self.w.bodies[b].wake_up(true);
+        }
+        (self.wake, self.wake_parts) = (asleep, parts);
     }
     /// Whether the target is steady (`steady_speed`), and with what: `Some(true)` if the
     /// target and both fingers move rigidly with the palm (at `palm_vel`) and no contact joins
@@ -1561,7 +1647,9 @@ mod tests {
         let (a, b) = (sleep(&wide), sleep(&tight));
         assert_eq!(a.len(), 9, "six boxes, two fingers and the palm move");
         assert!(
-            a.iter().zip(&b).all(|(x, y)| (x - y).abs() <= 1e-6 * x),
+            a.iter()
+                .zip(&b)
+                .all(|(x, y)| (x - y).abs() <= 1e-6 * x.abs()),
             "{a:?} {b:?}"
         );
         let pairs = |s: &World, active: bool| {
@@ -1667,6 +1755,151 @@ mod tests {
         assert!(kept.abs() < 1e-3, "rapier's kept gap: {kept}");
         assert!(now && gap < -5e-4, "pushed in: {gap}");
         assert!((deepest - gap).abs() < 1e-4, "pushed in: {deepest} {gap}");
+    }
+
+    /// A sleeping body is woken before the step in which the gripper could first touch it,
+    /// and only then: a small box asleep 1.2 cm below a fingertip (a pair, through the broad
+    /// phase's skin, but out of reach) stays asleep while the gripper stands; with the palm
+    /// sent 1.1 cm down this step, the finger it carries comes within reach and the box is
+    /// woken before the step; and a box a millimetre from the finger never falls asleep.
+    #[test]
+    fn the_gripper_wakes_a_sleeping_body_before_it_can_touch_it() {
+        let p = SimulateParams {
+            influence_margin: 0.0,
+            ..SimulateParams::default()
+        };
+        let g = fetch();
+        let probe = from_above(0.5, 0.0);
+        let lone = |at: Vec3| TrialScene {
+            bodies: vec![block(1, [0.01; 3], 0.05, 1.0, at)],
+            support: SceneSupport::default(),
+        };
+        // Where the first fingertip is, from the gripper's origin.
+        let s = build(&lone(Vec3::new(0.3, 0.3, 0.01)), 1, &g, &probe, &probe, &p).unwrap();
+        let tip = s.w.colliders[s.finger_colliders[0]].compute_aabb();
+        let under = tip.center() - probe.translation;
+        let (below, box_top) = (probe.translation.z - tip.mins.z, 0.02);
+        let scene = lone(Vec3::new(under.x, under.y, 0.01));
+        let at =
+            |gap: f32| Pose::from_parts(Vec3::new(0.0, 0.0, box_top + gap + below), probe.rotation);
+        let start = at(0.012);
+        let mut s = build(&scene, 1, &g, &start, &start, &p).unwrap();
+        let b = s.target();
+        let steps = ((p.sleep_time + 0.1) / p.dt).ceil() as usize;
+        for _ in 0..steps {
+            s.w.step();
+        }
+        assert!(s.w.bodies[b].is_sleeping(), "the box rests and sleeps");
+        let finger = s.finger_colliders[0];
+        let paired = s.w.contact_pairs_with(finger).any(|pair| {
+            [pair.collider1, pair.collider2]
+                .iter()
+                .any(|&o| s.w.colliders[o].parent() == Some(b))
+        });
+        assert!(
+            paired,
+            "the skin pairs the finger with the box 1.2 cm below it"
+        );
+        s.wake_near_gripper();
+        assert!(s.w.bodies[b].is_sleeping(), "out of reach: still asleep");
+        let next = at(0.001);
+        s.w.bodies[s.palm].set_next_kinematic_position(next);
+        s.wake_near_gripper();
+        assert!(
+            !s.w.bodies[b].is_sleeping(),
+            "the finger comes within reach: woken"
+        );
+        // A millimetre above the box, the finger keeps it awake step after step.
+        for _ in 0..steps {
+            s.w.bodies[s.palm].set_next_kinematic_position(next);
+            s.wake_near_gripper();
+            s.w.step();
+            assert!(
+                !s.w.bodies[b].is_sleeping(),
+                "a body by the finger never sleeps"
+            );
+        }
+    }
+
+    /// A body at rest sleeps once it has been still for `sleep_time` (shorter than the
+    /// settle), so a bystander costs nothing from the approach on, and a sleeping body is
+    /// awake when the gripper reaches it: the target, asleep during the approach (the fingers
+    /// start 5 cm back), is gripped and lifted. With a `sleep_time` longer than the trial
+    /// nothing sleeps, and both give the same outcome.
+    #[test]
+    fn a_resting_object_sleeps_until_the_gripper_touches_it() {
+        #[derive(Default)]
+        struct Sleep {
+            /// (phase, target asleep, bystander asleep) at each step.
+            steps: Vec<(Phase, bool, bool)>,
+            bystander: Option<RigidBodyHandle>,
+        }
+        impl Observer for Sleep {
+            fn step(&mut self, w: &PhysicsWorld, phase: Phase, t: RigidBodyHandle, _: f32) {
+                let other = *self.bystander.get_or_insert_with(|| {
+                    w.bodies
+                        .iter()
+                        .find(|(_, b)| b.is_dynamic() && b.translation().x > 0.1)
+                        .expect("the bystander is dynamic")
+                        .0
+                });
+                self.steps.push((
+                    phase,
+                    w.bodies[t].is_sleeping(),
+                    w.bodies[other].is_sleeping(),
+                ));
+            }
+        }
+        let at = |x: f32| Vec3::new(x, 0.0, 0.025);
+        let scene = TrialScene {
+            bodies: vec![
+                block(1, [0.025; 3], 0.1, 1.0, at(0.0)),
+                block(2, [0.025; 3], 0.1, 1.0, at(0.15)),
+            ],
+            support: SceneSupport::default(),
+        };
+        let trial = |sleep_time: f64| {
+            let p = SimulateParams {
+                sleep_time,
+                influence_margin: 0.0,
+                ..SimulateParams::default()
+            };
+            let mut o = Sleep::default();
+            let r = run(
+                &scene,
+                1,
+                &fetch(),
+                &from_above(0.05, 0.03),
+                Procedure::Tug,
+                &p,
+                &mut o,
+            )
+            .unwrap();
+            (r, o.steps)
+        };
+        let p = SimulateParams::default();
+        assert!(p.sleep_time > 0.0 && p.sleep_time <= p.settle_time);
+        let (r, steps) = trial(p.sleep_time);
+        assert_eq!(r.outcome, Outcome::Success, "{r:?}");
+        let asleep_from = steps
+            .iter()
+            .position(|s| s.2)
+            .expect("the bystander sleeps");
+        let settle = (p.settle_time / p.dt).ceil() as usize;
+        assert!(asleep_from <= settle + 1, "asleep from step {asleep_from}");
+        assert!(steps[asleep_from..].iter().all(|s| s.2), "it stays asleep");
+        assert!(
+            steps.iter().any(|s| s.0 == Phase::Approach && s.1),
+            "the target sleeps before the fingers reach it"
+        );
+        assert!(
+            steps.iter().filter(|s| s.0 == Phase::Lift).all(|s| !s.1),
+            "the gripped target is awake"
+        );
+        let (awake, steps) = trial(10.0);
+        assert!(steps.iter().all(|s| !s.1 && !s.2), "nothing sleeps in 10 s");
+        assert_eq!(awake.outcome, r.outcome, "{awake:?}");
+        assert!((awake.height_change - r.height_change).abs() < 0.005);
     }
 
     /// The influence region on a row of touching boxes running away from the target along
