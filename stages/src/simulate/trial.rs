@@ -1758,8 +1758,9 @@ mod tests {
     }
 
     /// A sleeping body is woken before the step in which the gripper could first touch it,
-    /// and only then: a small box asleep 1.2 cm below a fingertip (a pair, through the broad
-    /// phase's skin, but out of reach) stays asleep while the gripper stands; with the palm
+    /// and only then, and the gripper itself never sleeps: a small box asleep 1.2 cm below a
+    /// fingertip (a pair, through the broad phase's skin, but out of reach) stays asleep
+    /// while the gripper stands, past the palm's half second, with the gripper awake; with the palm
     /// sent 1.1 cm down this step, the finger it carries comes within reach and the box is
     /// woken before the step; and a box a millimetre from the finger never falls asleep.
     #[test]
@@ -1790,6 +1791,16 @@ mod tests {
             s.w.step();
         }
         assert!(s.w.bodies[b].is_sleeping(), "the box rests and sleeps");
+        // The gripper stands still for longer than the palm's half second, and its island
+        // stays awake: the fingers never sleep.
+        for _ in 0..(0.6 / p.dt).ceil() as usize {
+            s.w.step();
+        }
+        let gripper = [s.palm, s.fingers[0], s.fingers[1]];
+        assert!(
+            gripper.iter().all(|&h| !s.w.bodies[h].is_sleeping()),
+            "the gripper sleeps"
+        );
         let finger = s.finger_colliders[0];
         let paired = s.w.contact_pairs_with(finger).any(|pair| {
             [pair.collider1, pair.collider2]
