@@ -301,6 +301,16 @@ fn auc(logits: &[f32], t: &[f32], k: &[f32], cols: usize) -> (f32, usize) {
     ((wins / pairs) as f32, positives)
 }
 
+/// The learning rate of step `i` of `steps`: 1e-2, × 0.1 at 80% and again at 90% of the run.
+/// A constant 3e-2 for 800 steps (this test until simulate v5) left Adam bouncing: which
+/// seeds ended up ranked depended on the initial weights (approach AUC 0.81 / 0.98 / 0.99 /
+/// 0.94 for init seeds 11 / 1 / 2 / 3 on v5's labels), and past 1,000 steps it could blow up
+/// and never recover. This schedule reached 0.965–1.0 for each of init seeds 1–5 and 11.
+fn lr_at(i: usize, steps: usize) -> f64 {
+    let passed = [80, 90].iter().filter(|&&m| i * 100 >= m * steps).count();
+    1e-2 * 0.1f64.powi(passed as i32)
+}
+
 fn fit_two(examples: &[Example], cfg: &NetConfig, steps: usize) -> Fit {
     let dev = Device::flex().autodiff();
     let w = LossWeights::default();
@@ -309,10 +319,10 @@ fn fit_two(examples: &[Example], cfg: &NetConfig, steps: usize) -> Fit {
     let mut model = SimGraspNet::new(cfg, 11, &dev);
     let first = evaluate(&model, cfg, &batch, &w).total;
     let mut optim = adam();
-    for _ in 0..steps {
+    for i in 0..steps {
         // A fresh batch each step, as a loader gives one.
         let b = make_batch(cfg, &refs, &dev);
-        model = step(model, &mut optim, cfg, &b, &w, 3e-2).0;
+        model = step(model, &mut optim, cfg, &b, &w, lr_at(i, steps)).0;
     }
     let out = model.forward(cfg, batch.normals.clone(), &batch.ix);
     let vec = |t: Tensor<2>| {
@@ -405,7 +415,7 @@ fn the_network_overfits_two_scenes() {
         known > 0.0 && positive > 0.0,
         "{known} known and {positive} successful grasp targets"
     );
-    let steps = 800;
+    let steps = 2000;
     let f = fit_two(&examples, &cfg, steps);
     eprintln!("{f:?}");
     assert!(
