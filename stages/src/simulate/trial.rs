@@ -220,6 +220,8 @@ struct World {
     palm: RigidBodyHandle,
     palm_colliders: Vec<ColliderHandle>,
     fingers: [RigidBodyHandle; 2],
+    /// Each finger's reach, as in `dynamic` (its half diagonal), m.
+    finger_reach: [f32; 2],
     finger_colliders: [ColliderHandle; 2],
     /// The palm's boxes (half extents, centre) and the table's half size, for the geometric
     /// palm-below-table test.
@@ -433,9 +435,10 @@ fn build(
         );
     }
     let mut fingers = Vec::new();
+    let mut finger_reach = [0.0; 2];
     let mut finger_colliders = Vec::new();
     let mut joints = Vec::new();
-    for (half, c, dir) in &g.fingers {
+    for (k, (half, c, dir)) in g.fingers.iter().enumerate() {
         let fb =
             w.insert_body(RigidBodyBuilder::dynamic().pose(*start * Pose::from_translation(*c)));
         let vol = 8.0 * half.x * half.y * half.z;
@@ -458,7 +461,8 @@ fn build(
             .motor_max_force(g.finger_force);
         joints.push(w.insert_impulse_joint(palm, fb, joint));
         fingers.push(fb);
-        dynamic.push((fb, half.length()));
+        finger_reach[k] = half.length();
+        dynamic.push((fb, finger_reach[k]));
     }
     // Sleeping (`sleep_time`, `sleep_speed`): the speed at rapier's unit of 1 m, which the
     // skin's unit then scales as it does every length. The fingers never sleep (a negative
@@ -483,6 +487,7 @@ fn build(
         palm,
         palm_colliders,
         fingers: [fingers[0], fingers[1]],
+        finger_reach,
         finger_colliders: [finger_colliders[0], finger_colliders[1]],
         palm_boxes: g.palm.clone(),
         table_half: th,
@@ -573,12 +578,7 @@ impl World {
         }
         for (k, &c) in self.finger_colliders.iter().enumerate() {
             let f = &self.w.bodies[self.fingers[k]];
-            let reach = self
-                .dynamic
-                .iter()
-                .find(|d| d.0 == self.fingers[k])
-                .map_or(0.0, |d| d.1);
-            let step = (f.linvel().length() + f.angvel().length() * reach) * dt;
+            let step = (f.linvel().length() + f.angvel().length() * self.finger_reach[k]) * dt;
             let grown = near + palm_move + 2.0 * step;
             parts.push(self.w.colliders[c].compute_aabb().loosened(grown));
         }
