@@ -8,7 +8,10 @@
 //!       [--save F.json | --against F.json] [SETTING...]
 //!
 //! `--save` writes the first setting's outcomes; `--against` compares every setting with
-//! outcomes saved so, by another build (the code before a change) on the same trials.
+//! outcomes saved so, by another build (the code before a change) on the same trials. Each
+//! setting prints each outcome's count and, against the first setting (or the saved one),
+//! how many trials moved from which outcome to which, so a systematic shift (say, fewer
+//! `collided`) shows apart from the chaotic flips that go both ways.
 //!
 //! Without `--store`: the benchmark's 15-object clutter (`graspforge_stages::fixtures`, one
 //! top-down grasp per object). With it: a seeded uniform sample of N (default 300) of the
@@ -272,6 +275,23 @@ fn main() -> Result<(), Box<dyn Error>> {
                 trials.len(),
                 std::hash::Hasher::finish(&digest)
             );
+            // Each outcome's count, and (against the first setting) each change's.
+            let mut counts: BTreeMap<&str, usize> = BTreeMap::new();
+            for o in &outcomes {
+                *counts.entry(o.name()).or_default() += 1;
+            }
+            println!("    outcomes: {counts:?}");
+            if let Some(b) = baseline.get(&name) {
+                let mut moves: BTreeMap<(&str, &str), usize> = BTreeMap::new();
+                for (a, o) in b.iter().zip(&outcomes).filter(|(a, o)| a != o) {
+                    *moves.entry((a.name(), o.name())).or_default() += 1;
+                }
+                let moves: Vec<String> = moves
+                    .iter()
+                    .map(|((a, o), n)| format!("{a}→{o} {n}"))
+                    .collect();
+                println!("    changed: {}", moves.join(", "));
+            }
             for (phase, (n, s, awake, points, pairs)) in &clock.per {
                 let per = |x: u64| x as f64 / *n as f64;
                 println!(
