@@ -9,9 +9,10 @@
 //!
 //! `--save` writes the first setting's outcomes; `--against` compares every setting with
 //! outcomes saved so, by another build (the code before a change) on the same trials. Each
-//! setting prints each outcome's count and, against the first setting (or the saved one),
-//! how many trials moved from which outcome to which, so a systematic shift (say, fewer
-//! `collided`) shows apart from the chaotic flips that go both ways.
+//! setting prints each outcome's count with its trials' mean steps and, against the first
+//! setting (or the saved one), how many trials moved from which outcome to which, so a
+//! systematic shift (say, fewer `collided`) shows apart from the chaotic flips that go both
+//! ways.
 //!
 //! Without `--store`: the benchmark's 15-object clutter (`graspforge_stages::fixtures`, one
 //! top-down grasp per object). With it: a seeded uniform sample of N (default 300) of the
@@ -236,6 +237,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         for &procedure in &procedures {
             let mut clock = PhaseClock::default();
             let mut outcomes = Vec::new();
+            let mut steps_of = Vec::new();
             // Every measured field of every trial, to tell a bit-exact change from one that
             // only keeps the outcomes.
             let mut digest = std::hash::DefaultHasher::new();
@@ -246,6 +248,7 @@ fn main() -> Result<(), Box<dyn Error>> {
                 let r = run(scene, *t, &g, pose, procedure, &p, &mut clock).unwrap();
                 std::hash::Hash::hash(&format!("{r:?}"), &mut digest);
                 outcomes.push(r.outcome);
+                steps_of.push(r.steps);
             }
             let total = t0.elapsed().as_secs_f64();
             let steps: u64 = clock.per.values().map(|v| v.0).sum();
@@ -276,11 +279,17 @@ fn main() -> Result<(), Box<dyn Error>> {
                 std::hash::Hasher::finish(&digest)
             );
             // Each outcome's count, and (against the first setting) each change's.
-            let mut counts: BTreeMap<&str, usize> = BTreeMap::new();
-            for o in &outcomes {
-                *counts.entry(o.name()).or_default() += 1;
+            let mut counts: BTreeMap<&str, (usize, u64)> = BTreeMap::new();
+            for (o, n) in outcomes.iter().zip(&steps_of) {
+                let e = counts.entry(o.name()).or_default();
+                e.0 += 1;
+                e.1 += *n as u64;
             }
-            println!("    outcomes: {counts:?}");
+            let counts: Vec<String> = counts
+                .iter()
+                .map(|(o, (k, n))| format!("{o} {k} ({:.0} steps)", *n as f64 / *k as f64))
+                .collect();
+            println!("    outcomes: {}", counts.join(", "));
             if let Some(b) = baseline.get(&name) {
                 let mut moves: BTreeMap<(&str, &str), usize> = BTreeMap::new();
                 for (a, o) in b.iter().zip(&outcomes).filter(|(a, o)| a != o) {
