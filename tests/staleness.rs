@@ -217,3 +217,78 @@ fn tags_record_versions() {
     let o = gf(dir.path(), &["tag", "--list", "--store", "s"]);
     assert!(text(&o).contains("v1\t4 shards\tcomplete"), "{}", text(&o));
 }
+
+/// A larger `scenes.count` adds scenes and keeps the ones already built: a scene is drawn from
+/// its own seed, so the count is not in its key. (Before, raising the count rebuilt every
+/// scene and everything downstream of it, with the same contents.)
+#[test]
+fn more_scenes_keep_the_scenes_already_built() {
+    let dir = tempfile::tempdir().unwrap();
+    let recipe = write(
+        dir.path(),
+        "scenes.toml",
+        "seed = 11\n[stages.objects]\nsource = \"builtin\"\nbuiltin_count = 4\n\
+         [stages.scenes]\ncount = 2\nmin_objects = 2\nmax_objects = 3\n",
+    );
+    let r = recipe.to_str().unwrap();
+    let o = gf(
+        dir.path(),
+        &["run", r, "--store", "s", "--until", "scenes", "--quiet"],
+    );
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let scenes = |st: &serde_json::Value| {
+        st["stages"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|s| s["stage"] == "scenes")
+            .cloned()
+            .unwrap()
+    };
+    let st = json(&gf(
+        dir.path(),
+        &[
+            "status",
+            r,
+            "--store",
+            "s",
+            "--set",
+            "scenes.count=3",
+            "--json",
+        ],
+    ));
+    let s = scenes(&st);
+    assert_eq!(
+        (
+            s["committed"].as_u64(),
+            s["missing"].as_u64(),
+            s["stale"].as_u64()
+        ),
+        (Some(2), Some(1), Some(0)),
+        "{s}"
+    );
+    // Running it builds the one new scene only.
+    let o = gf(
+        dir.path(),
+        &[
+            "run",
+            r,
+            "--store",
+            "s",
+            "--until",
+            "scenes",
+            "--set",
+            "scenes.count=3",
+            "--quiet",
+            "--json",
+        ],
+    );
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let built = json(&o)["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["stage"] == "scenes")
+        .map(|s| s["built"].clone());
+    assert_eq!(built, Some(serde_json::json!(1)));
+}

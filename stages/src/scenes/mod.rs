@@ -42,7 +42,7 @@ graspforge_pipeline::params! {
     pub struct ScenesParams {
         /// `released` or `paper`: the default object-count distribution.
         pub preset: Preset = Preset::Released, unit "choice";
-        /// Number of scenes.
+        /// Number of scenes (not in a scene's key: a larger count keeps the scenes built).
         pub count: u32 = 4, unit "count";
         /// Override the preset's count range / distribution (0 = the preset's).
         pub min_objects: u32 = 0, unit "count";
@@ -196,6 +196,16 @@ impl Stage for Scenes {
             }
         }
         Ok(())
+    }
+    /// Every parameter but `count`, which says how many scenes there are (the plan), not what
+    /// one is: a scene is drawn from its own seed (recipe seed, stage, scene id). So a larger
+    /// count adds scenes and keeps the ones already built, as `objects.builtin_count` does.
+    fn key_params(&self, p: &ScenesParams) -> serde_json::Value {
+        let mut v = serde_json::to_value(p).expect("parameters serialise");
+        if let serde_json::Value::Object(m) = &mut v {
+            m.remove("count");
+        }
+        v
     }
     fn plan(&self, p: &ScenesParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
         let objects = &ctx.upstream(crate::names::OBJECTS)?;
