@@ -236,15 +236,6 @@ fn more_scenes_keep_the_scenes_already_built() {
         &["run", r, "--store", "s", "--until", "scenes", "--quiet"],
     );
     assert_eq!(code(&o), 0, "{}", text(&o));
-    let scenes = |st: &serde_json::Value| {
-        st["stages"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|s| s["stage"] == "scenes")
-            .cloned()
-            .unwrap()
-    };
     let st = json(&gf(
         dir.path(),
         &[
@@ -257,7 +248,7 @@ fn more_scenes_keep_the_scenes_already_built() {
             "--json",
         ],
     ));
-    let s = scenes(&st);
+    let s = stage_status(&st, "scenes");
     assert_eq!(
         (
             s["committed"].as_u64(),
@@ -284,11 +275,5 @@ fn more_scenes_keep_the_scenes_already_built() {
         ],
     );
     assert_eq!(code(&o), 0, "{}", text(&o));
-    let built = json(&o)["stages"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["stage"] == "scenes")
-        .map(|s| s["built"].clone());
-    assert_eq!(built, Some(serde_json::json!(1)));
+    assert_eq!(stage_status(&json(&o), "scenes")["built"], 1);
 }
