@@ -244,10 +244,23 @@ pub trait Stage: Send + Sync + 'static {
     fn check(&self, _params: &Self::Params) -> Result<(), ParamProblem> {
         Ok(())
     }
-    /// The parameters as they enter the key. Default: all of them. A stage may leave out a
-    /// parameter whose effect is fully covered by shard fingerprints (a folder's path).
+    /// Parameters left out of the key: those whose effect is fully covered by each shard's
+    /// fingerprint (a folder's path) or by the plan (how many shards there are), not by any
+    /// shard's content. Default: none.
+    const NOT_IN_KEY: &'static [&'static str] = &[];
+    /// The parameters as they enter the key: all of them but `NOT_IN_KEY`.
     fn key_params(&self, params: &Self::Params) -> Value {
-        serde_json::to_value(params).expect("parameters serialise")
+        let mut v = serde_json::to_value(params).expect("parameters serialise");
+        if let Value::Object(m) = &mut v {
+            for k in Self::NOT_IN_KEY {
+                let removed = m.remove(*k);
+                debug_assert!(
+                    removed.is_some(),
+                    "NOT_IN_KEY names {k}, which is no parameter"
+                );
+            }
+        }
+        v
     }
     fn plan(&self, params: &Self::Params, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError>;
     fn run_shard(

@@ -26,7 +26,6 @@ use graspforge_pipeline::{
 use graspforge_schemas::BatchBuilder;
 use graspforge_schemas::objects as schema;
 use serde::{Deserialize, Serialize};
-use serde_json::Value;
 
 pub const NAME: &str = names::OBJECTS;
 
@@ -191,15 +190,7 @@ impl Stage for Objects {
         }
         Ok(())
     }
-    fn key_params(&self, p: &ObjectsParams) -> Value {
-        let mut v = serde_json::to_value(p).expect("parameters serialise");
-        if let Value::Object(m) = &mut v {
-            for k in NOT_IN_KEY {
-                m.remove(*k);
-            }
-        }
-        v
-    }
+    const NOT_IN_KEY: &'static [&'static str] = NOT_IN_KEY;
     fn plan(&self, p: &ObjectsParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
         if p.is_builtin() {
             return Ok((0..p.builtin_count as usize)

@@ -197,16 +197,10 @@ impl Stage for Scenes {
         }
         Ok(())
     }
-    /// Every parameter but `count`, which says how many scenes there are (the plan), not what
-    /// one is: a scene is drawn from its own seed (recipe seed, stage, scene id). So a larger
-    /// count adds scenes and keeps the ones already built, as `objects.builtin_count` does.
-    fn key_params(&self, p: &ScenesParams) -> serde_json::Value {
-        let mut v = serde_json::to_value(p).expect("parameters serialise");
-        if let serde_json::Value::Object(m) = &mut v {
-            m.remove("count");
-        }
-        v
-    }
+    /// `count` says how many scenes there are (the plan), not what one is: a scene is drawn
+    /// from its own seed (recipe seed, stage, scene id). So a larger count adds scenes and
+    /// keeps the ones already built, as `objects.builtin_count` does.
+    const NOT_IN_KEY: &'static [&'static str] = &["count"];
     fn plan(&self, p: &ScenesParams, ctx: &PlanContext) -> Result<Vec<ShardPlan>, StageError> {
         let objects = &ctx.upstream(crate::names::OBJECTS)?;
         if objects.is_empty() {
