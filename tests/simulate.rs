@@ -66,7 +66,8 @@ fn trials(store: &std::path::Path) -> Vec<Trial> {
 fn labels_are_identical_at_1_and_2_threads_and_replay_reproduces_a_trial() {
     let dir = tempfile::tempdir().unwrap();
     let r = write(dir.path(), "chain.toml", CHAIN);
-    for (store, threads) in [("a", "1"), ("b", "2")] {
+    // `b` also runs without the speed probe: the probe must not reach the labels either.
+    for (store, threads, probe) in [("a", "1", "true"), ("b", "2", "false")] {
         let o = gf(
             dir.path(),
             &[
@@ -76,6 +77,8 @@ fn labels_are_identical_at_1_and_2_threads_and_replay_reproduces_a_trial() {
                 store,
                 "--threads",
                 threads,
+                "--set",
+                &format!("simulate.speed_probe={probe}"),
                 "--quiet",
             ],
         );
@@ -94,6 +97,7 @@ fn labels_are_identical_at_1_and_2_threads_and_replay_reproduces_a_trial() {
         sim(&b),
         "simulate's bytes differ between 1 and 2 threads"
     );
+    the_speed_probe_reaches_only_the_provenance(dir.path(), &r);
 
     let t = trials(&a);
     assert!(t.len() >= 10, "only {} trials", t.len());
@@ -270,6 +274,97 @@ fn labels_are_identical_at_1_and_2_threads_and_replay_reproduces_a_trial() {
     );
     assert_ne!(code(&o), 0);
     assert!(text(&o).contains("did not pass collision"), "{}", text(&o));
+}
+
+/// Every `simulate` commit entry of `store`, as JSON.
+fn simulate_entries(store: &std::path::Path) -> Vec<serde_json::Value> {
+    std::fs::read_dir(store.join("_log"))
+        .unwrap()
+        .flatten()
+        .map(|e| {
+            serde_json::from_slice::<serde_json::Value>(&std::fs::read(e.path()).unwrap()).unwrap()
+        })
+        .filter(|v| v["stage"] == "simulate")
+        .collect()
+}
+
+/// Store `a` of `recipe` timed the speed probe and `b` did not, with the same simulate bytes
+/// (checked before): `a`'s commits carry the probe's figure and `b`'s none, the probe is not
+/// part of the key (`b` is not stale under the default, which times it), and `timing-report`
+/// reads the run's speed from `a` alone and scales the projection by the ratio of probes.
+fn the_speed_probe_reaches_only_the_provenance(dir: &std::path::Path, recipe: &std::path::Path) {
+    const KEY: &str = "probe_ms_per_trial";
+    let probe = |e: &serde_json::Value| e["provenance"]["timings"][KEY].as_f64();
+    let with: Vec<_> = simulate_entries(&dir.join("a"))
+        .into_iter()
+        .filter(|e| e["metrics"]["trials"].as_f64() > Some(0.0))
+        .collect();
+    assert!(!with.is_empty());
+    for e in &with {
+        let ms = probe(e).unwrap_or_else(|| panic!("no probe in {e}"));
+        assert!(ms > 0.0 && ms < 60_000.0, "{ms} ms a probe trial");
+    }
+    assert!(
+        simulate_entries(&dir.join("b"))
+            .iter()
+            .all(|e| probe(e).is_none())
+    );
+    let st = json(&gf(
+        dir,
+        &["status", recipe.to_str().unwrap(), "--store", "b", "--json"],
+    ));
+    let sim = st["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["stage"] == "simulate")
+        .unwrap();
+    assert_eq!(sim["stale"], 0, "{sim}");
+    assert_eq!(sim["committed"], sim["planned"], "{sim}");
+
+    let report = |store: &str, extra: &[&str]| {
+        let mut args = vec!["timing-report", "--store", store, "--json"];
+        args.extend_from_slice(extra);
+        let o = gf(dir, &args);
+        assert_eq!(code(&o), 0, "{}", text(&o));
+        json(&o)
+    };
+    assert!(report("b", &[])["speed"].is_null());
+    let plain = report("a", &[]);
+    let speed = &plain["speed"];
+    let ms = speed["ms_per_trial"].as_f64().unwrap();
+    assert_eq!(speed["shards"].as_u64().unwrap() as usize, with.len());
+    assert!(speed["min_ms"].as_f64().unwrap() <= ms && ms <= speed["max_ms"].as_f64().unwrap());
+    // At twice the run's probe, every figure of the projection doubles; a goal of the
+    // projection's own hours is met at exactly the run's probe.
+    let hours = plain["projection"]["hours"].as_f64().unwrap();
+    let slow = report(
+        "a",
+        &[
+            &format!("--probe-ms={}", 2.0 * ms),
+            &format!("--goal-hours={hours}"),
+        ],
+    );
+    let close = |x: f64, y: f64| (x - y).abs() <= 1e-9 * y.abs().max(1.0);
+    for f in ["hours", "hours_lo", "hours_hi"] {
+        let at = slow["at_speed"][f].as_f64().unwrap();
+        assert!(
+            close(at, 2.0 * plain["projection"][f].as_f64().unwrap()),
+            "{f}: {slow}"
+        );
+    }
+    assert!(
+        close(slow["goal"]["probe_ms_max"].as_f64().unwrap(), ms),
+        "{slow}"
+    );
+    assert!(slow["goal"]["probe_ms_max_range"].as_f64().unwrap() <= ms);
+    let o = gf(dir, &["timing-report", "--store", "a", "--probe-ms=0"]);
+    assert_ne!(code(&o), 0);
+    assert!(
+        text(&o).contains("--probe-ms must be a positive number"),
+        "{}",
+        text(&o)
+    );
 }
 
 /// What happened to one box alone on the table (from a folder set).

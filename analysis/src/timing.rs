@@ -8,6 +8,8 @@ use graspforge_pipeline::{Engine, PipelineError, Recipe};
 use plotters::prelude::*;
 use serde::Serialize;
 
+use graspforge_schemas::simulations as sims;
+
 use crate::report::font;
 
 /// One stage's time over its committed shards.
@@ -39,6 +41,44 @@ pub struct Projection {
     pub hours_hi: f64,
 }
 
+/// How fast the machine ran: the speed probe each `simulate` shard timed in its own worker
+/// (`graspforge_stages::simulate::probe`, the trial benchmark's fixed workload).
+#[derive(Debug, Clone, Serialize)]
+pub struct Speed {
+    /// `simulate` shards with a probe figure (a store written before the probe has none).
+    pub shards: usize,
+    /// The run's probe: the mean of the shards' figures weighted by their time, so that it
+    /// converts the run's time into probe trials (ms a trial).
+    pub ms_per_trial: f64,
+    /// Spread of the shards' figures (ms a trial).
+    pub sd_ms: f64,
+    pub min_ms: f64,
+    pub max_ms: f64,
+    /// The run's time in probe trials: the measured scenes' time over the probe's, a figure
+    /// that does not move with the machine's speed.
+    pub scene_mean_probe_trials: f64,
+}
+
+/// The projection at another machine speed (`--probe-ms`): every stage's time scaled by the
+/// ratio of the probes, since the probe moves with the whole machine.
+#[derive(Debug, Clone, Serialize)]
+pub struct AtSpeed {
+    pub probe_ms: f64,
+    pub hours: f64,
+    pub hours_lo: f64,
+    pub hours_hi: f64,
+}
+
+/// The slowest probe at which the projection still meets a goal (`--goal-hours`).
+#[derive(Debug, Clone, Serialize)]
+pub struct Goal {
+    pub hours: f64,
+    /// The projection meets the goal while the probe takes at most this long (ms a trial)...
+    pub probe_ms_max: f64,
+    /// ... and across its whole 95% range while it takes at most this long.
+    pub probe_ms_max_range: f64,
+}
+
 #[derive(Debug, Clone, Serialize)]
 pub struct TimingReport {
     pub stages: Vec<StageTime>,
@@ -47,6 +87,19 @@ pub struct TimingReport {
     pub projection: Projection,
     /// Labelled trials (simulate's `trials` metric, one per procedure) per second of simulate.
     pub trials_per_s: Option<f64>,
+    /// Absent when no measured shard timed the probe.
+    pub speed: Option<Speed>,
+    pub at_speed: Option<AtSpeed>,
+    pub goal: Option<Goal>,
+}
+
+/// What to read the projection against: another probe speed, a goal.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SpeedQuery {
+    /// Project at this probe figure (ms a trial) too.
+    pub probe_ms: Option<f64>,
+    /// The slowest probe that meets this many hours.
+    pub goal_hours: Option<f64>,
 }
 
 /// The committed shards of `recipe`, by stage and scene, projected to `scenes` scenes on
@@ -56,6 +109,7 @@ pub fn timing(
     recipe: &Recipe,
     scenes: usize,
     cores: usize,
+    query: SpeedQuery,
 ) -> Result<TimingReport, PipelineError> {
     let costs = engine.shard_costs(recipe)?;
     let scene_ids: std::collections::BTreeSet<&str> = costs
@@ -67,6 +121,8 @@ pub fn timing(
     let mut by_stage: BTreeMap<String, (usize, f64, bool)> = BTreeMap::new();
     let mut per_scene: BTreeMap<String, BTreeMap<String, f64>> = BTreeMap::new();
     let (mut trials, mut sim_s) = (0.0, 0.0);
+    // (shard seconds, probe ms a trial) of each simulate shard that timed the probe.
+    let mut probes: Vec<(f64, f64)> = Vec::new();
     for c in &costs {
         if !by_stage.contains_key(&c.stage) {
             order.push(c.stage.clone());
@@ -92,6 +148,11 @@ pub fn timing(
                 .map(|(_, v)| v)
                 .sum::<f64>();
             sim_s += c.seconds;
+            if let Some(&ms) = c.timings.get(sims::PROBE_MS_PER_TRIAL)
+                && ms > 0.0
+            {
+                probes.push((c.seconds, ms));
+            }
         }
     }
     let total: f64 = by_stage.values().map(|v| v.1).sum::<f64>().max(1e-9);
@@ -134,20 +195,72 @@ pub fn timing(
     let sd = (totals.iter().map(|t| (t - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
     let hours = |m: f64| (fixed_s + scenes as f64 * m) / cores as f64 / 3600.0;
     let se = 1.96 * sd / n.sqrt();
+    let projection = Projection {
+        scenes,
+        cores,
+        scene_mean_s: mean,
+        scene_sd_s: sd,
+        fixed_s,
+        hours: hours(mean),
+        hours_lo: hours((mean - se).max(0.0)),
+        hours_hi: hours(mean + se),
+    };
+    let speed = speed(&probes, mean);
+    let at_speed = match (&speed, query.probe_ms) {
+        (Some(sp), Some(ms)) => {
+            let k = ms / sp.ms_per_trial;
+            Some(AtSpeed {
+                probe_ms: ms,
+                hours: projection.hours * k,
+                hours_lo: projection.hours_lo * k,
+                hours_hi: projection.hours_hi * k,
+            })
+        }
+        _ => None,
+    };
+    let goal = match (&speed, query.goal_hours) {
+        (Some(sp), Some(h)) => Some(Goal {
+            hours: h,
+            probe_ms_max: sp.ms_per_trial * h / projection.hours.max(1e-12),
+            probe_ms_max_range: sp.ms_per_trial * h / projection.hours_hi.max(1e-12),
+        }),
+        _ => None,
+    };
     Ok(TimingReport {
         stages,
         scenes: scenes_v,
-        projection: Projection {
-            scenes,
-            cores,
-            scene_mean_s: mean,
-            scene_sd_s: sd,
-            fixed_s,
-            hours: hours(mean),
-            hours_lo: hours((mean - se).max(0.0)),
-            hours_hi: hours(mean + se),
-        },
+        projection,
         trials_per_s: (sim_s > 0.0).then(|| trials / sim_s),
+        speed,
+        at_speed,
+        goal,
+    })
+}
+
+/// The run's speed from its shards' probes: their time-weighted harmonic mean, the figure
+/// that turns the run's seconds into probe trials (Σ seconds / Σ seconds ÷ probe).
+fn speed(probes: &[(f64, f64)], scene_mean_s: f64) -> Option<Speed> {
+    if probes.is_empty() {
+        return None;
+    }
+    let secs: f64 = probes.iter().map(|p| p.0).sum();
+    let trials: f64 = probes.iter().map(|(s, ms)| s / ms).sum();
+    let ms_per_trial = if trials > 0.0 {
+        secs / trials
+    } else {
+        probes.iter().map(|p| p.1).sum::<f64>() / probes.len() as f64
+    };
+    let n = probes.len() as f64;
+    let plain = probes.iter().map(|p| p.1).sum::<f64>() / n;
+    let sd =
+        (probes.iter().map(|p| (p.1 - plain).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
+    Some(Speed {
+        shards: probes.len(),
+        ms_per_trial,
+        sd_ms: sd,
+        min_ms: probes.iter().map(|p| p.1).fold(f64::INFINITY, f64::min),
+        max_ms: probes.iter().map(|p| p.1).fold(0.0, f64::max),
+        scene_mean_probe_trials: scene_mean_s * 1e3 / ms_per_trial,
     })
 }
 
@@ -183,6 +296,36 @@ pub fn render_text(r: &TimingReport) -> String {
     if let Some(t) = r.trials_per_s {
         s.push_str(&format!("simulate: {t:.1} labelled trials/s per worker\n"));
     }
+    match &r.speed {
+        Some(sp) => {
+            s.push_str(&format!(
+                "speed probe: {:.2} ms a trial (sd {:.2}, {:.2}–{:.2} over {} simulate shards); \
+                 a scene is {:.0} probe trials of work\n",
+                sp.ms_per_trial,
+                sp.sd_ms,
+                sp.min_ms,
+                sp.max_ms,
+                sp.shards,
+                sp.scene_mean_probe_trials
+            ));
+            if let Some(a) = &r.at_speed {
+                s.push_str(&format!(
+                    "at a probe of {:.2} ms: {:.1} h (95% range {:.1}–{:.1} h)\n",
+                    a.probe_ms, a.hours, a.hours_lo, a.hours_hi
+                ));
+            }
+            if let Some(g) = &r.goal {
+                s.push_str(&format!(
+                    "{:.1} h is met while the probe takes ≤ {:.2} ms a trial (≤ {:.2} ms across the range)\n",
+                    g.hours, g.probe_ms_max, g.probe_ms_max_range
+                ));
+            }
+        }
+        None => s.push_str(
+            "speed probe: none recorded (simulate shards committed before it, or with \
+             simulate.speed_probe = false), so the projection holds at this run's speed only\n",
+        ),
+    }
     s
 }
 
@@ -213,8 +356,14 @@ pub fn draw(r: &TimingReport, dir: &Path) -> Result<PathBuf, String> {
         let mut chart = ChartBuilder::on(&root)
             .caption(
                 format!(
-                    "Time per scene by stage (projected {} scenes on {} cores: {:.1} h)",
-                    r.projection.scenes, r.projection.cores, r.projection.hours
+                    "Time per scene by stage (projected {} scenes on {} cores: {:.1} h{})",
+                    r.projection.scenes,
+                    r.projection.cores,
+                    r.projection.hours,
+                    r.speed
+                        .as_ref()
+                        .map(|sp| format!(" at a probe of {:.2} ms a trial", sp.ms_per_trial))
+                        .unwrap_or_default()
                 ),
                 ("sans-serif", 22),
             )

@@ -245,8 +245,8 @@ pub trait Stage: Send + Sync + 'static {
         Ok(())
     }
     /// Parameters left out of the key: those whose effect is fully covered by each shard's
-    /// fingerprint (a folder's path) or by the plan (how many shards there are), not by any
-    /// shard's content. Default: none.
+    /// fingerprint (a folder's path) or by the plan (how many shards there are), or that reach
+    /// only the provenance (a speed probe's timing), not any shard's content. Default: none.
     const NOT_IN_KEY: &'static [&'static str] = &[];
     /// The parameters as they enter the key: all of them but `NOT_IN_KEY`.
     fn key_params(&self, params: &Self::Params) -> Value {

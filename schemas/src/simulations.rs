@@ -4,6 +4,11 @@ use super::*;
 
 pub const SIMULATIONS: &str = "simulations";
 
+/// The key, in a `simulate` commit's provenance `timings`, of the speed probe's figure: the
+/// milliseconds a trial of its fixed workload took in the shard's worker (the mean of its
+/// probes), which `timing-report` reads the run's speed from.
+pub const PROBE_MS_PER_TRIAL: &str = "probe_ms_per_trial";
+
 /// Outcome values, in the order `outcome` columns use.
 pub const OUTCOMES: [&str; 7] = [
     "success",

@@ -274,15 +274,35 @@ pub struct TimingArgs {
     /// ... on this many cores (workers).
     #[arg(long, default_value_t = 2)]
     pub cores: usize,
+    /// Project at this speed too: the speed probe's ms a trial (the run's own figure is in
+    /// the report; `scripts/bench.sh --only trials` times the same workload as "ours").
+    #[arg(long, value_name = "MS")]
+    pub probe_ms: Option<f64>,
+    /// Say how slow the probe may be for the projection to meet this many hours.
+    #[arg(long, value_name = "HOURS")]
+    pub goal_hours: Option<f64>,
 }
 
 pub fn timing_report(a: TimingArgs, registry: Registry) -> Result<ExitCode> {
     use graspforge_analysis::timing;
     let (scenes, cores) = (a.scenes, a.cores.max(1));
+    for (flag, v) in [("--probe-ms", a.probe_ms), ("--goal-hours", a.goal_hours)] {
+        if let Some(v) = v
+            && !(v.is_finite() && v > 0.0)
+        {
+            anyhow::bail!(PipelineError::Usage(format!(
+                "{flag} must be a positive number, not {v}"
+            )));
+        }
+    }
+    let query = timing::SpeedQuery {
+        probe_ms: a.probe_ms,
+        goal_hours: a.goal_hours,
+    };
     report_command(
         a.report,
         registry,
-        |e, r| timing::timing(e, r, scenes, cores),
+        |e, r| timing::timing(e, r, scenes, cores, query),
         |rep, dir| timing::draw(rep, dir).map(|_| ()),
         timing::render_text,
         "timing chart",

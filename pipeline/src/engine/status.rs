@@ -60,6 +60,8 @@ pub struct ShardCost {
     pub seconds: f64,
     pub committed_unix: u64,
     pub metrics: BTreeMap<String, f64>,
+    /// The stage's own wall-clock figures (the commit's provenance `timings`).
+    pub timings: BTreeMap<String, f64>,
 }
 
 /// Why a planned shard's key differs from its last committed version.
@@ -188,6 +190,7 @@ impl Engine {
                         seconds: e.provenance.wall_seconds,
                         committed_unix: e.provenance.committed_unix,
                         metrics: e.metrics.clone(),
+                        timings: e.provenance.timings.clone(),
                     });
                 }
             }

@@ -10,6 +10,7 @@
 #[cfg(any(test, feature = "cases"))]
 pub mod cases;
 pub mod outcome;
+pub mod probe;
 pub mod replay;
 pub mod study;
 pub mod trial;
@@ -46,8 +47,8 @@ use crate::common::inputs::{GripperPlan, scene_support};
 pub const NAME: &str = names::SIMULATE;
 
 graspforge_pipeline::params! {
-    /// The `simulate` stage's parameters: which trials to run (the first three) and the physics
-    /// of each trial (the rest, all that `run` reads).
+    /// The `simulate` stage's parameters: which trials to run (the first two), the physics of
+    /// each trial (all that `run` reads), and whether to time the speed probe (the last).
     pub struct SimulateParams {
         /// Procedures to label with: `tug`, `released`, or both.
         pub procedures: Vec<Procedure> = vec![Procedure::Tug, Procedure::Released], unit "list";
@@ -206,6 +207,12 @@ graspforge_pipeline::params! {
         pub steady_speed: f64 = 0.003, unit "m/s", range 0.0..;
         /// How long a state must stay steady (`steady_speed`) before its phase is skipped.
         pub steady_time: f64 = 0.05, unit "s", range 0.0..;
+        /// Time the speed probe (`probe.rs`: the trial benchmark's fixed 14 clutter trials)
+        /// before each shard's trials, and again after them when they ran over
+        /// `PROBE_AGAIN_AFTER_S`, into the commit's provenance, so that `timing-report` can read
+        /// the run at the machine's speed. About 0.2% of a Sim-Grasp shard; it changes no
+        /// output, so it is not part of the key.
+        pub speed_probe: bool = true, unit "flag";
     }
 }
 
@@ -317,6 +324,10 @@ fn choose(all: Vec<(CandidateKey, Pose)>, cap: u32, seed: u64) -> Vec<(Candidate
         .collect()
 }
 
+/// A shard whose trials ran longer than this (s) times the speed probe again after them, so
+/// that its figure spans the shard; a short shard's one probe before them is close enough.
+pub const PROBE_AGAIN_AFTER_S: f64 = 20.0;
+
 pub struct Simulate;
 
 impl Stage for Simulate {
@@ -343,6 +354,7 @@ impl Stage for Simulate {
         tables: &[schema::simulations],
         item_unit: Some("trials"),
     };
+    const NOT_IN_KEY: &'static [&'static str] = &["speed_probe"];
 
     fn check(&self, p: &SimulateParams) -> Result<(), ParamProblem> {
         if p.procedures.is_empty() {
@@ -384,6 +396,11 @@ impl Stage for Simulate {
         }
         let scene = trial_scene(ctx, &shard.id)?;
         let procedures = &p.procedures;
+        let mut probes = Vec::new();
+        if p.speed_probe {
+            probes.push(probe::time_workload());
+        }
+        let t0 = std::time::Instant::now();
         ctx.progress.items(todo.len() as u64);
         let mut rows = Vec::with_capacity(todo.len());
         let mut out = ShardOutput::default();
@@ -414,6 +431,16 @@ impl Stage for Simulate {
             }
             rows.push((*key, results));
             ctx.progress.done(1);
+        }
+        if p.speed_probe && t0.elapsed().as_secs_f64() > PROBE_AGAIN_AFTER_S {
+            probes.push(probe::time_workload());
+        }
+        if !probes.is_empty() {
+            // Wall-clock figures are not content: provenance, not metrics `diff` compares.
+            out.timings.insert(
+                schema::PROBE_MS_PER_TRIAL.into(),
+                probes.iter().sum::<f64>() / probes.len() as f64,
+            );
         }
         out.metrics.insert("trials".into(), todo.len() as f64);
         out.metrics.insert("steps".into(), steps as f64);
