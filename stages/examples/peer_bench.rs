@@ -20,7 +20,7 @@ use graspforge_stages::collision::{Scene, Solid, check};
 use graspforge_stages::common::camera::Camera;
 use graspforge_stages::common::geometry::SceneGeometry;
 use graspforge_stages::fixtures;
-use graspforge_stages::simulate::SimulateParams;
+use graspforge_stages::simulate::{SimulateParams, probe};
 use graspforge_stages::trial::{GripperModel, NoObserver, Procedure, run};
 use parry3d::math::Vector as Vec3;
 use serde_json::{Value, json};
@@ -268,26 +268,20 @@ fn main() {
         eprintln!("trials…");
         let g = GripperModel::from_gripper(&gripper).unwrap();
         let tp = SimulateParams::default();
-        let (tscene, grasps) = clutter.trials();
+        // The clutter trials are the speed probe's workload, which `simulate` times in every
+        // shard: the bench's "ours" and a run's probe figure are the same measurement.
         let mut outcomes = BTreeMap::new();
         let mut steps = 0u64;
-        for (t, p) in &grasps {
-            let r = run(&tscene, *t, &g, p, Procedure::Tug, &tp, &mut NoObserver).unwrap();
+        for r in probe::run_workload() {
             steps += r.steps as u64;
             *outcomes.entry(r.outcome.name().to_string()).or_insert(0u32) += 1;
         }
+        let trials = probe::workload_trials();
+        // The same grasps (the fixture is deterministic), for PyBullet's side below.
+        let grasps = clutter.trials().1;
+        assert_eq!(grasps.len(), trials);
         let s = median_secs(reps.min(3), || {
-            for (t, p) in &grasps {
-                std::hint::black_box(run(
-                    &tscene,
-                    *t,
-                    &g,
-                    p,
-                    Procedure::Tug,
-                    &tp,
-                    &mut NoObserver,
-                ));
-            }
+            std::hint::black_box(probe::run_workload());
         });
         let single = fixtures::single_cube();
         let cube_pose = fixtures::top_down(0.0, 0.0, 0.05);
@@ -308,8 +302,8 @@ fn main() {
         });
         ours.insert(
         "trials".into(),
-        json!({"clutter_trials": grasps.len(), "clutter_ms_per_trial": s * 1e3 / grasps.len() as f64,
-               "clutter_steps_per_trial": steps as f64 / grasps.len() as f64,
+        json!({"clutter_trials": trials, "clutter_ms_per_trial": s * 1e3 / trials as f64,
+               "clutter_steps_per_trial": steps as f64 / trials as f64,
                "clutter_outcomes": outcomes,
                "single_ms": s1 * 1e3, "single_steps": r1.steps, "single_outcome": r1.outcome.name()}),
     );

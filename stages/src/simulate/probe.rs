@@ -16,7 +16,7 @@ use std::time::Instant;
 use parry3d::math::Pose;
 
 use super::SimulateParams;
-use super::trial::{GripperModel, NoObserver, Procedure, TrialScene, run};
+use super::trial::{GripperModel, NoObserver, Procedure, TrialResult, TrialScene, run};
 use crate::fixtures;
 
 struct Workload {
@@ -38,21 +38,36 @@ static WORKLOAD: LazyLock<Workload> = LazyLock::new(|| {
     }
 });
 
+/// How many trials the workload has (one per clutter object left on the table).
+pub fn workload_trials() -> usize {
+    WORKLOAD.grasps.len()
+}
+
+/// Runs each of the workload's trials once, in order.
+pub fn run_workload() -> Vec<TrialResult> {
+    let w = &*WORKLOAD;
+    w.grasps
+        .iter()
+        .map(|(target, pose)| {
+            run(
+                &w.scene,
+                *target,
+                &w.gripper,
+                pose,
+                Procedure::Tug,
+                &w.params,
+                &mut NoObserver,
+            )
+            .expect("each grasp's target is in the clutter")
+        })
+        .collect()
+}
+
 /// Runs the workload once; returns its milliseconds per trial.
 pub fn time_workload() -> f64 {
-    let w = &*WORKLOAD;
+    // Built before the clock starts.
+    let n = workload_trials();
     let t0 = Instant::now();
-    for (target, pose) in &w.grasps {
-        let r = run(
-            &w.scene,
-            *target,
-            &w.gripper,
-            pose,
-            Procedure::Tug,
-            &w.params,
-            &mut NoObserver,
-        );
-        std::hint::black_box(r);
-    }
-    t0.elapsed().as_secs_f64() * 1e3 / w.grasps.len().max(1) as f64
+    std::hint::black_box(run_workload());
+    t0.elapsed().as_secs_f64() * 1e3 / n.max(1) as f64
 }
