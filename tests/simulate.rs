@@ -24,7 +24,8 @@ struct Trial {
     key: String,
     tug: String,
     tug_steps: u32,
-    tug_score: u8,
+    /// Null for an unstable trial.
+    tug_score: Option<u8>,
     released_score: Option<u8>,
 }
 
@@ -48,13 +49,15 @@ fn trials(store: &std::path::Path) -> Vec<Trial> {
         let steps = u32s("tug_steps");
         let (ts, rs) = (u8s("tug_score"), u8s("released_score"));
         for i in 0..b.num_rows() {
-            assert!(!ts.is_null(i), "tug labelled");
+            // Every trial has an outcome; the score is unknown exactly when it was unstable.
+            assert!(!tug.is_null(i), "tug labelled");
+            assert_eq!(ts.is_null(i), tug.value(i) == "unstable", "row {i}");
             out.push(Trial {
                 scene: scene.value(i).to_string(),
                 key: key_of(&b, i),
                 tug: tug.value(i).to_string(),
                 tug_steps: steps.value(i),
-                tug_score: ts.value(i),
+                tug_score: (!ts.is_null(i)).then(|| ts.value(i)),
                 released_score: (!rs.is_null(i)).then(|| rs.value(i)),
             });
         }
@@ -101,13 +104,16 @@ fn labels_are_identical_at_1_and_2_threads_and_replay_reproduces_a_trial() {
 
     let t = trials(&a);
     assert!(t.len() >= 10, "only {} trials", t.len());
-    let successes = t.iter().filter(|t| t.tug_score == 1).count();
+    let successes = t.iter().filter(|t| t.tug_score == Some(1)).count();
     assert!(
         successes > 0 && successes < t.len(),
         "{successes} of {}",
         t.len()
     );
-    assert!(t.iter().all(|t| (t.tug == "success") == (t.tug_score == 1)));
+    assert!(
+        t.iter()
+            .all(|t| (t.tug == "success") == (t.tug_score == Some(1)))
+    );
     assert!(t.iter().all(|t| t.released_score.is_some()));
     assert!(t.iter().any(|t| t.released_score == Some(1)));
     // `status` counts every trial.
@@ -120,7 +126,7 @@ fn labels_are_identical_at_1_and_2_threads_and_replay_reproduces_a_trial() {
     // has an IGS row, null exactly for those that passed but were not simulated.
     let mut successes: std::collections::BTreeMap<String, f64> = Default::default();
     for t in &t {
-        *successes.entry(t.scene.clone()).or_default() += t.tug_score as f64;
+        *successes.entry(t.scene.clone()).or_default() += t.tug_score.unwrap_or(0) as f64;
     }
     let mut counted: std::collections::BTreeMap<String, f64> = Default::default();
     let (mut exact, mut estimated) = (0, 0);
@@ -177,11 +183,12 @@ fn labels_are_identical_at_1_and_2_threads_and_replay_reproduces_a_trial() {
         .iter()
         .map(|b| b.column_by_name("igs").unwrap().null_count())
         .sum();
-    assert_eq!(nulls, passed as usize - t.len());
+    let decided = t.iter().filter(|t| t.tug_score.is_some()).count();
+    assert_eq!(nulls, passed as usize - decided);
 
     // The audit's statistics add up to the same trials.
     let au = json(&gf(dir.path(), &["audit", "--store", "a", "--json"]));
-    assert_eq!(au["trials"].as_u64().unwrap() as usize, t.len());
+    assert_eq!(au["trials"].as_u64().unwrap() as usize, decided);
     let total: f64 = successes.values().sum();
     assert_eq!(au["successes"].as_u64().unwrap() as f64, total);
     for group in ["per_object", "per_level", "per_scene"] {
@@ -191,7 +198,7 @@ fn labels_are_identical_at_1_and_2_threads_and_replay_reproduces_a_trial() {
             .iter()
             .map(|r| r["trials"].as_u64().unwrap())
             .sum();
-        assert_eq!(sum as usize, t.len(), "{group}");
+        assert_eq!(sum as usize, decided, "{group}");
     }
     let tug: u64 = au["outcomes"]["tug"]
         .as_object()
@@ -239,7 +246,7 @@ fn labels_are_identical_at_1_and_2_threads_and_replay_reproduces_a_trial() {
     assert_eq!(flagged, eligible, "{again}");
 
     // Replaying a stored success gives the same outcome in the same number of steps.
-    let one = t.iter().find(|t| t.tug_score == 1).unwrap();
+    let one = t.iter().find(|t| t.tug_score == Some(1)).unwrap();
     let o = gf(
         dir.path(),
         &[
@@ -274,6 +281,68 @@ fn labels_are_identical_at_1_and_2_threads_and_replay_reproduces_a_trial() {
     );
     assert_ne!(code(&o), 0);
     assert!(text(&o).contains("did not pass collision"), "{}", text(&o));
+}
+
+/// A trial the integrator lost (a body past `explode_speed`) is `unstable`, and unknown: its
+/// score is null, not a failure, and `scores` leaves its IGS null and estimates its centre's
+/// sums from the decided trials, as for a candidate that was never simulated.
+#[test]
+fn an_unstable_trial_is_unknown_not_a_failure() {
+    let dir = tempfile::tempdir().unwrap();
+    let r = write(dir.path(), "chain.toml", CHAIN);
+    let o = gf(
+        dir.path(),
+        &[
+            "run",
+            r.to_str().unwrap(),
+            "--store",
+            "s",
+            // Slow enough that some trials trip it (5 of these 20: a finger or a lifted body
+            // past 0.5 m/s), fast enough that most are decided.
+            "--set",
+            "simulate.explode_speed=0.5",
+            "--quiet",
+        ],
+    );
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let s = dir.path().join("s");
+    // `trials` checks that a score is null exactly where the trial was unstable.
+    let t = trials(&s);
+    let unstable = t.iter().filter(|t| t.tug == "unstable").count();
+    let decided = t.len() - unstable;
+    assert!(
+        unstable > 0 && decided > 0,
+        "{unstable} unstable of {}",
+        t.len()
+    );
+    let st = json(&gf(dir.path(), &["status", "--store", "s", "--json"]));
+    let passed = s_metric(&st, "collision", "candidates.pass") as usize;
+    let (mut igs_null, mut igs_zero, mut simulated) = (0, 0, 0u64);
+    for b in read_batches(&s, "scores", "grasp_scores") {
+        let igs = b.column_by_name("igs").unwrap().as_primitive::<UInt8Type>();
+        igs_null += igs.null_count();
+        igs_zero += (0..igs.len())
+            .filter(|&i| igs.is_valid(i) && igs.value(i) == 0)
+            .count();
+    }
+    for b in read_batches(&s, "scores", "centre_scores") {
+        let u = b
+            .column_by_name("simulated")
+            .unwrap()
+            .as_primitive::<UInt32Type>();
+        simulated += (0..u.len()).map(|i| u.value(i) as u64).sum::<u64>();
+    }
+    // Unknown: every passing candidate without a decided trial, the unstable ones included.
+    assert_eq!(igs_null, passed - decided);
+    // Not failures: the zeros are the candidates that failed collision and the decided
+    // failures, none of the unstable ones.
+    let failed_trials = t.iter().filter(|t| t.tug_score == Some(0)).count();
+    let candidates: usize = read_batches(&s, "candidates", "candidates")
+        .iter()
+        .map(|b| b.num_rows())
+        .sum();
+    assert_eq!(igs_zero, candidates - passed + failed_trials);
+    assert_eq!(simulated as usize, decided);
 }
 
 /// Every `simulate` commit entry of `store`, as JSON.

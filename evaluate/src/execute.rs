@@ -54,7 +54,8 @@ pub fn execute(
     Ok(Executed {
         target: Some(target),
         outcome: r.outcome.name(),
-        success: r.score() == 1,
+        // An unstable execution is no success; evaluation counts every attempt it makes.
+        success: r.score() == Some(1),
     })
 }
 

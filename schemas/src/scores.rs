@@ -23,7 +23,7 @@ fn tally() -> Vec<Field> {
         c("passed", "of those checked, passed collision"),
         c(
             "simulated",
-            "of those passed, simulated (the rest beyond simulate.max_trials_per_object)",
+            "of those passed, simulated to a decided outcome (the rest beyond simulate.max_trials_per_object, or unstable)",
         ),
         c("successes", "of those simulated, successes"),
     ]
@@ -84,7 +84,7 @@ table! {
             key("angle_index", DataType::UInt8, "joins candidates"),
             key("depth_index", DataType::UInt8, "joins candidates"),
             field("approach_class", DataType::UInt16, false, "", "as candidates.approach_class"),
-            field("igs", DataType::UInt8, true, "", "IGS_{k,v,a,d}: the simulation score (1/0); 0 for candidates that failed collision; null (unknown) for candidates that passed but were not simulated (simulate.max_trials_per_object) or were never checked (collision.object_cap)"),
+            field("igs", DataType::UInt8, true, "", "IGS_{k,v,a,d}: the simulation score (1/0); 0 for candidates that failed collision; null (unknown) for candidates that passed but were not simulated (simulate.max_trials_per_object), whose trial was unstable, or that were never checked (collision.object_cap)"),
             field("collision_quality", DataType::Float32, true, "", "as collisions.quality (null where collision did not check the candidate)"),
         ],
     }

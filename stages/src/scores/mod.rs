@@ -4,8 +4,9 @@
 //! What is known about a candidate g, and its Individual Grasp Score:
 //! - it failed `collision` (pass = false): IGS 0;
 //! - it passed and was simulated: IGS = its simulation score (1/0);
-//! - it passed but was not simulated (`simulate.max_trials_per_object`), or `collision` never
-//!   checked it (`collision.object_cap`): IGS null, unknown, never counted as a failure.
+//! - it passed but was not simulated (`simulate.max_trials_per_object`), its trial was
+//!   `unstable` (the integrator failed, so its score is null), or `collision` never checked it
+//!   (`collision.object_cap`): IGS null, unknown, never counted as a failure.
 //!
 //! Sums over a group of candidates (a centre, a (centre, class) or a (centre, direction)) are
 //! estimated where some of the group are unknown, from the rates of the group's centre k:
@@ -49,7 +50,7 @@ use std::sync::Arc;
 
 use crate::columns::Rows;
 use crate::inputs::{CandidateKey, candidate_key};
-use crate::trial::Procedure;
+use crate::trial::{Outcome, Procedure};
 use arrow_array::{
     ArrayRef, BooleanArray, Float32Array, Float64Array, StringArray, UInt8Array, UInt16Array,
     UInt32Array,
@@ -382,19 +383,26 @@ fn graded(ctx: &ShardContext, scene: &str, label: Procedure) -> Result<Vec<Grade
         }
     }
     let mut sim: HashMap<CandidateKey, u8> = HashMap::new();
-    let column = format!("{label}_score");
+    let (column, outcome) = (format!("{label}_score"), format!("{label}_outcome"));
     for b in ctx
         .inputs
         .read(crate::names::SIMULATE, scene, sschema::SIMULATIONS)?
     {
         let r = Rows::new(sschema::SIMULATIONS, &b);
         for i in 0..r.len() {
-            let s = r.opt_u8(&column, i)?.ok_or_else(|| {
-                StageError::new(format!(
-                    "scene {scene}: simulations has no `{label}` label; add it to simulate.procedures or set scores.label"
-                ))
-            })?;
-            sim.insert(candidate_key(&r, i)?, s);
+            match (r.opt_u8(&column, i)?, r.opt_str(&outcome, i)?) {
+                (Some(s), _) => {
+                    sim.insert(candidate_key(&r, i)?, s);
+                }
+                // An unstable trial decided nothing: the candidate stays unknown, as one
+                // that was not simulated.
+                (None, Some(o)) if o == Outcome::Unstable.name() => {}
+                (None, _) => {
+                    return Err(StageError::new(format!(
+                        "scene {scene}: simulations has no `{label}` label; add it to simulate.procedures or set scores.label"
+                    )));
+                }
+            }
         }
     }
     let mut out = Vec::new();

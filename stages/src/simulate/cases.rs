@@ -219,7 +219,7 @@ pub fn all() -> Vec<Case> {
             procedure,
             object_friction: -1.0,
             expect: "not success",
-            holds: |r| r.score() == 0,
+            holds: |r| r.score() == Some(0),
         });
     }
     v.push(Case {

@@ -342,7 +342,8 @@ impl Stage for Simulate {
         // 5: bystanders sleep from the approach on (`sleep_time`, `sleep_speed`), and the
         // gripper wakes a sleeping body before it can touch it; past 4 so that a store
         // written by the reverted 4 is rebuilt.
-        version: 5,
+        // 6: an `unstable` trial's score is null (unknown), no longer 0 (a failure).
+        version: 6,
         description: "dynamic grasp trials (rapier3d) of the candidates that passed collision: tug and released procedures",
         inputs: &[
             names::OBJECTS,
@@ -481,7 +482,7 @@ fn batch(scene: &str, rows: &[Row]) -> Result<RecordBatch, BatchError> {
         b = b
             .col(
                 &format!("{name}_score"),
-                UInt8Array::from_iter(rows.iter().map(|r| trial(r).map(|t| t.score()))),
+                UInt8Array::from_iter(rows.iter().map(|r| trial(r).and_then(|t| t.score()))),
             )?
             .col(
                 &format!("{name}_outcome"),

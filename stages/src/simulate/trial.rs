@@ -161,8 +161,14 @@ pub struct TrialResult {
 }
 
 impl TrialResult {
-    pub fn score(&self) -> u8 {
-        (self.outcome == Outcome::Success) as u8
+    /// 1 for a success, 0 for any other decided outcome, and none for an `unstable` trial:
+    /// the integrator failed (a body went non-finite or past `explode_speed`), so the trial
+    /// says nothing about the grasp, and an unknown is never a failure.
+    pub fn score(&self) -> Option<u8> {
+        match self.outcome {
+            Outcome::Unstable => None,
+            o => Some((o == Outcome::Success) as u8),
+        }
     }
 }
 
