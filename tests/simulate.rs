@@ -289,22 +289,14 @@ fn labels_are_identical_at_1_and_2_threads_and_replay_reproduces_a_trial() {
 #[test]
 fn an_unstable_trial_is_unknown_not_a_failure() {
     let dir = tempfile::tempdir().unwrap();
-    let r = write(dir.path(), "chain.toml", CHAIN);
-    let o = gf(
-        dir.path(),
-        &[
-            "run",
-            r.to_str().unwrap(),
-            "--store",
-            "s",
-            // Slow enough that some trials trip it (5 of these 20: a finger or a lifted body
-            // past 0.5 m/s), fast enough that most are decided.
-            "--set",
-            "simulate.explode_speed=0.5",
-            "--quiet",
-        ],
+    // Slow enough that some trials trip it (5 of these 20: a finger or a lifted body past
+    // 0.5 m/s), fast enough that most are decided.
+    let body = CHAIN.replace(
+        "max_trials_per_object = 3\n",
+        "max_trials_per_object = 3\nexplode_speed = 0.5\n",
     );
-    assert_eq!(code(&o), 0, "{}", text(&o));
+    assert_ne!(body, CHAIN);
+    run_chain(dir.path(), &body);
     let s = dir.path().join("s");
     // `trials` checks that a score is null exactly where the trial was unstable.
     let t = trials(&s);
@@ -347,12 +339,8 @@ fn an_unstable_trial_is_unknown_not_a_failure() {
 
 /// Every `simulate` commit entry of `store`, as JSON.
 fn simulate_entries(store: &std::path::Path) -> Vec<serde_json::Value> {
-    std::fs::read_dir(store.join("_log"))
-        .unwrap()
-        .flatten()
-        .map(|e| {
-            serde_json::from_slice::<serde_json::Value>(&std::fs::read(e.path()).unwrap()).unwrap()
-        })
+    log_entries(store)
+        .into_iter()
         .filter(|v| v["stage"] == "simulate")
         .collect()
 }
@@ -382,12 +370,7 @@ fn the_speed_probe_reaches_only_the_provenance(dir: &std::path::Path, recipe: &s
         dir,
         &["status", recipe.to_str().unwrap(), "--store", "b", "--json"],
     ));
-    let sim = st["stages"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["stage"] == "simulate")
-        .unwrap();
+    let sim = stage_status(&st, "simulate");
     assert_eq!(sim["stale"], 0, "{sim}");
     assert_eq!(sim["committed"], sim["planned"], "{sim}");
 

@@ -321,12 +321,8 @@ fn walk(d: &std::path::Path) -> Vec<std::path::PathBuf> {
 
 /// The commit entry of the `train` shard.
 fn train_entry(store: &std::path::Path) -> serde_json::Value {
-    std::fs::read_dir(store.join("_log"))
-        .unwrap()
-        .flatten()
-        .map(|e| {
-            serde_json::from_slice::<serde_json::Value>(&std::fs::read(e.path()).unwrap()).unwrap()
-        })
+    log_entries(store)
+        .into_iter()
         .find(|v| v["stage"] == "train")
         .expect("train committed")
 }

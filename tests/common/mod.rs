@@ -304,6 +304,17 @@ pub fn run_chain(dir: &Path, body: &str) {
     assert_eq!(code(&o), 0, "{}", text(&o));
 }
 
+/// Every entry of a local store's log (commits and tombstones), as JSON.
+pub fn log_entries(store: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_dir(store.join("_log"))
+        .unwrap()
+        .flatten()
+        .map(|e| {
+            serde_json::from_slice::<serde_json::Value>(&std::fs::read(e.path()).unwrap()).unwrap()
+        })
+        .collect()
+}
+
 /// `status --store STORE --set SET --json`, parsed.
 pub fn status_with(dir: &Path, store: &str, set: &str) -> serde_json::Value {
     json(&gf(
