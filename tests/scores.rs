@@ -79,7 +79,8 @@ fn demo_targets_have_no_unfounded_zero_and_duckdb_recomputes_them_exactly() {
             verdict.insert(scene_key(&b, i), (!pass.is_null(i)).then(|| pass.value(i)));
         }
     }
-    let mut trial: HashMap<String, u8> = HashMap::new();
+    // A trial's score; null for an unstable one.
+    let mut trial: HashMap<String, Option<u8>> = HashMap::new();
     for b in read_batches(&store, "simulate", "simulations") {
         let s = b
             .column_by_name("tug_score")
@@ -87,7 +88,7 @@ fn demo_targets_have_no_unfounded_zero_and_duckdb_recomputes_them_exactly() {
             .as_primitive::<UInt8Type>()
             .clone();
         for i in 0..b.num_rows() {
-            trial.insert(scene_key(&b, i), s.value(i));
+            trial.insert(scene_key(&b, i), (!s.is_null(i)).then(|| s.value(i)));
         }
     }
     let (mut zeros, mut nulls, mut unchecked) = (0, 0, 0);
@@ -102,7 +103,7 @@ fn demo_targets_have_no_unfounded_zero_and_duckdb_recomputes_them_exactly() {
             let v = verdict[&k];
             let want = match v {
                 Some(false) => Some(0),
-                Some(true) => trial.get(&k).copied(),
+                Some(true) => trial.get(&k).copied().flatten(),
                 None => None,
             };
             let got = (!igs.is_null(i)).then(|| igs.value(i));

@@ -26,6 +26,8 @@ struct Trial {
     tug_steps: u32,
     /// Null for an unstable trial.
     tug_score: Option<u8>,
+    /// None where `released` was not run.
+    released: Option<String>,
     released_score: Option<u8>,
 }
 
@@ -45,19 +47,26 @@ fn trials(store: &std::path::Path) -> Vec<Trial> {
                 .as_primitive::<UInt8Type>()
                 .clone()
         };
-        let (scene, tug) = (s("scene_id"), s("tug_outcome"));
+        let (scene, tug, rel) = (s("scene_id"), s("tug_outcome"), s("released_outcome"));
         let steps = u32s("tug_steps");
         let (ts, rs) = (u8s("tug_score"), u8s("released_score"));
         for i in 0..b.num_rows() {
             // Every trial has an outcome; the score is unknown exactly when it was unstable.
             assert!(!tug.is_null(i), "tug labelled");
             assert_eq!(ts.is_null(i), tug.value(i) == "unstable", "row {i}");
+            let released = (!rel.is_null(i)).then(|| rel.value(i).to_string());
+            assert_eq!(
+                rs.is_null(i),
+                released.as_deref().is_none_or(|o| o == "unstable"),
+                "row {i}"
+            );
             out.push(Trial {
                 scene: scene.value(i).to_string(),
                 key: key_of(&b, i),
                 tug: tug.value(i).to_string(),
                 tug_steps: steps.value(i),
                 tug_score: (!ts.is_null(i)).then(|| ts.value(i)),
+                released,
                 released_score: (!rs.is_null(i)).then(|| rs.value(i)),
             });
         }
@@ -114,7 +123,7 @@ fn labels_are_identical_at_1_and_2_threads_and_replay_reproduces_a_trial() {
         t.iter()
             .all(|t| (t.tug == "success") == (t.tug_score == Some(1)))
     );
-    assert!(t.iter().all(|t| t.released_score.is_some()));
+    assert!(t.iter().all(|t| t.released.is_some()));
     assert!(t.iter().any(|t| t.released_score == Some(1)));
     // `status` counts every trial.
     let st = json(&gf(dir.path(), &["status", "--store", "a", "--json"]));
@@ -386,15 +395,19 @@ fn the_speed_probe_reaches_only_the_provenance(dir: &std::path::Path, recipe: &s
     let speed = &plain["speed"];
     let ms = speed["ms_per_trial"].as_f64().unwrap();
     assert_eq!(speed["shards"].as_u64().unwrap() as usize, with.len());
+    assert_eq!(
+        speed["of_shards"].as_u64().unwrap() as usize,
+        plain["scenes"].as_array().unwrap().len()
+    );
     assert!(speed["min_ms"].as_f64().unwrap() <= ms && ms <= speed["max_ms"].as_f64().unwrap());
-    // At twice the run's probe, every figure of the projection doubles; a goal of the
-    // projection's own hours is met at exactly the run's probe.
+    // At twice the run's probe, every figure of the projection doubles; a goal of twice the
+    // projection's hours is met up to twice the run's probe.
     let hours = plain["projection"]["hours"].as_f64().unwrap();
     let slow = report(
         "a",
         &[
             &format!("--probe-ms={}", 2.0 * ms),
-            &format!("--goal-hours={hours}"),
+            &format!("--goal-hours={}", 2.0 * hours),
         ],
     );
     let close = |x: f64, y: f64| (x - y).abs() <= 1e-9 * y.abs().max(1.0);
@@ -406,10 +419,10 @@ fn the_speed_probe_reaches_only_the_provenance(dir: &std::path::Path, recipe: &s
         );
     }
     assert!(
-        close(slow["goal"]["probe_ms_max"].as_f64().unwrap(), ms),
+        close(slow["goal"]["probe_ms_max"].as_f64().unwrap(), 2.0 * ms),
         "{slow}"
     );
-    assert!(slow["goal"]["probe_ms_max_range"].as_f64().unwrap() <= ms);
+    assert!(slow["goal"]["probe_ms_max_range"].as_f64().unwrap() <= 2.0 * ms);
     let o = gf(dir, &["timing-report", "--store", "a", "--probe-ms=0"]);
     assert_ne!(code(&o), 0);
     assert!(

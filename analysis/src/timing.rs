@@ -45,8 +45,12 @@ pub struct Projection {
 /// (`graspforge_stages::simulate::probe`, the trial benchmark's fixed workload).
 #[derive(Debug, Clone, Serialize)]
 pub struct Speed {
-    /// `simulate` shards with a probe figure (a store written before the probe has none).
+    /// Measured scenes whose `simulate` shard has a probe figure (a shard committed before
+    /// the probe, or with `simulate.speed_probe = false`, has none)...
     pub shards: usize,
+    /// ... of this many measured scenes. Where some have none, the run's speed is read from
+    /// the others.
+    pub of_shards: usize,
     /// The run's probe: the mean of the shards' figures weighted by their time, so that it
     /// converts the run's time into probe trials (ms a trial).
     pub ms_per_trial: f64,
@@ -87,7 +91,7 @@ pub struct TimingReport {
     pub projection: Projection,
     /// Labelled trials (simulate's `trials` metric, one per procedure) per second of simulate.
     pub trials_per_s: Option<f64>,
-    /// Absent when no measured shard timed the probe.
+    /// Absent when no measured scene's `simulate` shard timed the probe.
     pub speed: Option<Speed>,
     pub at_speed: Option<AtSpeed>,
     pub goal: Option<Goal>,
@@ -121,8 +125,8 @@ pub fn timing(
     let mut by_stage: BTreeMap<String, (usize, f64, bool)> = BTreeMap::new();
     let mut per_scene: BTreeMap<String, BTreeMap<String, f64>> = BTreeMap::new();
     let (mut trials, mut sim_s) = (0.0, 0.0);
-    // (shard seconds, probe ms a trial) of each simulate shard that timed the probe.
-    let mut probes: Vec<(f64, f64)> = Vec::new();
+    // (scene, shard seconds, probe ms a trial) of each simulate shard that timed the probe.
+    let mut probes: Vec<(String, f64, f64)> = Vec::new();
     for c in &costs {
         if !by_stage.contains_key(&c.stage) {
             order.push(c.stage.clone());
@@ -140,18 +144,21 @@ pub fn timing(
             e.2 = false;
         }
         if c.stage == "simulate" {
-            // One `<procedure>.<outcome>` count per labelled trial.
+            // One `<procedure>.<outcome>` count per labelled trial (an unstable one has no
+            // label).
             trials += c
                 .metrics
                 .iter()
-                .filter(|(k, _)| k.contains('.') && !k.starts_with("rejects."))
+                .filter(|(k, _)| {
+                    k.contains('.') && !k.starts_with("rejects.") && !k.ends_with(".unstable")
+                })
                 .map(|(_, v)| v)
                 .sum::<f64>();
             sim_s += c.seconds;
             if let Some(&ms) = c.timings.get(sims::PROBE_MS_PER_TRIAL)
                 && ms > 0.0
             {
-                probes.push((c.seconds, ms));
+                probes.push((c.shard_id.clone(), c.seconds, ms));
             }
         }
     }
@@ -205,7 +212,15 @@ pub fn timing(
         hours_lo: hours((mean - se).max(0.0)),
         hours_hi: hours(mean + se),
     };
-    let speed = speed(&probes, mean);
+    // Only the measured scenes' shards, as for the projection.
+    let measured: std::collections::BTreeSet<&str> =
+        scenes_v.iter().map(|(k, _)| k.as_str()).collect();
+    let probes: Vec<(f64, f64)> = probes
+        .into_iter()
+        .filter(|(k, ..)| measured.contains(k.as_str()))
+        .map(|(_, s, ms)| (s, ms))
+        .collect();
+    let speed = speed(&probes, measured.len(), mean);
     let at_speed = match (&speed, query.probe_ms) {
         (Some(sp), Some(ms)) => {
             let k = ms / sp.ms_per_trial;
@@ -239,7 +254,7 @@ pub fn timing(
 
 /// The run's speed from its shards' probes: their time-weighted harmonic mean, the figure
 /// that turns the run's seconds into probe trials (Σ seconds / Σ seconds ÷ probe).
-fn speed(probes: &[(f64, f64)], scene_mean_s: f64) -> Option<Speed> {
+fn speed(probes: &[(f64, f64)], of_shards: usize, scene_mean_s: f64) -> Option<Speed> {
     if probes.is_empty() {
         return None;
     }
@@ -256,6 +271,7 @@ fn speed(probes: &[(f64, f64)], scene_mean_s: f64) -> Option<Speed> {
         (probes.iter().map(|p| (p.1 - plain).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
     Some(Speed {
         shards: probes.len(),
+        of_shards,
         ms_per_trial,
         sd_ms: sd,
         min_ms: probes.iter().map(|p| p.1).fold(f64::INFINITY, f64::min),
@@ -299,13 +315,14 @@ pub fn render_text(r: &TimingReport) -> String {
     match &r.speed {
         Some(sp) => {
             s.push_str(&format!(
-                "speed probe: {:.2} ms a trial (sd {:.2}, {:.2}–{:.2} over {} simulate shards); \
-                 a scene is {:.0} probe trials of work\n",
+                "speed probe: {:.2} ms a trial (sd {:.2}, {:.2}–{:.2} over the simulate shards \
+                 of {} of {} scenes); a scene is {:.0} probe trials of work\n",
                 sp.ms_per_trial,
                 sp.sd_ms,
                 sp.min_ms,
                 sp.max_ms,
                 sp.shards,
+                sp.of_shards,
                 sp.scene_mean_probe_trials
             ));
             if let Some(a) = &r.at_speed {

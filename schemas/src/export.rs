@@ -36,7 +36,7 @@ table! {
             l("grasp_angle", DataType::UInt8, "", "angle index (A = π·a/12)"),
             l("grasp_depth", DataType::UInt8, "", "depth index (D = 0.01·(d+1))"),
             l("grasp_igs", DataType::UInt8, "", "IGS (1 success, 0 failure; 0 where grasp_known is 0)"),
-            l("grasp_known", DataType::UInt8, "", "1 for a simulated grasp; 0 for one that passed collision but was not simulated or that collision never checked: mask it"),
+            l("grasp_known", DataType::UInt8, "", "1 for a grasp simulated to a decided outcome; 0 for one that passed collision but was not simulated or whose trial was unstable, or that collision never checked: mask it"),
         ],
     }
 }
