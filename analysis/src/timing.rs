@@ -198,8 +198,7 @@ pub fn timing(
         .collect();
     let totals: Vec<f64> = scenes_v.iter().map(|(_, v)| v.values().sum()).collect();
     let n = totals.len().max(1) as f64;
-    let mean = totals.iter().sum::<f64>() / n;
-    let sd = (totals.iter().map(|t| (t - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
+    let (mean, sd) = mean_sd(&totals);
     let hours = |m: f64| (fixed_s + scenes as f64 * m) / cores as f64 / 3600.0;
     let se = 1.96 * sd / n.sqrt();
     let projection = Projection {
@@ -260,24 +259,27 @@ fn speed(probes: &[(f64, f64)], of_shards: usize, scene_mean_s: f64) -> Option<S
     }
     let secs: f64 = probes.iter().map(|p| p.0).sum();
     let trials: f64 = probes.iter().map(|(s, ms)| s / ms).sum();
-    let ms_per_trial = if trials > 0.0 {
-        secs / trials
-    } else {
-        probes.iter().map(|p| p.1).sum::<f64>() / probes.len() as f64
-    };
-    let n = probes.len() as f64;
-    let plain = probes.iter().map(|p| p.1).sum::<f64>() / n;
-    let sd =
-        (probes.iter().map(|p| (p.1 - plain).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
+    let figures: Vec<f64> = probes.iter().map(|p| p.1).collect();
+    let (plain, sd) = mean_sd(&figures);
+    // Shards of no time at all weigh nothing: then the plain mean.
+    let ms_per_trial = if trials > 0.0 { secs / trials } else { plain };
     Some(Speed {
         shards: probes.len(),
         of_shards,
         ms_per_trial,
         sd_ms: sd,
-        min_ms: probes.iter().map(|p| p.1).fold(f64::INFINITY, f64::min),
-        max_ms: probes.iter().map(|p| p.1).fold(0.0, f64::max),
+        min_ms: figures.iter().copied().fold(f64::INFINITY, f64::min),
+        max_ms: figures.iter().copied().fold(0.0, f64::max),
         scene_mean_probe_trials: scene_mean_s * 1e3 / ms_per_trial,
     })
+}
+
+/// Mean and sample standard deviation (0 for fewer than two values; the mean of none is 0).
+fn mean_sd(xs: &[f64]) -> (f64, f64) {
+    let n = xs.len().max(1) as f64;
+    let mean = xs.iter().sum::<f64>() / n;
+    let sd = (xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
+    (mean, sd)
 }
 
 /// The report as text: the stage table, then the projection.
