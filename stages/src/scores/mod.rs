@@ -390,18 +390,17 @@ fn graded(ctx: &ShardContext, scene: &str, label: Procedure) -> Result<Vec<Grade
     {
         let r = Rows::new(sschema::SIMULATIONS, &b);
         for i in 0..r.len() {
-            match (r.opt_u8(&column, i)?, r.opt_str(&outcome, i)?) {
-                (Some(s), _) => {
-                    sim.insert(candidate_key(&r, i)?, s);
-                }
-                // An unstable trial decided nothing: the candidate stays unknown, as one
-                // that was not simulated.
-                (None, Some(o)) if o == Outcome::Unstable.name() => {}
-                (None, _) => {
-                    return Err(StageError::new(format!(
-                        "scene {scene}: simulations has no `{label}` label; add it to simulate.procedures or set scores.label"
-                    )));
-                }
+            if let Some(s) = r.opt_u8(&column, i)? {
+                sim.insert(candidate_key(&r, i)?, s);
+                continue;
+            }
+            // A null score: an unstable trial decided nothing, so the candidate stays
+            // unknown, as one that was not simulated; any other null is a missing label. The
+            // outcome is read only here, not on every row.
+            if r.opt_str(&outcome, i)?.as_deref() != Some(Outcome::Unstable.name()) {
+                return Err(StageError::new(format!(
+                    "scene {scene}: simulations has no `{label}` label; add it to simulate.procedures or set scores.label"
+                )));
             }
         }
     }
