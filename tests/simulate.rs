@@ -231,10 +231,10 @@ fn labels_are_identical_at_1_and_2_threads_and_replay_reproduces_a_trial() {
     let rob = au["robustness"].as_array().unwrap();
     let sampled: u64 = rob.iter().map(|r| r["sampled"].as_u64().unwrap()).sum();
     assert_eq!(sampled as usize, t.len().min(200));
-    assert!(
-        rob.iter()
-            .all(|r| r["flipped"].as_u64() <= r["sampled"].as_u64())
-    );
+    assert!(rob.iter().all(|r| {
+        let n = |k: &str| r[k].as_u64().unwrap();
+        n("flipped") + n("unknown") <= n("sampled")
+    }));
     let again = json(&gf(
         dir.path(),
         &["audit", "--store", "a", "--json", "--flip-threshold=-1"],
@@ -344,6 +344,19 @@ fn an_unstable_trial_is_unknown_not_a_failure() {
         .sum();
     assert_eq!(igs_zero, candidates - passed + failed_trials);
     assert_eq!(simulated as usize, decided);
+    // The audit's label robustness re-runs every trial from its own pose and a moved one: a
+    // pair with an unstable re-run is unknown, never a flip. The re-run from the stored pose
+    // repeats the stored trial, so every unstable one is unknown.
+    let au = json(&gf(dir.path(), &["audit", "--store", "s", "--json"]));
+    let rob = au["robustness"].as_array().unwrap();
+    let sum = |k: &str| rob.iter().map(|r| r[k].as_u64().unwrap()).sum::<u64>();
+    let (sampled, flipped, unknown) = (sum("sampled"), sum("flipped"), sum("unknown"));
+    assert_eq!(sampled as usize, t.len());
+    assert!(
+        unknown as usize >= unstable,
+        "{unknown} unknown, {unstable} unstable"
+    );
+    assert!(flipped + unknown <= sampled);
 }
 
 /// Every `simulate` commit entry of `store`, as JSON.

@@ -470,13 +470,13 @@ pub fn audit(
     }
     let robustness = label_robustness(engine, recipe, label, check)?;
     for r in &robustness {
-        let rate = r.flipped as f64 / r.sampled.max(1) as f64;
-        if r.sampled >= 3 && rate > check.threshold {
+        let rate = r.rate().unwrap_or(0.0);
+        if r.decided() >= 3 && rate > check.threshold {
             anomalies.push(format!(
                 "object {}: {} of {} labels flip when the grasp moves 1 mm and turns 1° ({:.0}% > {:.0}%)",
                 r.object,
                 r.flipped,
-                r.sampled,
+                r.decided(),
                 100.0 * rate,
                 100.0 * check.threshold
             ));
@@ -620,27 +620,27 @@ pub fn render_text(a: &AuditReport) -> String {
         }
     }
     if !a.robustness.is_empty() {
-        let (n, f) = a
-            .robustness
-            .iter()
-            .fold((0, 0), |(n, f), r| (n + r.sampled, f + r.flipped));
+        let (n, f, u) = a.robustness.iter().fold((0, 0, 0), |(n, f, u), r| {
+            (n + r.decided(), f + r.flipped, u + r.unknown)
+        });
         let _ = writeln!(
             s,
-            "\nlabel robustness: {f} of {n} sampled trials change label when the grasp moves 1 mm and turns 1° ({:.1}%); objects flagged above {:.0}%:",
+            "\nlabel robustness: {f} of {n} sampled trials change label when the grasp moves 1 mm and turns 1° ({:.1}%); {u} more unknown (a re-run was unstable); objects flagged above {:.0}%:",
             100.0 * f as f64 / n.max(1) as f64,
             100.0 * a.flip_threshold
         );
         let mut worst: Vec<_> = a.robustness.iter().filter(|r| r.flipped > 0).collect();
         worst.sort_by(|x, y| {
-            (y.flipped as f64 / y.sampled as f64)
-                .total_cmp(&(x.flipped as f64 / x.sampled as f64))
-                .then(x.object.cmp(&y.object))
+            let rate = |r: &graspforge_stages::study::Robustness| r.rate().unwrap_or(0.0);
+            rate(y).total_cmp(&rate(x)).then(x.object.cmp(&y.object))
         });
         for r in worst.iter().take(10) {
             let _ = writeln!(
                 s,
                 "  {:<24} {:>3} of {:>3} flip",
-                r.object, r.flipped, r.sampled
+                r.object,
+                r.flipped,
+                r.decided()
             );
         }
     }

@@ -230,16 +230,19 @@ pub fn write_html(a: &AuditReport, out: &Path) -> Result<PathBuf, String> {
             &by_trials,
         ),
     )?;
-    // Label robustness: the flip fraction of the 40 objects with the most samples.
+    // Label robustness: the flip fraction of the 40 objects with the most decided samples (a
+    // sample with an unstable re-run is unknown, in neither count).
     if !a.robustness.is_empty() {
         let flips = most_trials(
             a.robustness
                 .iter()
-                .map(|r| Rate {
-                    key: r.object.clone(),
-                    trials: r.sampled as u64,
-                    successes: r.flipped as u64,
-                    rate: r.flipped as f64 / r.sampled.max(1) as f64,
+                .filter_map(|r| {
+                    Some(Rate {
+                        key: r.object.clone(),
+                        trials: r.decided() as u64,
+                        successes: r.flipped as u64,
+                        rate: r.rate()?,
+                    })
                 })
                 .collect(),
             40,

@@ -110,7 +110,11 @@ fn args() -> Result<Args, String> {
     Ok(a)
 }
 
-/// The labels of `trials` under `p` (scores per procedure) and the CPU seconds they took.
+/// One trial's scores, per procedure: None where the trial was `unstable`.
+type Labels = Vec<Option<u8>>;
+
+/// The labels of `trials` under `p` (scores per procedure, None where the trial was
+/// `unstable`: unknown, not a failure) and the CPU seconds they took.
 fn labels(
     trials: &[&StoredTrial],
     model: &GripperModel,
@@ -118,7 +122,7 @@ fn labels(
     p: &SimulateParams,
     mass_scale: f32,
     moved: Option<(f32, u64)>,
-) -> (Vec<Vec<u8>>, f64, Vec<Vec<Outcome>>) {
+) -> (Vec<Labels>, f64, Vec<Vec<Outcome>>) {
     let runs: Vec<(Vec<Outcome>, f64)> = trials
         .par_iter()
         .enumerate()
@@ -145,23 +149,22 @@ fn labels(
     let outcomes: Vec<Vec<Outcome>> = runs.into_iter().map(|r| r.0).collect();
     let scores = outcomes
         .iter()
-        .map(|o| o.iter().map(|&x| (x == Outcome::Success) as u8).collect())
+        .map(|o| o.iter().map(|&x| x.score()).collect())
         .collect();
     (scores, secs, outcomes)
 }
 
-/// "agree/total (pct)" per mass band and overall, for procedure `k`.
-fn agreement(
-    trials: &[&StoredTrial],
-    a: &[Vec<u8>],
-    b: &[Vec<u8>],
-    k: usize,
-) -> (Vec<String>, f64) {
+/// "agree/total (pct)" per mass band and overall, for procedure `k`, over the trials decided
+/// in both (a pair with an `unstable` side is unknown, in neither count).
+fn agreement(trials: &[&StoredTrial], a: &[Labels], b: &[Labels], k: usize) -> (Vec<String>, f64) {
     let mut per = vec![(0usize, 0usize); MASS_BANDS.len()];
     for (i, t) in trials.iter().enumerate() {
+        let (Some(x), Some(y)) = (a[i][k], b[i][k]) else {
+            continue;
+        };
         let e = &mut per[mass_band(t.mass)];
         e.1 += 1;
-        e.0 += (a[i][k] == b[i][k]) as usize;
+        e.0 += (x == y) as usize;
     }
     let worst = per
         .iter()
@@ -182,8 +185,10 @@ fn agreement(
     )
 }
 
-fn rate(l: &[Vec<u8>], k: usize) -> f64 {
-    100.0 * l.iter().filter(|x| x[k] == 1).count() as f64 / l.len().max(1) as f64
+/// The success rate of procedure `k`, %, over its decided trials.
+fn rate(l: &[Labels], k: usize) -> f64 {
+    let decided = l.iter().filter(|x| x[k].is_some()).count();
+    100.0 * l.iter().filter(|x| x[k] == Some(1)).count() as f64 / decided.max(1) as f64
 }
 
 fn main() -> Result<(), Box<dyn Error>> {
@@ -364,7 +369,7 @@ fn main() -> Result<(), Box<dyn Error>> {
                 a.procedures
                     .iter()
                     .zip(l.iter())
-                    .all(|(&pr, &x)| t.stored(pr).map(|o| (o.name() == "success") as u8) == Some(x))
+                    .all(|(&pr, &x)| t.stored(pr).map(|o| o.score()) == Some(x))
             })
             .count();
         println!();

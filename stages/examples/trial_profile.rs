@@ -260,7 +260,7 @@ fn main() -> Result<(), Box<dyn Error>> {
                     let score = b
                         .iter()
                         .zip(&outcomes)
-                        .filter(|(a, b)| (**a == Outcome::Success) == (**b == Outcome::Success))
+                        .filter(|(a, b)| a.score() == b.score())
                         .count();
                     format!(
                         "; against the first setting: outcomes {:.2}%, scores {:.2}%",

@@ -46,6 +46,15 @@ impl Outcome {
             Outcome::Unstable => "unstable",
         }
     }
+    /// The label: 1 for a success, 0 for any other decided outcome, and None for `unstable`:
+    /// the integrator failed (a body went non-finite or past `explode_speed`), so the trial
+    /// says nothing about the grasp, and an unknown is never a failure.
+    pub fn score(self) -> Option<u8> {
+        match self {
+            Outcome::Unstable => None,
+            o => Some((o == Outcome::Success) as u8),
+        }
+    }
 }
 
 /// A labelling procedure: `tug` (approach, close, lift, five tugs) or `released` (the

@@ -253,13 +253,31 @@ pub fn with_overrides(p: &SimulateParams, sets: &[String]) -> Result<SimulatePar
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Robustness {
     pub object: String,
+    /// Trials drawn for this object.
     pub sampled: u32,
+    /// Of those, the ones whose label changed between the two re-runs, both decided.
     pub flipped: u32,
+    /// Of those, the ones with an `unstable` re-run: the integrator lost the trial, so it says
+    /// nothing about the grasp and counts neither as a flip nor as a hold.
+    pub unknown: u32,
+}
+
+impl Robustness {
+    /// The trials both of whose re-runs decided: the flip rate's base.
+    pub fn decided(&self) -> u32 {
+        self.sampled - self.unknown
+    }
+    /// Flipped ÷ decided; None with nothing decided.
+    pub fn rate(&self) -> Option<f64> {
+        (self.decided() > 0).then(|| self.flipped as f64 / self.decided() as f64)
+    }
 }
 
 /// Re-run a seeded sample of at most `samples` of `trials` (those with a stored `procedure`
-/// label) under `p` from their own pose and from a perturbed one; a flip is a difference. Each trial's perturbation is drawn from
-/// derive_seed(`seed`, "robustness", scene/key), so the result does not depend on threads.
+/// label) under `p` from their own pose and from a perturbed one; a flip is a difference of
+/// two decided labels, and a pair with an `unstable` re-run is unknown. Each trial's
+/// perturbation is drawn from derive_seed(`seed`, "robustness", scene/key), so the result does
+/// not depend on threads.
 pub fn robustness(
     trials: &[StoredTrial],
     model: &GripperModel,
@@ -283,7 +301,8 @@ pub fn robustness(
     let mut pick: Vec<usize> =
         sample(&mut rng, labelled.len(), samples.min(labelled.len())).into_vec();
     pick.sort_unstable();
-    let flips: Vec<(String, bool)> = pick
+    // Per trial: Some(flipped), or None where a re-run was unstable.
+    let flips: Vec<(String, Option<bool>)> = pick
         .par_iter()
         .map(|&i| {
             let t = labelled[i];
@@ -296,9 +315,10 @@ pub fn robustness(
             let pose = perturb(&t.pose, mm, deg, &mut r);
             // Against a re-run from the stored pose under the same parameters, so a store
             // labelled by other code or settings does not count as flips.
-            let here = t.rerun(model, procedure, p, &t.pose, 1.0).outcome == Outcome::Success;
-            let moved = t.rerun(model, procedure, p, &pose, 1.0).outcome == Outcome::Success;
-            (t.object.clone(), here != moved)
+            let here = t.rerun(model, procedure, p, &t.pose, 1.0).score();
+            let moved = t.rerun(model, procedure, p, &pose, 1.0).score();
+            let flipped = here.zip(moved).map(|(a, b)| a != b);
+            (t.object.clone(), flipped)
         })
         .collect();
     let mut by: BTreeMap<String, Robustness> = BTreeMap::new();
@@ -307,9 +327,13 @@ pub fn robustness(
             object,
             sampled: 0,
             flipped: 0,
+            unknown: 0,
         });
         e.sampled += 1;
-        e.flipped += flipped as u32;
+        match flipped {
+            Some(f) => e.flipped += f as u32,
+            None => e.unknown += 1,
+        }
     }
     by.into_values().collect()
 }

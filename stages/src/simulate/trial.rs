@@ -161,14 +161,9 @@ pub struct TrialResult {
 }
 
 impl TrialResult {
-    /// 1 for a success, 0 for any other decided outcome, and none for an `unstable` trial:
-    /// the integrator failed (a body went non-finite or past `explode_speed`), so the trial
-    /// says nothing about the grasp, and an unknown is never a failure.
+    /// The trial's label (`Outcome::score`): None for an `unstable` trial.
     pub fn score(&self) -> Option<u8> {
-        match self.outcome {
-            Outcome::Unstable => None,
-            o => Some((o == Outcome::Success) as u8),
-        }
+        self.outcome.score()
     }
 }
 
