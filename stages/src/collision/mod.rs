@@ -256,8 +256,12 @@ fn fraction_inside(t: &Solid, pose: &Pose, half: Vec3, n: u32) -> f32 {
         rel.rotation * Vec3::new(0.0, step.y, 0.0),
         rel.rotation * Vec3::new(0.0, 0.0, step.z),
     );
+    // The centres lie within (n − 1)/2 steps of the box's centre along each of its axes: a
+    // lattice whose box misses the grid (by more than a hundredth of a cell, far above the
+    // rounding of a centre) has every centre off it, where `contains` is false.
     let grid = t.occupancy.bounds();
-    let reach = (dx.abs() + dy.abs() + dz.abs()) * (n as f32 * 0.5);
+    let reach =
+        (dx.abs() + dy.abs() + dz.abs()) * ((n - 1) as f32 * 0.5) + t.occupancy.cell_size() * 0.01;
     if (rel.translation - grid.center())
         .abs()
         .cmpgt(grid.half_extents() + reach)

@@ -217,6 +217,11 @@ impl Occupancy {
         self.closed
     }
 
+    /// A cell's size along each axis, m.
+    pub fn cell_size(&self) -> Vec3 {
+        self.cell
+    }
+
     /// The grid's box (the mesh's, slightly padded).
     pub fn bounds(&self) -> Aabb {
         Aabb::new(
@@ -230,7 +235,10 @@ impl Occupancy {
         )
     }
 
-    /// Whether `p` (in the mesh's frame) is inside the `mesh` this grid was built for.
+    /// Whether `p` (in the mesh's frame) is inside the `mesh` this grid was built for. Inlined
+    /// into the overlap's sample loop: most samples end at the grid's bounds or their cell's
+    /// two bits, and a call per sample cost as much as the lookup.
+    #[inline(always)]
     pub fn contains(&self, mesh: &TriMesh, p: Vec3) -> bool {
         let q = (p - self.min) * self.inv_cell;
         if q.x < 0.0
@@ -253,7 +261,8 @@ impl Occupancy {
     }
 
     /// In a surface cell `c`: whether the segment from the cell's reference point to `p`
-    /// crosses the cell's triangles an odd number of times.
+    /// crosses the cell's triangles an odd number of times. Out of line: few samples get here.
+    #[inline(never)]
     fn crosses_odd(
         &self,
         mesh: &TriMesh,
