@@ -240,7 +240,8 @@ fn labels_are_identical_at_1_and_2_threads_and_replay_reproduces_a_trial() {
         &["audit", "--store", "a", "--json", "--flip-threshold=-1"],
     ));
     assert_eq!(&again["robustness"], &au["robustness"]);
-    // Every object with 3 or more samples is above a threshold of -1, so each is flagged.
+    // Every object with 3 or more decided samples (both re-runs decided) is above a threshold
+    // of -1, so each is flagged.
     let flagged = again["anomalies"]
         .as_array()
         .unwrap()
@@ -249,7 +250,7 @@ fn labels_are_identical_at_1_and_2_threads_and_replay_reproduces_a_trial() {
         .count();
     let eligible = rob
         .iter()
-        .filter(|r| r["sampled"].as_u64().unwrap() >= 3)
+        .filter(|r| r["sampled"].as_u64().unwrap() - r["unknown"].as_u64().unwrap() >= 3)
         .count();
     assert!(eligible > 0);
     assert_eq!(flagged, eligible, "{again}");
@@ -357,6 +358,15 @@ fn an_unstable_trial_is_unknown_not_a_failure() {
         "{unknown} unknown, {unstable} unstable"
     );
     assert!(flipped + unknown <= sampled);
+    // The text report says so, over the decided pairs.
+    let o = text(&gf(dir.path(), &["audit", "--store", "s"]));
+    let want = format!(
+        "label robustness: {flipped} of {} sampled trials change label",
+        sampled - unknown
+    );
+    assert!(o.contains(&want), "{want:?} not in {o}");
+    let want = format!("; {unknown} more unknown (a re-run was unstable)");
+    assert!(o.contains(&want), "{want:?} not in {o}");
 }
 
 /// Every `simulate` commit entry of `store`, as JSON.

@@ -306,7 +306,12 @@ fn main() -> Result<(), Box<dyn Error>> {
         };
         if a.flips {
             for (i, t) in sample.iter().enumerate() {
-                if l[i] != lr[i] {
+                // A flip is two decided labels that differ; an unstable side is unknown.
+                let flipped = l[i]
+                    .iter()
+                    .zip(&lr[i])
+                    .any(|(a, b)| matches!((a, b), (Some(x), Some(y)) if x != y));
+                if flipped {
                     eprintln!(
                         "flip {} {} {:.1} g: {:?} -> reference {:?}",
                         t.scene_id,

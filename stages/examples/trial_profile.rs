@@ -253,29 +253,35 @@ fn main() -> Result<(), Box<dyn Error>> {
             let total = t0.elapsed().as_secs_f64();
             let steps: u64 = clock.per.values().map(|v| v.0).sum();
             let successes = outcomes.iter().filter(|&&o| o == Outcome::Success).count();
+            // An unstable trial is unknown: it is left out of the success count's base.
+            let decided = outcomes.iter().filter(|o| o.score().is_some()).count();
             let name = format!("{procedure:?}");
             let agree = match baseline.get(&name) {
                 Some(b) => {
                     let same = b.iter().zip(&outcomes).filter(|(a, b)| a == b).count();
-                    let score = b
+                    // Scores over the trials decided under both settings (as
+                    // label_convergence counts agreement).
+                    let both: Vec<(u8, u8)> = b
                         .iter()
                         .zip(&outcomes)
-                        .filter(|(a, b)| a.score() == b.score())
-                        .count();
+                        .filter_map(|(a, b)| a.score().zip(b.score()))
+                        .collect();
+                    let score = both.iter().filter(|(a, b)| a == b).count();
                     format!(
-                        "; against the first setting: outcomes {:.2}%, scores {:.2}%",
+                        "; against the first setting: outcomes {:.2}%, scores {:.2}% of {} decided in both",
                         100.0 * same as f64 / b.len() as f64,
-                        100.0 * score as f64 / b.len() as f64
+                        100.0 * score as f64 / both.len().max(1) as f64,
+                        both.len()
                     )
                 }
                 None => String::new(),
             };
             println!(
-                "  {name}: {:.2} ms a trial, {:.1} steps a trial, {:.1} µs a step, {successes} of {} succeed{agree}; results digest {:016x}",
+                "  {name}: {:.2} ms a trial, {:.1} steps a trial, {:.1} µs a step, {successes} of {decided} decided succeed ({} unstable){agree}; results digest {:016x}",
                 total * 1e3 / trials.len() as f64,
                 steps as f64 / trials.len() as f64,
                 total * 1e6 / steps as f64,
-                trials.len(),
+                trials.len() - decided,
                 std::hash::Hasher::finish(&digest)
             );
             // Each outcome's count, and (against the first setting) each change's.
