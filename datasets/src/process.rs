@@ -332,10 +332,10 @@ pub fn process(
         (mesh_volume, "mesh", None, mp.mass() as f64, com, inertia)
     } else {
         // Nothing flatter than its own hull's volume can be filled.
-        if (hull_volume_total as f64) < opts.min_volume {
+        if hull_volume_total < opts.min_volume {
             return Err(MeshError::ZeroVolume {
                 file: f(),
-                volume: hull_volume_total as f64,
+                volume: hull_volume_total,
                 min: opts.min_volume,
             });
         }
@@ -428,7 +428,7 @@ pub fn process(
         flipped,
         convex,
         volume,
-        convex_hull_volume: hull_volume_total as f64,
+        convex_hull_volume: hull_volume_total,
         mass_source,
         fill_seal,
         mass,

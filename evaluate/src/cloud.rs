@@ -75,7 +75,7 @@ impl PointCloud {
         if self.points.is_empty() {
             return bad("the cloud has zero points".into());
         }
-        if self.points.len() % 3 != 0 {
+        if !self.points.len().is_multiple_of(3) {
             return bad(format!(
                 "points: {} values, not x, y, z triples",
                 self.points.len()
@@ -372,7 +372,7 @@ mod tests {
     fn an_npy_array_decodes_with_its_shape() {
         let header = "{'descr': '<f4', 'fortran_order': False, 'shape': (2, 3), }";
         let mut h = header.to_string();
-        while (10 + h.len() + 1) % 64 != 0 {
+        while !(10 + h.len() + 1).is_multiple_of(64) {
             h.push(' ');
         }
         h.push('\n');

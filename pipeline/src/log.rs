@@ -431,7 +431,7 @@ impl Log {
     /// failure is only a warning: the commit stands, and `gc` writes the checkpoint later.
     fn checkpoint_after(&self, store: &Store, n: u64) {
         let every = checkpoint_every();
-        if every == 0 || (n + 1) % every != 0 {
+        if every == 0 || !(n + 1).is_multiple_of(every) {
             return;
         }
         if let Err(e) = self.write_checkpoint(store, n + 1 - every, n + 1) {

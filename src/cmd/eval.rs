@@ -267,7 +267,7 @@ pub fn infer(a: InferArgs, registry: Registry) -> Result<ExitCode> {
         let cam = a.view.as_deref().map(|v| store_view(r, v)).transpose()?;
         Ok((model, cloud, cam))
     })??;
-    let g = graspforge_datasets::gripper::Gripper::load(&gripper).map_err(|e| usage(e))?;
+    let g = graspforge_datasets::gripper::Gripper::load(&gripper).map_err(usage)?;
     let boxes = GripperBoxes::from_gripper(&g)?;
     let opts = InferOptions {
         crop: match (a.no_crop, model.examples.crop_margin) {

@@ -185,8 +185,7 @@ fn main() {
         let s = median_secs(reps, || {
             std::hint::black_box(one.install(|| fps(&x, &y, &z, 1024, 0)));
         });
-        let pu: Vec<u32> = picks.iter().map(|&i| i as u32).collect();
-        o.put("fps_ours", "<u4", &[pu.len()], &pu);
+        o.put("fps_ours", "<u4", &[picks.len()], &picks);
         ours.insert("fps_exact".into(), json!({"k": 1024, "ms": s * 1e3}));
         // The bucketed FPS the `centres` stage uses: the same picks, fewer distance updates.
         let same = fps_bucketed(&x, &y, &z, 1024, 0) == picks;

@@ -259,7 +259,7 @@ impl Stage for Objects {
         let t0 = std::time::Instant::now();
         let plan: ObjectPlan = shard.data()?;
         let result = if let ObjectPlan::Builtin { spec } = &plan {
-            let raw = builtin::mesh(&spec);
+            let raw = builtin::mesh(spec);
             let file = shard.id.clone();
             process(
                 &file,

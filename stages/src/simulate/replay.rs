@@ -146,7 +146,7 @@ pub fn replay(
             ))
         })?;
     let mut r = rec(&pose);
-    let result = run(&world, key.0, &model, &pose, procedure, p, &mut r)
+    let result = run(&world, key.0, model, &pose, procedure, p, &mut r)
         .ok_or_else(|| StageError::new(format!("scene {scene}: no instance {}", key.0)))?;
     Ok((result, r))
 }
