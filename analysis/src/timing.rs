@@ -9,6 +9,7 @@ use plotters::prelude::*;
 use serde::Serialize;
 
 use graspforge_schemas::simulations as sims;
+use graspforge_stages::trial::Outcome;
 
 use crate::report::font;
 
@@ -146,11 +147,14 @@ pub fn timing(
         if c.stage == "simulate" {
             // One `<procedure>.<outcome>` count per labelled trial (an unstable one has no
             // label).
+            let unstable = Outcome::Unstable.name();
             trials += c
                 .metrics
                 .iter()
                 .filter(|(k, _)| {
-                    k.contains('.') && !k.starts_with("rejects.") && !k.ends_with(".unstable")
+                    k.contains('.')
+                        && !k.starts_with("rejects.")
+                        && k.rsplit_once('.').map(|(_, o)| o) != Some(unstable)
                 })
                 .map(|(_, v)| v)
                 .sum::<f64>();

@@ -276,9 +276,8 @@ fn main() {
             *outcomes.entry(r.outcome.name().to_string()).or_insert(0u32) += 1;
         }
         let trials = probe::workload_trials();
-        // The same grasps (the fixture is deterministic), for PyBullet's side below.
-        let grasps = clutter.trials().1;
-        assert_eq!(grasps.len(), trials);
+        // The same grasps, for PyBullet's side below.
+        let grasps = probe::workload_grasps();
         let s = median_secs(reps.min(3), || {
             std::hint::black_box(probe::run_workload());
         });

@@ -38,9 +38,15 @@ static WORKLOAD: LazyLock<Workload> = LazyLock::new(|| {
     }
 });
 
+/// The workload's grasps (target instance, gripper pose), one per clutter object, in the
+/// order `run_workload` runs them.
+pub fn workload_grasps() -> &'static [(u32, Pose)] {
+    &WORKLOAD.grasps
+}
+
 /// How many trials the workload has (one per clutter object left on the table).
 pub fn workload_trials() -> usize {
-    WORKLOAD.grasps.len()
+    workload_grasps().len()
 }
 
 /// Runs each of the workload's trials once, in order.
