@@ -110,6 +110,7 @@ fn labels_are_identical_at_1_and_2_threads_and_replay_reproduces_a_trial() {
         "simulate's bytes differ between 1 and 2 threads"
     );
     the_speed_probe_reaches_only_the_provenance(dir.path(), &r);
+    a_stale_stage_is_timed_and_named_as_stale(dir.path());
 
     let t = trials(&a);
     assert!(t.len() >= 10, "only {} trials", t.len());
@@ -452,6 +453,76 @@ fn the_speed_probe_reaches_only_the_provenance(dir: &std::path::Path, recipe: &s
         text(&o).contains("--probe-ms must be a positive number"),
         "{}",
         text(&o)
+    );
+}
+
+/// After a change that makes `simulate` stale (here a parameter; a code version bump reads
+/// the same), `timing-report` still times it, from its stale shards, and says so: the
+/// projection keeps the stage's time instead of dropping it, and a stage never run is named
+/// as left out.
+fn a_stale_stage_is_timed_and_named_as_stale(dir: &std::path::Path) {
+    let report = |recipe: Option<&str>| {
+        let mut args = vec!["timing-report", "--store", "a"];
+        if let Some(r) = recipe {
+            args.extend(["--recipe", r]);
+        }
+        let o = gf(dir, &args);
+        assert_eq!(code(&o), 0, "{}", text(&o));
+        let mut json_args = args.clone();
+        json_args.push("--json");
+        (text(&o), json(&gf(dir, &json_args)))
+    };
+    let (_, plain) = report(None);
+    let stage = |r: &serde_json::Value, s: &str| {
+        r["stages"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|t| t["stage"] == s)
+            .unwrap_or_else(|| panic!("no {s} in {r}"))
+            .clone()
+    };
+    for t in plain["stages"].as_array().unwrap() {
+        assert_eq!(t["stale"], 0, "{t}");
+    }
+    assert_eq!(plain["unmeasured"], serde_json::json!([]));
+
+    let changed = CHAIN.replace("max_trials_per_object = 3", "max_trials_per_object = 2");
+    assert_ne!(changed, CHAIN);
+    write(dir, "changed.toml", &changed);
+    let (txt, rep) = report(Some("changed.toml"));
+    for s in ["simulate", "scores"] {
+        let t = stage(&rep, s);
+        assert!(t["stale"].as_u64().unwrap() > 0, "{t}");
+        assert_eq!(t["stale"], t["shards"], "{t}");
+        assert_eq!(t["shards"], t["planned"], "{t}");
+        assert_eq!(t["seconds"], stage(&plain, s)["seconds"], "{t}");
+    }
+    assert_eq!(
+        stage(&rep, "simulate")["stale_why"],
+        serde_json::json!(["parameter changed: simulate.max_trials_per_object: 3 → 2"])
+    );
+    assert_eq!(
+        stage(&rep, "scores")["stale_why"],
+        serde_json::json!(["upstream changed: simulate"])
+    );
+    assert_eq!(stage(&rep, "collision")["stale"], 0);
+    // The same shards' times, so the same projection.
+    assert_eq!(rep["projection"], plain["projection"], "{txt}");
+    assert!(
+        txt.contains("| simulate | 2 stale |")
+            && txt.contains("simulate: no shard committed under the current recipe and build")
+            && txt.contains("(parameter changed: simulate.max_trials_per_object: 3 → 2)"),
+        "{txt}"
+    );
+
+    // A stage the run never had: named, and left out of the projection.
+    write(dir, "plus.toml", &format!("{CHAIN}[stages.splits]\n"));
+    let (txt, rep) = report(Some("plus.toml"));
+    assert_eq!(rep["unmeasured"], serde_json::json!(["splits"]), "{txt}");
+    assert!(
+        txt.contains("not measured (never committed): splits; the projection leaves it out"),
+        "{txt}"
     );
 }
 

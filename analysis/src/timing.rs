@@ -4,6 +4,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use graspforge_pipeline::engine::ShardCost;
 use graspforge_pipeline::{Engine, PipelineError, Recipe};
 use plotters::prelude::*;
 use serde::Serialize;
@@ -24,6 +25,17 @@ pub struct StageTime {
     pub share: f64,
     /// One shard per scene (its cost grows with scenes), or a fixed cost (objects, splits).
     pub per_scene: bool,
+    /// Shards the recipe plans for the stage.
+    pub planned: usize,
+    /// How many of `shards` are stale. A stage with no shard committed under its current key
+    /// (after a code version bump, or a changed parameter) is timed from its shards' latest
+    /// commits under earlier keys: another build's or other inputs' figures, for `stale_why`.
+    pub stale: usize,
+    /// Why those shards are stale: each distinct reason once, as `status` gives them, less the
+    /// upstream shards' ids (`upstream changed: simulate`).
+    pub stale_why: Vec<String>,
+    /// Stale shards left out because the stage has current ones.
+    pub stale_unused: usize,
 }
 
 /// The whole recipe's time, projected from the measured scenes.
@@ -96,6 +108,9 @@ pub struct TimingReport {
     pub speed: Option<Speed>,
     pub at_speed: Option<AtSpeed>,
     pub goal: Option<Goal>,
+    /// Stages of the recipe with no shard committed at all, current or stale: the projection
+    /// leaves them out.
+    pub unmeasured: Vec<String>,
 }
 
 /// What to read the projection against: another probe speed, a goal.
@@ -108,7 +123,10 @@ pub struct SpeedQuery {
 }
 
 /// The committed shards of `recipe`, by stage and scene, projected to `scenes` scenes on
-/// `cores` cores. A stage is per-scene when its shard ids are the scene ids.
+/// `cores` cores. A stage is per-scene when its shard ids are the scene ids. A stage is timed
+/// from its current shards; one that has none yet (its code version or a parameter changed
+/// since it ran) from its stale ones, and the report says so, since a projection without the
+/// stage would leave out its time; a stage never run is named in `unmeasured`.
 pub fn timing(
     engine: &Engine,
     recipe: &Recipe,
@@ -116,67 +134,92 @@ pub fn timing(
     cores: usize,
     query: SpeedQuery,
 ) -> Result<TimingReport, PipelineError> {
-    let costs = engine.shard_costs(recipe)?;
-    let scene_ids: std::collections::BTreeSet<&str> = costs
+    // Each stage's current shards, or, where it has none, its stale ones.
+    let mut unmeasured = Vec::new();
+    let mut used: Vec<(String, usize, Vec<ShardCost>, usize)> = Vec::new();
+    for sc in engine.shard_costs(recipe)? {
+        let (current, stale): (Vec<ShardCost>, Vec<ShardCost>) =
+            sc.shards.into_iter().partition(|c| c.stale.is_empty());
+        match (current.is_empty(), stale.is_empty()) {
+            (true, true) => unmeasured.push(sc.stage),
+            (true, false) => used.push((sc.stage, sc.planned, stale, 0)),
+            (false, _) => used.push((sc.stage, sc.planned, current, stale.len())),
+        }
+    }
+    let scene_ids: std::collections::BTreeSet<String> = used
         .iter()
-        .filter(|c| c.stage == "scenes")
-        .map(|c| c.shard_id.as_str())
+        .filter(|u| u.0 == "scenes")
+        .flat_map(|u| u.2.iter().map(|c| c.shard_id.clone()))
         .collect();
     let mut order: Vec<String> = Vec::new();
     let mut by_stage: BTreeMap<String, (usize, f64, bool)> = BTreeMap::new();
     let mut per_scene: BTreeMap<String, BTreeMap<String, f64>> = BTreeMap::new();
+    let mut staleness: BTreeMap<String, (usize, usize, std::collections::BTreeSet<String>)> =
+        BTreeMap::new();
     let (mut trials, mut sim_s) = (0.0, 0.0);
     // (scene, shard seconds, probe ms a trial) of each simulate shard that timed the probe.
     let mut probes: Vec<(String, f64, f64)> = Vec::new();
-    for c in &costs {
-        if !by_stage.contains_key(&c.stage) {
-            order.push(c.stage.clone());
-        }
-        let e = by_stage.entry(c.stage.clone()).or_insert((0, 0.0, true));
-        e.0 += 1;
-        e.1 += c.seconds;
-        if scene_ids.contains(c.shard_id.as_str()) {
-            *per_scene
-                .entry(c.shard_id.clone())
-                .or_default()
-                .entry(c.stage.clone())
-                .or_default() += c.seconds;
-        } else {
-            e.2 = false;
-        }
-        if c.stage == "simulate" {
-            // One `<procedure>.<outcome>` count per labelled trial (an unstable one has no
-            // label).
-            let unstable = Outcome::Unstable.name();
-            trials += c
-                .metrics
-                .iter()
-                .filter(|(k, _)| {
-                    k.contains('.')
-                        && !k.starts_with("rejects.")
-                        && k.rsplit_once('.').map(|(_, o)| o) != Some(unstable)
-                })
-                .map(|(_, v)| v)
-                .sum::<f64>();
-            sim_s += c.seconds;
-            if let Some(&ms) = c.timings.get(sims::PROBE_MS_PER_TRIAL)
-                && ms > 0.0
-            {
-                probes.push((c.shard_id.clone(), c.seconds, ms));
+    for (stage, planned, costs, _) in &used {
+        order.push(stage.clone());
+        let why: std::collections::BTreeSet<String> = costs
+            .iter()
+            .flat_map(|c| c.stale.iter().map(|r| stale_kind(r)))
+            .collect();
+        let stale = costs.iter().filter(|c| !c.stale.is_empty()).count();
+        staleness.insert(stage.clone(), (*planned, stale, why));
+        let e = by_stage.entry(stage.clone()).or_insert((0, 0.0, true));
+        for c in costs {
+            e.0 += 1;
+            e.1 += c.seconds;
+            if scene_ids.contains(c.shard_id.as_str()) {
+                *per_scene
+                    .entry(c.shard_id.clone())
+                    .or_default()
+                    .entry(c.stage.clone())
+                    .or_default() += c.seconds;
+            } else {
+                e.2 = false;
+            }
+            if c.stage == "simulate" {
+                // One `<procedure>.<outcome>` count per labelled trial (an unstable one has
+                // no label).
+                let unstable = Outcome::Unstable.name();
+                trials += c
+                    .metrics
+                    .iter()
+                    .filter(|(k, _)| {
+                        k.contains('.')
+                            && !k.starts_with("rejects.")
+                            && k.rsplit_once('.').map(|(_, o)| o) != Some(unstable)
+                    })
+                    .map(|(_, v)| v)
+                    .sum::<f64>();
+                sim_s += c.seconds;
+                if let Some(&ms) = c.timings.get(sims::PROBE_MS_PER_TRIAL)
+                    && ms > 0.0
+                {
+                    probes.push((c.shard_id.clone(), c.seconds, ms));
+                }
             }
         }
     }
+    let unused: BTreeMap<&str, usize> = used.iter().map(|u| (u.0.as_str(), u.3)).collect();
     let total: f64 = by_stage.values().map(|v| v.1).sum::<f64>().max(1e-9);
     let stages: Vec<StageTime> = order
         .iter()
         .map(|s| {
             let (n, sec, ps) = by_stage[s];
+            let (planned, stale, why) = &staleness[s];
             StageTime {
                 stage: s.clone(),
                 shards: n,
                 seconds: sec,
                 share: sec / total,
                 per_scene: ps,
+                planned: *planned,
+                stale: *stale,
+                stale_why: why.iter().cloned().collect(),
+                stale_unused: unused[s.as_str()],
             }
         })
         .collect();
@@ -252,6 +295,7 @@ pub fn timing(
         speed,
         at_speed,
         goal,
+        unmeasured,
     })
 }
 
@@ -278,6 +322,25 @@ fn speed(probes: &[(f64, f64)], of_shards: usize, scene_mean_s: f64) -> Option<S
     })
 }
 
+/// A stale shard's reason without what names the shard, so that one reason stands for a
+/// stage's shards: `upstream changed: simulate/0000, simulate/0001 (newly read)` is
+/// `upstream changed: simulate`.
+fn stale_kind(reason: &str) -> String {
+    match reason.strip_prefix("upstream changed: ") {
+        Some(list) => {
+            let stages: std::collections::BTreeSet<&str> = list
+                .split(", ")
+                .map(|u| u.split_once('/').map_or(u, |(stage, _)| stage))
+                .collect();
+            format!(
+                "upstream changed: {}",
+                stages.into_iter().collect::<Vec<_>>().join(", ")
+            )
+        }
+        None => reason.to_string(),
+    }
+}
+
 /// Mean and sample standard deviation (0 for fewer than two values; the mean of none is 0).
 fn mean_sd(xs: &[f64]) -> (f64, f64) {
     let n = xs.len().max(1) as f64;
@@ -292,14 +355,42 @@ pub fn render_text(r: &TimingReport) -> String {
         "| stage | shards | time (s, summed over workers) | share |\n|---|---|---|---|\n",
     );
     for t in &r.stages {
+        let shards = match (t.stale, t.stale_unused) {
+            (0, 0) => t.shards.to_string(),
+            (0, u) => format!("{} (and {u} stale, not counted)", t.shards),
+            (n, _) => format!("{n} stale"),
+        };
         s.push_str(&format!(
             "| {}{} | {} | {:.0} | {:.1}% |\n",
             t.stage,
             if t.per_scene { "" } else { " (fixed)" },
-            t.shards,
+            shards,
             t.seconds,
             100.0 * t.share
         ));
+    }
+    for t in r.stages.iter().filter(|t| t.stale > 0) {
+        s.push_str(&format!(
+            "\n{}: no shard committed under the current recipe and build, so timed from its \
+             {} stale shards ({}): their times are the earlier build's or inputs'",
+            t.stage,
+            t.stale,
+            t.stale_why.join("; ")
+        ));
+    }
+    if !r.unmeasured.is_empty() {
+        s.push_str(&format!(
+            "\nnot measured (never committed): {}; the projection leaves {} out",
+            r.unmeasured.join(", "),
+            if r.unmeasured.len() == 1 {
+                "it"
+            } else {
+                "them"
+            }
+        ));
+    }
+    if r.stages.iter().any(|t| t.stale > 0) || !r.unmeasured.is_empty() {
+        s.push('\n');
     }
     let p = &r.projection;
     s.push_str(&format!(
@@ -362,6 +453,13 @@ pub fn draw(r: &TimingReport, dir: &Path) -> Result<PathBuf, String> {
         .stages
         .iter()
         .filter(|s| s.per_scene)
+        .map(|s| s.stage.as_str())
+        .collect();
+    // Stages timed from stale shards (`StageTime::stale`), marked in the legend.
+    let stale: Vec<&str> = r
+        .stages
+        .iter()
+        .filter(|s| s.stale > 0)
         .map(|s| s.stage.as_str())
         .collect();
     let e = |x: &dyn std::fmt::Debug| format!("{x:?}");
@@ -437,7 +535,11 @@ pub fn draw(r: &TimingReport, dir: &Path) -> Result<PathBuf, String> {
             chart
                 .draw_series(rects)
                 .map_err(|x| e(&x))?
-                .label(format!("{st} ({:.1}%)", 100.0 * share))
+                .label(format!(
+                    "{st}{} ({:.1}%)",
+                    if stale.contains(st) { ", stale" } else { "" },
+                    100.0 * share
+                ))
                 .legend(move |(x, y)| {
                     Rectangle::new([(x, y - 5), (x + 12, y + 5)], colour.filled())
                 });

@@ -18,7 +18,7 @@ mod tags;
 pub use maintenance::{GcReport, Problem, RepairReport, Repaired, VerifyReport};
 pub use plan::{KeyedShard, StagePlan};
 pub use run::{RunOptions, RunReport, ShardFailure, StageRunReport, Worker};
-pub use status::{ShardCost, StageStatus, StaleShard, StatusReport};
+pub use status::{ShardCost, StageCosts, StageStatus, StaleShard, StatusReport};
 pub use tags::{Snapshot, Tag, TagShard};
 
 use plan::shard_keys;

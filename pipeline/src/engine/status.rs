@@ -51,6 +51,16 @@ pub struct StatusReport {
     pub stages: Vec<StageStatus>,
 }
 
+/// One stage of a recipe and what its planned shards cost (`Engine::shard_costs`).
+#[derive(Debug, Clone, Serialize)]
+pub struct StageCosts {
+    pub stage: String,
+    /// Shards the recipe plans for the stage.
+    pub planned: usize,
+    /// One per planned shard with a commit, current or stale.
+    pub shards: Vec<ShardCost>,
+}
+
 /// What one committed shard cost, from its log entry.
 #[derive(Debug, Clone, Serialize)]
 pub struct ShardCost {
@@ -62,6 +72,10 @@ pub struct ShardCost {
     pub metrics: BTreeMap<String, f64>,
     /// The stage's own wall-clock figures (the commit's provenance `timings`).
     pub timings: BTreeMap<String, f64>,
+    /// Empty for the shard's commit under its current key. Otherwise this is its latest commit
+    /// under an earlier key, stale for these reasons (`status`'s): its figures are another
+    /// build's, or other inputs'.
+    pub stale: Vec<String>,
 }
 
 /// Why a planned shard's key differs from its last committed version.
@@ -176,24 +190,36 @@ impl Engine {
         }
     }
 
-    /// Every planned shard committed under its current key, with what it cost, in plan order.
-    pub fn shard_costs(&self, recipe: &Recipe) -> Result<Vec<ShardCost>> {
+    /// Per stage of `recipe`, in plan order, what its planned shards cost: each shard's commit
+    /// under its current key, or else its latest commit under an earlier key (stale, with the
+    /// reasons `status` gives), or nothing for a shard never committed.
+    pub fn shard_costs(&self, recipe: &Recipe) -> Result<Vec<StageCosts>> {
         let plans = self.planned(recipe)?;
         let log = Log::load(&self.store)?;
+        let cost = |stage: &str, id: &str, e: &CommitEntry, stale: Vec<String>| ShardCost {
+            stage: stage.to_string(),
+            shard_id: id.to_string(),
+            seconds: e.provenance.wall_seconds,
+            committed_unix: e.provenance.committed_unix,
+            metrics: e.metrics.clone(),
+            timings: e.provenance.timings.clone(),
+            stale,
+        };
         let mut out = Vec::new();
         for sp in plans.iter() {
+            let mut shards = Vec::new();
             for s in &sp.shards {
                 if let Some(e) = log.get(&s.key) {
-                    out.push(ShardCost {
-                        stage: sp.name().to_string(),
-                        shard_id: s.plan.id.clone(),
-                        seconds: e.provenance.wall_seconds,
-                        committed_unix: e.provenance.committed_unix,
-                        metrics: e.metrics.clone(),
-                        timings: e.provenance.timings.clone(),
-                    });
+                    shards.push(cost(sp.name(), &s.plan.id, e, Vec::new()));
+                } else if let Some(old) = log.latest_for(sp.name(), &s.plan.id) {
+                    shards.push(cost(sp.name(), &s.plan.id, old, why_stale(old, &s.inputs)));
                 }
             }
+            out.push(StageCosts {
+                stage: sp.name().to_string(),
+                planned: sp.shards.len(),
+                shards,
+            });
         }
         Ok(out)
     }
