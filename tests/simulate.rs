@@ -110,7 +110,6 @@ fn labels_are_identical_at_1_and_2_threads_and_replay_reproduces_a_trial() {
         "simulate's bytes differ between 1 and 2 threads"
     );
     the_speed_probe_reaches_only_the_provenance(dir.path(), &r);
-    a_stale_stage_is_timed_and_named_as_stale(dir.path());
 
     let t = trials(&a);
     assert!(t.len() >= 10, "only {} trials", t.len());
@@ -292,6 +291,8 @@ fn labels_are_identical_at_1_and_2_threads_and_replay_reproduces_a_trial() {
     );
     assert_ne!(code(&o), 0);
     assert!(text(&o).contains("did not pass collision"), "{}", text(&o));
+    // Last: it commits to `a` under a changed recipe.
+    a_stale_stage_is_timed_and_named_as_stale(dir.path());
 }
 
 /// A trial the integrator lost (a body past `explode_speed`) is `unstable`, and unknown: its
@@ -512,9 +513,84 @@ fn a_stale_stage_is_timed_and_named_as_stale(dir: &std::path::Path) {
     assert!(
         txt.contains("| simulate | 2 stale |")
             && txt.contains("simulate: no shard committed under the current recipe and build")
-            && txt.contains("(parameter changed: simulate.max_trials_per_object: 3 → 2)"),
+            && txt.contains("(parameter changed: simulate.max_trials_per_object: 3 → 2)")
+            && txt.contains("labelled trials/s per worker (from simulate's stale shards)"),
         "{txt}"
     );
+
+    // Scene 0000 rebuilt under the changed recipe: simulate is timed from its one current
+    // shard alone, and the stale one is counted as left out.
+    let o = gf(
+        dir,
+        &[
+            "run",
+            "changed.toml",
+            "--store",
+            "a",
+            "--set",
+            "scenes.count=1",
+            "--quiet",
+        ],
+    );
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let (txt, rep) = report(Some("changed.toml"));
+    let sim = stage(&rep, "simulate");
+    assert_eq!(
+        (
+            &sim["shards"],
+            &sim["stale"],
+            &sim["stale_unused"],
+            &sim["planned"]
+        ),
+        (&1.into(), &0.into(), &1.into(), &2.into()),
+        "{sim}"
+    );
+    assert_eq!(rep["scenes"].as_array().unwrap().len(), 1, "{txt}");
+    assert!(sim["per_scene"].as_bool().unwrap(), "{sim}");
+    assert!(
+        txt.contains("| simulate | 1 (and 1 stale, not counted) |"),
+        "{txt}"
+    );
+
+    // Scene 0000 alone rebuilt under a changed scenes parameter, and nothing after it:
+    // every later stage is timed from its stale shards of both scenes, and is still a
+    // per-scene stage (its shard ids are the planned scenes', not only the current ones).
+    let rescened = changed.replace("min_objects = 4", "min_objects = 3");
+    assert_ne!(rescened, changed);
+    write(dir, "rescened.toml", &rescened);
+    let o = gf(
+        dir,
+        &[
+            "run",
+            "rescened.toml",
+            "--store",
+            "a",
+            "--set",
+            "scenes.count=1",
+            "--until",
+            "scenes",
+            "--quiet",
+        ],
+    );
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let (txt, rep) = report(Some("rescened.toml"));
+    assert_eq!(stage(&rep, "scenes")["stale_unused"], 1, "{txt}");
+    for s in [
+        "clouds",
+        "centres",
+        "candidates",
+        "collision",
+        "simulate",
+        "scores",
+    ] {
+        let t = stage(&rep, s);
+        assert_eq!(
+            (&t["stale"], &t["per_scene"]),
+            (&2.into(), &true.into()),
+            "{t}"
+        );
+    }
+    assert_eq!(stage(&rep, "objects")["per_scene"], false);
 
     // A stage the run never had: named, and left out of the projection.
     write(dir, "plus.toml", &format!("{CHAIN}[stages.splits]\n"));

@@ -1,7 +1,7 @@
 //! Where a run's time went: each stage's share, per scene, and the projection of the whole
 //! recipe from the measured per-scene costs (`graspforge timing-report`).
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use graspforge_pipeline::engine::ShardCost;
@@ -31,8 +31,8 @@ pub struct StageTime {
     /// (after a code version bump, or a changed parameter) is timed from its shards' latest
     /// commits under earlier keys: another build's or other inputs' figures, for `stale_why`.
     pub stale: usize,
-    /// Why those shards are stale: each distinct reason once, as `status` gives them, less the
-    /// upstream shards' ids (`upstream changed: simulate`).
+    /// Why those shards are stale: each distinct reason once, in the order first met, as
+    /// `status` gives them less what names a shard (`upstream changed: simulate`).
     pub stale_why: Vec<String>,
     /// Stale shards left out because the stage has current ones.
     pub stale_unused: usize,
@@ -113,6 +113,17 @@ pub struct TimingReport {
     pub unmeasured: Vec<String>,
 }
 
+/// The shards a stage is timed from: its current ones, or, where it has none, its stale ones.
+struct Timed {
+    stage: String,
+    planned: usize,
+    shards: Vec<ShardCost>,
+    /// `shards` are stale.
+    stale: bool,
+    /// Stale shards left out beside current ones.
+    stale_unused: usize,
+}
+
 /// What to read the projection against: another probe speed, a goal.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct SpeedQuery {
@@ -134,43 +145,61 @@ pub fn timing(
     cores: usize,
     query: SpeedQuery,
 ) -> Result<TimingReport, PipelineError> {
-    // Each stage's current shards, or, where it has none, its stale ones.
     let mut unmeasured = Vec::new();
-    let mut used: Vec<(String, usize, Vec<ShardCost>, usize)> = Vec::new();
+    let mut timed: Vec<Timed> = Vec::new();
+    // A stage is per-scene when its shard ids are scene ids: the ids the recipe plans for
+    // `scenes`, whether those shards are current, stale or not yet committed.
+    let mut scene_ids: BTreeSet<String> = BTreeSet::new();
     for sc in engine.shard_costs(recipe)? {
+        if sc.stage == "scenes" {
+            scene_ids.extend(sc.planned.iter().cloned());
+        }
         let (current, stale): (Vec<ShardCost>, Vec<ShardCost>) =
-            sc.shards.into_iter().partition(|c| c.stale.is_empty());
+            sc.shards.into_iter().partition(|c| c.is_current());
+        let planned = sc.planned.len();
         match (current.is_empty(), stale.is_empty()) {
             (true, true) => unmeasured.push(sc.stage),
-            (true, false) => used.push((sc.stage, sc.planned, stale, 0)),
-            (false, _) => used.push((sc.stage, sc.planned, current, stale.len())),
+            (true, false) => timed.push(Timed {
+                stage: sc.stage,
+                planned,
+                shards: stale,
+                stale: true,
+                stale_unused: 0,
+            }),
+            (false, _) => timed.push(Timed {
+                stage: sc.stage,
+                planned,
+                shards: current,
+                stale: false,
+                stale_unused: stale.len(),
+            }),
         }
     }
-    let scene_ids: std::collections::BTreeSet<String> = used
-        .iter()
-        .filter(|u| u.0 == "scenes")
-        .flat_map(|u| u.2.iter().map(|c| c.shard_id.clone()))
-        .collect();
-    let mut order: Vec<String> = Vec::new();
-    let mut by_stage: BTreeMap<String, (usize, f64, bool)> = BTreeMap::new();
+    let mut stages: Vec<StageTime> = Vec::new();
     let mut per_scene: BTreeMap<String, BTreeMap<String, f64>> = BTreeMap::new();
-    let mut staleness: BTreeMap<String, (usize, usize, std::collections::BTreeSet<String>)> =
-        BTreeMap::new();
     let (mut trials, mut sim_s) = (0.0, 0.0);
     // (scene, shard seconds, probe ms a trial) of each simulate shard that timed the probe.
     let mut probes: Vec<(String, f64, f64)> = Vec::new();
-    for (stage, planned, costs, _) in &used {
-        order.push(stage.clone());
-        let why: std::collections::BTreeSet<String> = costs
-            .iter()
-            .flat_map(|c| c.stale.iter().map(|r| stale_kind(r)))
-            .collect();
-        let stale = costs.iter().filter(|c| !c.stale.is_empty()).count();
-        staleness.insert(stage.clone(), (*planned, stale, why));
-        let e = by_stage.entry(stage.clone()).or_insert((0, 0.0, true));
-        for c in costs {
-            e.0 += 1;
-            e.1 += c.seconds;
+    for t in &timed {
+        let mut st = StageTime {
+            stage: t.stage.clone(),
+            shards: t.shards.len(),
+            seconds: 0.0,
+            share: 0.0,
+            per_scene: true,
+            planned: t.planned,
+            stale: if t.stale { t.shards.len() } else { 0 },
+            stale_why: Vec::new(),
+            stale_unused: t.stale_unused,
+        };
+        for c in &t.shards {
+            st.seconds += c.seconds;
+            for r in &c.stale_reasons {
+                let kind = stale_kind(r);
+                if !st.stale_why.contains(&kind) {
+                    st.stale_why.push(kind);
+                }
+            }
             if scene_ids.contains(c.shard_id.as_str()) {
                 *per_scene
                     .entry(c.shard_id.clone())
@@ -178,7 +207,7 @@ pub fn timing(
                     .entry(c.stage.clone())
                     .or_default() += c.seconds;
             } else {
-                e.2 = false;
+                st.per_scene = false;
             }
             if c.stage == "simulate" {
                 // One `<procedure>.<outcome>` count per labelled trial (an unstable one has
@@ -202,33 +231,18 @@ pub fn timing(
                 }
             }
         }
+        stages.push(st);
     }
-    let unused: BTreeMap<&str, usize> = used.iter().map(|u| (u.0.as_str(), u.3)).collect();
-    let total: f64 = by_stage.values().map(|v| v.1).sum::<f64>().max(1e-9);
-    let stages: Vec<StageTime> = order
-        .iter()
-        .map(|s| {
-            let (n, sec, ps) = by_stage[s];
-            let (planned, stale, why) = &staleness[s];
-            StageTime {
-                stage: s.clone(),
-                shards: n,
-                seconds: sec,
-                share: sec / total,
-                per_scene: ps,
-                planned: *planned,
-                stale: *stale,
-                stale_why: why.iter().cloned().collect(),
-                stale_unused: unused[s.as_str()],
-            }
-        })
-        .collect();
+    let total: f64 = stages.iter().map(|s| s.seconds).sum::<f64>().max(1e-9);
+    for s in &mut stages {
+        s.share = s.seconds / total;
+    }
     let fixed_s: f64 = stages
         .iter()
         .filter(|s| !s.per_scene)
         .map(|s| s.seconds)
         .sum();
-    let per_stage_scene: std::collections::BTreeSet<&str> = stages
+    let per_stage_scene: BTreeSet<&str> = stages
         .iter()
         .filter(|s| s.per_scene)
         .map(|s| s.stage.as_str())
@@ -259,8 +273,7 @@ pub fn timing(
         hours_hi: hours(mean + se),
     };
     // Only the measured scenes' shards, as for the projection.
-    let measured: std::collections::BTreeSet<&str> =
-        scenes_v.iter().map(|(k, _)| k.as_str()).collect();
+    let measured: BTreeSet<&str> = scenes_v.iter().map(|(k, _)| k.as_str()).collect();
     let probes: Vec<(f64, f64)> = probes
         .into_iter()
         .filter(|(k, ..)| measured.contains(k.as_str()))
@@ -322,23 +335,30 @@ fn speed(probes: &[(f64, f64)], of_shards: usize, scene_mean_s: f64) -> Option<S
     })
 }
 
-/// A stale shard's reason without what names the shard, so that one reason stands for a
-/// stage's shards: `upstream changed: simulate/0000, simulate/0001 (newly read)` is
-/// `upstream changed: simulate`.
+/// A stale shard's reason (`status`'s) without what names the shard, so that one reason
+/// stands for a stage's shards: `upstream changed: simulate/0000, simulate/0001 (newly read)`
+/// is `upstream changed: simulate, simulate (newly read)`, and `input changed (fingerprint
+/// 0123 → 4567)` is `input changed`.
 fn stale_kind(reason: &str) -> String {
-    match reason.strip_prefix("upstream changed: ") {
-        Some(list) => {
-            let stages: std::collections::BTreeSet<&str> = list
-                .split(", ")
-                .map(|u| u.split_once('/').map_or(u, |(stage, _)| stage))
-                .collect();
-            format!(
-                "upstream changed: {}",
-                stages.into_iter().collect::<Vec<_>>().join(", ")
-            )
+    if let Some(list) = reason.strip_prefix("upstream changed: ") {
+        let mut kinds: Vec<String> = Vec::new();
+        for u in list.split(", ") {
+            let (named, note) = match u.split_once(" (") {
+                Some((named, note)) => (named, format!(" ({note}")),
+                None => (u, String::new()),
+            };
+            let stage = named.split_once('/').map_or(named, |(stage, _)| stage);
+            let kind = format!("{stage}{note}");
+            if !kinds.contains(&kind) {
+                kinds.push(kind);
+            }
         }
-        None => reason.to_string(),
+        return format!("upstream changed: {}", kinds.join(", "));
     }
+    if reason.starts_with("input changed (fingerprint ") {
+        return "input changed".into();
+    }
+    reason.to_string()
 }
 
 /// Mean and sample standard deviation (0 for fewer than two values; the mean of none is 0).
@@ -371,10 +391,14 @@ pub fn render_text(r: &TimingReport) -> String {
     }
     for t in r.stages.iter().filter(|t| t.stale > 0) {
         s.push_str(&format!(
-            "\n{}: no shard committed under the current recipe and build, so timed from its \
-             {} stale shards ({}): their times are the earlier build's or inputs'",
+            "\n{}: no shard committed under the current recipe and build, so timed from {} \
+             ({}): an earlier build's, recipe's or inputs' times",
             t.stage,
-            t.stale,
+            if t.stale == 1 {
+                "its 1 stale shard".to_string()
+            } else {
+                format!("its {} stale shards", t.stale)
+            },
             t.stale_why.join("; ")
         ));
     }
@@ -406,14 +430,27 @@ pub fn render_text(r: &TimingReport) -> String {
         p.hours_lo,
         p.hours_hi
     ));
+    // The simulate figures below are an earlier build's when simulate is timed from stale
+    // shards.
+    let sim_stale = if r
+        .stages
+        .iter()
+        .any(|t| t.stage == "simulate" && t.stale > 0)
+    {
+        " (from simulate's stale shards)"
+    } else {
+        ""
+    };
     if let Some(t) = r.trials_per_s {
-        s.push_str(&format!("simulate: {t:.1} labelled trials/s per worker\n"));
+        s.push_str(&format!(
+            "simulate: {t:.1} labelled trials/s per worker{sim_stale}\n"
+        ));
     }
     match &r.speed {
         Some(sp) => {
             s.push_str(&format!(
                 "speed probe: {:.2} ms a trial (sd {:.2}, {:.2}–{:.2} over the simulate shards \
-                 of {} of {} scenes); a scene is {:.0} probe trials of work\n",
+                 of {} of {} scenes){sim_stale}; a scene is {:.0} probe trials of work\n",
                 sp.ms_per_trial,
                 sp.sd_ms,
                 sp.min_ms,
@@ -555,4 +592,31 @@ pub fn draw(r: &TimingReport, dir: &Path) -> Result<PathBuf, String> {
         root.present().map_err(|x| e(&x))?;
     }
     Ok(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::stale_kind;
+
+    #[test]
+    fn a_stale_reason_loses_only_the_shard_names() {
+        assert_eq!(
+            stale_kind(
+                "upstream changed: simulate/0000, objects/builtin/box-001, simulate/0001 \
+                 (newly read), simulate/0002 (newly read), splits/all (no longer read)"
+            ),
+            "upstream changed: simulate, objects, simulate (newly read), splits (no longer read)"
+        );
+        assert_eq!(
+            stale_kind("input changed (fingerprint 0123456789ab → ba9876543210)"),
+            "input changed"
+        );
+        for kept in [
+            "code version changed (simulate v5 → v6)",
+            "parameter changed: simulate.dt: 0.008 → 0.002",
+            "seed changed (5 → 6)",
+        ] {
+            assert_eq!(stale_kind(kept), kept);
+        }
+    }
 }

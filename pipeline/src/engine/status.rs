@@ -55,8 +55,8 @@ pub struct StatusReport {
 #[derive(Debug, Clone, Serialize)]
 pub struct StageCosts {
     pub stage: String,
-    /// Shards the recipe plans for the stage.
-    pub planned: usize,
+    /// The ids of the shards the recipe plans for the stage.
+    pub planned: Vec<String>,
     /// One per planned shard with a commit, current or stale.
     pub shards: Vec<ShardCost>,
 }
@@ -74,8 +74,15 @@ pub struct ShardCost {
     pub timings: BTreeMap<String, f64>,
     /// Empty for the shard's commit under its current key. Otherwise this is its latest commit
     /// under an earlier key, stale for these reasons (`status`'s): its figures are another
-    /// build's, or other inputs'.
-    pub stale: Vec<String>,
+    /// build's, recipe's or inputs'.
+    pub stale_reasons: Vec<String>,
+}
+
+impl ShardCost {
+    /// The commit under the shard's current key (not a stale one).
+    pub fn is_current(&self) -> bool {
+        self.stale_reasons.is_empty()
+    }
 }
 
 /// Why a planned shard's key differs from its last committed version.
@@ -196,14 +203,14 @@ impl Engine {
     pub fn shard_costs(&self, recipe: &Recipe) -> Result<Vec<StageCosts>> {
         let plans = self.planned(recipe)?;
         let log = Log::load(&self.store)?;
-        let cost = |stage: &str, id: &str, e: &CommitEntry, stale: Vec<String>| ShardCost {
+        let cost = |stage: &str, id: &str, e: &CommitEntry, stale_reasons| ShardCost {
             stage: stage.to_string(),
             shard_id: id.to_string(),
             seconds: e.provenance.wall_seconds,
             committed_unix: e.provenance.committed_unix,
             metrics: e.metrics.clone(),
             timings: e.provenance.timings.clone(),
-            stale,
+            stale_reasons,
         };
         let mut out = Vec::new();
         for sp in plans.iter() {
@@ -217,7 +224,7 @@ impl Engine {
             }
             out.push(StageCosts {
                 stage: sp.name().to_string(),
-                planned: sp.shards.len(),
+                planned: sp.shards.iter().map(|s| s.plan.id.clone()).collect(),
                 shards,
             });
         }
