@@ -473,16 +473,27 @@ fn a_stale_stage_is_timed_and_named_as_stale(dir: &std::path::Path) {
         json_args.push("--json");
         (text(&o), json(&gf(dir, &json_args)))
     };
-    let (_, plain) = report(None);
-    let stage = |r: &serde_json::Value, s: &str| {
-        r["stages"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|t| t["stage"] == s)
-            .unwrap_or_else(|| panic!("no {s} in {r}"))
-            .clone()
+    // Scene 0000 alone run under `recipe` (up to `until`), into `a`.
+    let rerun_first_scene = |recipe: &str, until: &str| {
+        let o = gf(
+            dir,
+            &[
+                "run",
+                recipe,
+                "--store",
+                "a",
+                "--set",
+                "scenes.count=1",
+                "--until",
+                until,
+                "--quiet",
+            ],
+        );
+        assert_eq!(code(&o), 0, "{}", text(&o));
     };
+    let (_, plain) = report(None);
+    // `timing-report`'s entry for stage `s` (a `status` report's shape).
+    let stage = |r: &serde_json::Value, s: &str| stage_status(r, s).clone();
     for t in plain["stages"].as_array().unwrap() {
         assert_eq!(t["stale"], 0, "{t}");
     }
@@ -520,19 +531,7 @@ fn a_stale_stage_is_timed_and_named_as_stale(dir: &std::path::Path) {
 
     // Scene 0000 rebuilt under the changed recipe: simulate is timed from its one current
     // shard alone, and the stale one is counted as left out.
-    let o = gf(
-        dir,
-        &[
-            "run",
-            "changed.toml",
-            "--store",
-            "a",
-            "--set",
-            "scenes.count=1",
-            "--quiet",
-        ],
-    );
-    assert_eq!(code(&o), 0, "{}", text(&o));
+    rerun_first_scene("changed.toml", "scores");
     let (txt, rep) = report(Some("changed.toml"));
     let sim = stage(&rep, "simulate");
     assert_eq!(
@@ -558,32 +557,18 @@ fn a_stale_stage_is_timed_and_named_as_stale(dir: &std::path::Path) {
     let rescened = changed.replace("min_objects = 4", "min_objects = 3");
     assert_ne!(rescened, changed);
     write(dir, "rescened.toml", &rescened);
-    let o = gf(
-        dir,
-        &[
-            "run",
-            "rescened.toml",
-            "--store",
-            "a",
-            "--set",
-            "scenes.count=1",
-            "--until",
-            "scenes",
-            "--quiet",
-        ],
-    );
-    assert_eq!(code(&o), 0, "{}", text(&o));
+    rerun_first_scene("rescened.toml", "scenes");
     let (txt, rep) = report(Some("rescened.toml"));
     assert_eq!(stage(&rep, "scenes")["stale_unused"], 1, "{txt}");
-    for s in [
-        "clouds",
-        "centres",
-        "candidates",
-        "collision",
-        "simulate",
-        "scores",
-    ] {
-        let t = stage(&rep, s);
+    let after_scenes = rep["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .skip_while(|t| t["stage"] != "scenes")
+        .skip(1)
+        .collect::<Vec<_>>();
+    assert_eq!(after_scenes.len(), 6, "{txt}");
+    for t in after_scenes {
         assert_eq!(
             (&t["stale"], &t["per_scene"]),
             (&2.into(), &true.into()),
