@@ -32,7 +32,7 @@ pub struct StageTime {
     /// commits under earlier keys: another build's or other inputs' figures, for `stale_why`.
     pub stale: usize,
     /// Why those shards are stale: each distinct reason once, in the order first met, as
-    /// `status` gives them less what names a shard (`upstream changed: simulate`).
+    /// `status` gives them by stage (`ShardCost::stale_reasons`).
     pub stale_why: Vec<String>,
     /// Stale shards left out because the stage has current ones.
     pub stale_unused: usize,
@@ -195,9 +195,8 @@ pub fn timing(
         for c in &t.shards {
             st.seconds += c.seconds;
             for r in &c.stale_reasons {
-                let kind = stale_kind(r);
-                if !st.stale_why.contains(&kind) {
-                    st.stale_why.push(kind);
+                if !st.stale_why.contains(r) {
+                    st.stale_why.push(r.clone());
                 }
             }
             if scene_ids.contains(c.shard_id.as_str()) {
@@ -333,32 +332,6 @@ fn speed(probes: &[(f64, f64)], of_shards: usize, scene_mean_s: f64) -> Option<S
         max_ms: figures.iter().copied().fold(0.0, f64::max),
         scene_mean_probe_trials: scene_mean_s * 1e3 / ms_per_trial,
     })
-}
-
-/// A stale shard's reason (`status`'s) without what names the shard, so that one reason
-/// stands for a stage's shards: `upstream changed: simulate/0000, simulate/0001 (newly read)`
-/// is `upstream changed: simulate, simulate (newly read)`, and `input changed (fingerprint
-/// 0123 → 4567)` is `input changed`.
-fn stale_kind(reason: &str) -> String {
-    if let Some(list) = reason.strip_prefix("upstream changed: ") {
-        let mut kinds: Vec<String> = Vec::new();
-        for u in list.split(", ") {
-            let (named, note) = match u.split_once(" (") {
-                Some((named, note)) => (named, format!(" ({note}")),
-                None => (u, String::new()),
-            };
-            let stage = named.split_once('/').map_or(named, |(stage, _)| stage);
-            let kind = format!("{stage}{note}");
-            if !kinds.contains(&kind) {
-                kinds.push(kind);
-            }
-        }
-        return format!("upstream changed: {}", kinds.join(", "));
-    }
-    if reason.starts_with("input changed (fingerprint ") {
-        return "input changed".into();
-    }
-    reason.to_string()
 }
 
 /// Mean and sample standard deviation (0 for fewer than two values; the mean of none is 0).
@@ -592,31 +565,4 @@ pub fn draw(r: &TimingReport, dir: &Path) -> Result<PathBuf, String> {
         root.present().map_err(|x| e(&x))?;
     }
     Ok(path)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::stale_kind;
-
-    #[test]
-    fn a_stale_reason_loses_only_the_shard_names() {
-        assert_eq!(
-            stale_kind(
-                "upstream changed: simulate/0000, objects/builtin/box-001, simulate/0001 \
-                 (newly read), simulate/0002 (newly read), splits/all (no longer read)"
-            ),
-            "upstream changed: simulate, objects, simulate (newly read), splits (no longer read)"
-        );
-        assert_eq!(
-            stale_kind("input changed (fingerprint 0123456789ab → ba9876543210)"),
-            "input changed"
-        );
-        for kept in [
-            "code version changed (simulate v5 → v6)",
-            "parameter changed: simulate.dt: 0.008 → 0.002",
-            "seed changed (5 → 6)",
-        ] {
-            assert_eq!(stale_kind(kept), kept);
-        }
-    }
 }

@@ -710,11 +710,12 @@ fn decode_value(path: &str, v: Value) -> Result<LogEntry> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::checkpoint::CHECKPOINT_EVERY;
 
-    fn entry(i: u64) -> CommitEntry {
+    /// A commit of shard `i` of stage `s`, with nothing in it.
+    pub(crate) fn entry(i: u64) -> CommitEntry {
         CommitEntry {
             format: ENTRY_FORMAT,
             stage: "s".into(),

@@ -73,8 +73,8 @@ pub struct ShardCost {
     /// The stage's own wall-clock figures (the commit's provenance `timings`).
     pub timings: BTreeMap<String, f64>,
     /// Empty for the shard's commit under its current key. Otherwise this is its latest commit
-    /// under an earlier key, stale for these reasons (`status`'s): its figures are another
-    /// build's, recipe's or inputs'.
+    /// under an earlier key, stale for these reasons (`status`'s, naming stages, not shards:
+    /// `upstream changed: simulate`): its figures are another build's, recipe's or inputs'.
     pub stale_reasons: Vec<String>,
 }
 
@@ -85,8 +85,36 @@ impl ShardCost {
     }
 }
 
+/// How much a stale reason names (`why_stale`).
+#[derive(Clone, Copy, PartialEq)]
+pub(super) enum Naming {
+    /// Each upstream shard and fingerprint, as `status` lists one stale shard.
+    Shard,
+    /// Only what a stage's shards share: the upstream stages (`upstream changed: simulate`),
+    /// and `input changed` without the fingerprints, so one reason stands for many shards.
+    Stage,
+}
+
+/// A planned shard's commit in the log: under its current key, or its latest one under an
+/// earlier key, or none. `status` and `shard_costs` read every shard through it.
+enum ShardCommit<'a> {
+    Current(&'a CommitEntry),
+    Stale(&'a CommitEntry),
+    Missing,
+}
+
+fn shard_commit<'a>(log: &'a Log, stage: &str, s: &KeyedShard) -> ShardCommit<'a> {
+    match log.get(&s.key) {
+        Some(e) => ShardCommit::Current(e),
+        None => match log.latest_for(stage, &s.plan.id) {
+            Some(old) => ShardCommit::Stale(old),
+            None => ShardCommit::Missing,
+        },
+    }
+}
+
 /// Why a planned shard's key differs from its last committed version.
-pub(super) fn why_stale(old: &CommitEntry, new: &KeyInputs) -> Vec<String> {
+pub(super) fn why_stale(old: &CommitEntry, new: &KeyInputs, naming: Naming) -> Vec<String> {
     let mut r = Vec::new();
     if old.stage_version != new.stage_version {
         r.push(format!(
@@ -113,7 +141,9 @@ pub(super) fn why_stale(old: &CommitEntry, new: &KeyInputs) -> Vec<String> {
     if old.seed != new.seed {
         r.push(format!("seed changed ({} → {})", old.seed, new.seed));
     }
-    if old.fingerprint != new.fingerprint {
+    if old.fingerprint != new.fingerprint && naming == Naming::Stage {
+        r.push("input changed".into());
+    } else if old.fingerprint != new.fingerprint {
         let short = |f: &Option<String>| {
             f.as_deref()
                 .map(|s| s[..s.len().min(12)].to_string())
@@ -132,11 +162,20 @@ pub(super) fn why_stale(old: &CommitEntry, new: &KeyInputs) -> Vec<String> {
             .map(|u| ((u.stage.as_str(), u.shard_id.as_str()), u.key))
             .collect();
         let mut changed = Vec::new();
+        let mut note = |stage: &str, shard: &str, how: &str| {
+            let c = match naming {
+                Naming::Shard => format!("{stage}/{shard}{how}"),
+                Naming::Stage => format!("{stage}{how}"),
+            };
+            if !changed.contains(&c) {
+                changed.push(c);
+            }
+        };
         for u in &new.upstream {
             match olds.get(&(u.stage.as_str(), u.shard_id.as_str())) {
                 Some(k) if *k == u.key => {}
-                Some(_) => changed.push(format!("{}/{}", u.stage, u.shard_id)),
-                None => changed.push(format!("{}/{} (newly read)", u.stage, u.shard_id)),
+                Some(_) => note(&u.stage, &u.shard_id, ""),
+                None => note(&u.stage, &u.shard_id, " (newly read)"),
             }
         }
         let news: BTreeSet<(&str, &str)> = new
@@ -146,7 +185,7 @@ pub(super) fn why_stale(old: &CommitEntry, new: &KeyInputs) -> Vec<String> {
             .collect();
         for k in olds.keys() {
             if !news.contains(k) {
-                changed.push(format!("{}/{} (no longer read)", k.0, k.1));
+                note(k.0, k.1, " (no longer read)");
             }
         }
         r.push(format!("upstream changed: {}", changed.join(", ")));
@@ -199,7 +238,7 @@ impl Engine {
 
     /// Per stage of `recipe`, in plan order, what its planned shards cost: each shard's commit
     /// under its current key, or else its latest commit under an earlier key (stale, with the
-    /// reasons `status` gives), or nothing for a shard never committed.
+    /// reasons `status` gives, by stage), or nothing for a shard never committed.
     pub fn shard_costs(&self, recipe: &Recipe) -> Result<Vec<StageCosts>> {
         let plans = self.planned(recipe)?;
         let log = Log::load(&self.store)?;
@@ -216,10 +255,17 @@ impl Engine {
         for sp in plans.iter() {
             let mut shards = Vec::new();
             for s in &sp.shards {
-                if let Some(e) = log.get(&s.key) {
-                    shards.push(cost(sp.name(), &s.plan.id, e, Vec::new()));
-                } else if let Some(old) = log.latest_for(sp.name(), &s.plan.id) {
-                    shards.push(cost(sp.name(), &s.plan.id, old, why_stale(old, &s.inputs)));
+                match shard_commit(&log, sp.name(), s) {
+                    ShardCommit::Current(e) => {
+                        shards.push(cost(sp.name(), &s.plan.id, e, Vec::new()))
+                    }
+                    ShardCommit::Stale(old) => shards.push(cost(
+                        sp.name(),
+                        &s.plan.id,
+                        old,
+                        why_stale(old, &s.inputs, Naming::Stage),
+                    )),
+                    ShardCommit::Missing => {}
                 }
             }
             out.push(StageCosts {
@@ -250,23 +296,25 @@ impl Engine {
                 shard_seconds: 0.0,
             };
             for s in &sp.shards {
-                if let Some(e) = log.get(&s.key) {
-                    st.committed += 1;
-                    for f in &e.files {
-                        *st.rows.entry(f.table.clone()).or_default() += f.rows;
+                match shard_commit(&log, sp.name(), s) {
+                    ShardCommit::Current(e) => {
+                        st.committed += 1;
+                        for f in &e.files {
+                            *st.rows.entry(f.table.clone()).or_default() += f.rows;
+                        }
+                        for (k, v) in &e.metrics {
+                            *st.metrics.entry(k.clone()).or_default() += v;
+                        }
+                        st.shard_seconds += e.provenance.wall_seconds;
                     }
-                    for (k, v) in &e.metrics {
-                        *st.metrics.entry(k.clone()).or_default() += v;
+                    ShardCommit::Stale(old) => {
+                        st.stale += 1;
+                        st.stale_shards.push(StaleShard {
+                            shard_id: s.plan.id.clone(),
+                            reasons: why_stale(old, &s.inputs, Naming::Shard),
+                        });
                     }
-                    st.shard_seconds += e.provenance.wall_seconds;
-                } else if let Some(old) = log.latest_for(sp.name(), &s.plan.id) {
-                    st.stale += 1;
-                    st.stale_shards.push(StaleShard {
-                        shard_id: s.plan.id.clone(),
-                        reasons: why_stale(old, &s.inputs),
-                    });
-                } else {
-                    st.missing += 1;
+                    ShardCommit::Missing => st.missing += 1,
                 }
             }
             let planned: BTreeSet<&str> = sp.shards.iter().map(|s| s.plan.id.as_str()).collect();
@@ -286,5 +334,71 @@ impl Engine {
             tombstones: log.tombstones.len(),
             stages,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::key::UpstreamKey;
+
+    fn key(i: u8) -> ShardKey {
+        ShardKey([i; 32])
+    }
+    fn up(stage: &str, shard: &str, k: u8) -> UpstreamKey {
+        UpstreamKey {
+            stage: stage.into(),
+            shard_id: shard.into(),
+            key: key(k),
+        }
+    }
+
+    /// By shard, a reason names each upstream shard and fingerprint; by stage, only what a
+    /// stage's shards share, each once, with how it was read.
+    #[test]
+    fn a_stale_reason_names_shards_or_stages() {
+        let old = CommitEntry {
+            stage: "scores".into(),
+            shard_id: "0000".into(),
+            stage_version: 2,
+            seed: 7,
+            fingerprint: Some("0123456789abcdef".into()),
+            upstream: vec![
+                up("simulate", "0000", 1),
+                up("simulate", "0001", 2),
+                up("splits", "all", 3),
+            ],
+            ..crate::log::tests::entry(0)
+        };
+        let new = KeyInputs {
+            stage: "scores".into(),
+            stage_version: 2,
+            schemas: vec![],
+            params: Value::Null,
+            seed: 7,
+            shard_id: "0000".into(),
+            fingerprint: Some("fedcba9876543210".into()),
+            upstream: vec![
+                up("simulate", "0000", 9),
+                up("simulate", "0001", 9),
+                up("simulate", "0002", 9),
+                up("simulate", "0003", 9),
+            ],
+        };
+        assert_eq!(
+            why_stale(&old, &new, Naming::Shard),
+            [
+                "input changed (fingerprint 0123456789ab → fedcba987654)",
+                "upstream changed: simulate/0000, simulate/0001, simulate/0002 (newly read), \
+                 simulate/0003 (newly read), splits/all (no longer read)",
+            ]
+        );
+        assert_eq!(
+            why_stale(&old, &new, Naming::Stage),
+            [
+                "input changed",
+                "upstream changed: simulate, simulate (newly read), splits (no longer read)",
+            ]
+        );
     }
 }
