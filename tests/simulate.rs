@@ -577,6 +577,31 @@ fn a_stale_stage_is_timed_and_named_as_stale(dir: &std::path::Path) {
     }
     assert_eq!(stage(&rep, "objects")["per_scene"], false);
 
+    // That last run was cut at scenes and recorded its recipe so: without --recipe, the
+    // report, `status` and `tag` name the stages the recorded recipe leaves out.
+    let later: Vec<&str> = rep["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["stage"].as_str().unwrap())
+        .skip_while(|s| *s != "scenes")
+        .skip(1)
+        .collect();
+    let (txt, cut) = report(None);
+    assert_eq!(
+        cut["cut"],
+        serde_json::json!({"until": "scenes", "left_out": later}),
+        "{txt}"
+    );
+    let line = format!(
+        "the recipe is the last run's, cut by --until scenes: {} are not in it",
+        later.join(", ")
+    );
+    assert!(txt.contains(&line), "{txt}");
+    let o = gf(dir, &["status", "--store", "a"]);
+    assert!(text(&o).contains(&line), "{}", text(&o));
+    assert!(plain.get("cut").is_none(), "{plain}");
+
     // A stage the run never had: named, and left out of the projection.
     write(dir, "plus.toml", &format!("{CHAIN}[stages.splits]\n"));
     let (txt, rep) = report(Some("plus.toml"));

@@ -111,6 +111,10 @@ pub struct TimingReport {
     /// Stages of the recipe with no shard committed at all, current or stale: the projection
     /// leaves them out.
     pub unmeasured: Vec<String>,
+    /// The recipe was cut by `run --until` (the store's recorded one after such a run): the
+    /// stages the projection does not cover at all.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cut: Option<graspforge_pipeline::Cut>,
 }
 
 /// The shards a stage is timed from: its current ones, or, where it has none, its stale ones.
@@ -308,6 +312,7 @@ pub fn timing(
         at_speed,
         goal,
         unmeasured,
+        cut: recipe.cut.clone(),
     })
 }
 
@@ -386,7 +391,10 @@ pub fn render_text(r: &TimingReport) -> String {
             }
         ));
     }
-    if r.stages.iter().any(|t| t.stale > 0) || !r.unmeasured.is_empty() {
+    if let Some(c) = &r.cut {
+        s.push_str(&format!("\n{}", c.describe()));
+    }
+    if r.stages.iter().any(|t| t.stale > 0) || !r.unmeasured.is_empty() || r.cut.is_some() {
         s.push('\n');
     }
     let p = &r.projection;

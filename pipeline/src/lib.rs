@@ -20,7 +20,7 @@ pub use engine::{Engine, RunOptions, RunReport};
 pub use error::{PipelineError, Result, StageError, panic_message};
 pub use key::{ShardKey, derive_seed};
 pub use params::{ParamDoc, Params};
-pub use recipe::{Recipe, RecipeFile};
+pub use recipe::{Cut, Recipe, RecipeFile};
 pub use stage::{
     DynStage, InputReader, ItemProgress, NoProgress, NoScratch, ParamProblem, PlanContext,
     Registry, Reject, Scratch, ShardContext, ShardOutput, ShardPlan, Stage, StageInfo, boxed,

@@ -224,6 +224,34 @@ pub struct Recipe {
     pub store: Option<String>,
     pub description: Option<String>,
     pub stages: Vec<ResolvedStage>,
+    /// Set by `until` when it left stages out: a run's recipe records it, so `status` and
+    /// `timing-report` on the recorded recipe can say which stages it does not cover.
+    pub cut: Option<Cut>,
+}
+
+/// A recipe cut by `run --until`: the stage it stopped at and the recipe's stages it left out,
+/// in dependency order.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Cut {
+    pub until: String,
+    pub left_out: Vec<String>,
+}
+
+impl Cut {
+    /// One line for a report on a cut recipe.
+    pub fn describe(&self) -> String {
+        format!(
+            "the recipe is the last run's, cut by --until {}: {} {} not in it (pass the \
+             recipe file for the whole recipe)",
+            self.until,
+            self.left_out.join(", "),
+            if self.left_out.len() == 1 {
+                "is"
+            } else {
+                "are"
+            }
+        )
+    }
 }
 
 /// What is recorded in the store (`_meta/recipe.json`) so `status` can plan without the file.
@@ -236,6 +264,9 @@ pub struct RecipeRecord {
     pub stages: BTreeMap<String, Value>,
     /// Dependency order.
     pub order: Vec<String>,
+    /// The run was cut by `--until`; absent otherwise (and in records made before the field).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cut: Option<Cut>,
 }
 
 impl Recipe {
@@ -266,7 +297,10 @@ impl Recipe {
         for s in sets {
             file.apply_set(s)?;
         }
-        Recipe::resolve(&file, registry)
+        Ok(Recipe {
+            cut: self.cut.clone(),
+            ..Recipe::resolve(&file, registry)?
+        })
     }
 
     /// Validate stage names, parameters and the graph.
@@ -303,6 +337,7 @@ impl Recipe {
             store: file.store.clone(),
             description: file.description.clone(),
             stages,
+            cut: None,
         })
     }
 
@@ -314,7 +349,19 @@ impl Recipe {
             )));
         }
         let keep = crate::dag::ancestors(until, registry);
-        self.stages.retain(|s| keep.contains(&s.name));
+        let (kept, left): (Vec<_>, Vec<_>) = self
+            .stages
+            .into_iter()
+            .partition(|s| keep.contains(&s.name));
+        self.stages = kept;
+        // Cutting a cut recipe again leaves out what the first cut did as well, after these
+        // (which it may read).
+        let mut left_out: Vec<String> = left.into_iter().map(|s| s.name).collect();
+        left_out.extend(self.cut.map(|c| c.left_out).unwrap_or_default());
+        self.cut = (!left_out.is_empty()).then(|| Cut {
+            until: until.to_string(),
+            left_out,
+        });
         Ok(self)
     }
 
@@ -329,6 +376,7 @@ impl Recipe {
                 .map(|s| (s.name.clone(), s.params_json.clone()))
                 .collect(),
             order: self.stages.iter().map(|s| s.name.clone()).collect(),
+            cut: self.cut.clone(),
         }
     }
 
@@ -356,6 +404,9 @@ impl Recipe {
             stages,
             overrides: vec![],
         };
-        Self::resolve(&file, registry)
+        Ok(Recipe {
+            cut: rec.cut.clone(),
+            ..Self::resolve(&file, registry)?
+        })
     }
 }

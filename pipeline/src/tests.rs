@@ -215,6 +215,28 @@ fn downstream_reads_upstream_and_goes_stale_with_it() {
     // --until runs only the stage and what it reads.
     let only = recipe(BOTH, &reg).unwrap().until("numbers", &reg).unwrap();
     assert_eq!(only.stages.len(), 1);
+    let cut = crate::recipe::Cut {
+        until: "numbers".into(),
+        left_out: vec!["sums".into()],
+    };
+    assert_eq!(only.cut.as_ref(), Some(&cut));
+    // A run records the cut with its recipe, and `status` on the recorded recipe reports it.
+    engine.run(&only, &RunOptions::default()).unwrap();
+    let recorded = engine.recorded_recipe().unwrap().unwrap();
+    assert_eq!(recorded.cut.as_ref(), Some(&cut));
+    assert_eq!(
+        recorded
+            .with_sets(&["numbers.scale=3".into()], &reg)
+            .unwrap()
+            .cut,
+        Some(cut.clone())
+    );
+    assert_eq!(engine.status(&recorded).unwrap().cut, Some(cut));
+    // Cut at its last stage, a recipe leaves nothing out, and a full run records no cut.
+    let all = recipe(BOTH, &reg).unwrap().until("sums", &reg).unwrap();
+    assert_eq!(all.cut, None);
+    engine.run(&all, &RunOptions::default()).unwrap();
+    assert_eq!(engine.recorded_recipe().unwrap().unwrap().cut, None);
 }
 
 #[test]

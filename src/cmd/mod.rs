@@ -172,6 +172,9 @@ pub fn print_status(st: &StatusReport) {
         "store {} ({} commits), recipe {}",
         st.store, st.log_entries, st.recipe
     );
+    if let Some(c) = &st.cut {
+        println!("{}", c.describe());
+    }
     for d in &st.log_damage {
         println!(
             "log damaged: entry {} is {}; the entries past it are read, gc refuses to delete anything until `graspforge repair`",

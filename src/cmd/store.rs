@@ -287,6 +287,9 @@ pub fn tag(a: TagArgs, registry: Registry) -> Result<ExitCode> {
                 " (partial: some planned shards are not committed)"
             }
         );
+        if let Some(c) = &r.cut {
+            println!("{}", c.describe());
+        }
     }
     Ok(ExitCode::SUCCESS)
 }

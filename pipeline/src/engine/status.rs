@@ -43,6 +43,10 @@ pub struct StageStatus {
 pub struct StatusReport {
     pub store: String,
     pub recipe: String,
+    /// The recipe was cut by `run --until` (the store's recorded one after such a run): the
+    /// stages this report does not cover.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cut: Option<crate::recipe::Cut>,
     pub log_entries: usize,
     /// Missing or undecodable entries no tombstone accounts for (see docs/storage.md).
     pub log_damage: Vec<crate::log::Damage>,
@@ -329,6 +333,7 @@ impl Engine {
         Ok(StatusReport {
             store: self.store.description().to_string(),
             recipe: recipe.origin.clone(),
+            cut: recipe.cut.clone(),
             log_entries: log.entries.len(),
             log_damage: log.damage(),
             tombstones: log.tombstones.len(),
