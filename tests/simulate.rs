@@ -600,6 +600,38 @@ fn a_stale_stage_is_timed_and_named_as_stale(dir: &std::path::Path) {
     assert!(txt.contains(&line), "{txt}");
     let o = gf(dir, &["status", "--store", "a"]);
     assert!(text(&o).contains(&line), "{}", text(&o));
+    // A `--set` on a stage the cut left out brings that stage back into the recipe.
+    let o = gf(
+        dir,
+        &[
+            "status",
+            "--store",
+            "a",
+            "--set",
+            "clouds.sv_views=0",
+            "--json",
+        ],
+    );
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    let back = json(&o);
+    assert!(
+        back["stages"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|s| s["stage"] == "clouds"),
+        "{back}"
+    );
+    let rest: Vec<&str> = later.iter().copied().filter(|s| *s != "clouds").collect();
+    assert_eq!(back["cut"]["left_out"], serde_json::json!(rest), "{back}");
+    let o = gf(dir, &["tag", "cut", "--store", "a"]);
+    assert!(text(&o).contains(&line), "{}", text(&o));
+    let o = gf(dir, &["tag", "--list", "--store", "a"]);
+    assert!(
+        text(&o).contains("(of a recipe cut by --until scenes)"),
+        "{}",
+        text(&o)
+    );
     assert!(plain.get("cut").is_none(), "{plain}");
 
     // A stage the run never had: named, and left out of the projection.

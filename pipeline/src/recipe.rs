@@ -230,7 +230,7 @@ pub struct Recipe {
 }
 
 /// A recipe cut by `run --until`: the stage it stopped at and the recipe's stages it left out,
-/// in dependency order.
+/// in a dependency order.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Cut {
     pub until: String,
@@ -297,10 +297,14 @@ impl Recipe {
         for s in sets {
             file.apply_set(s)?;
         }
-        Ok(Recipe {
-            cut: self.cut.clone(),
-            ..Recipe::resolve(&file, registry)?
-        })
+        let mut r = Recipe::resolve(&file, registry)?;
+        // A `--set` on a stage a cut left out brings that stage back (with its defaults).
+        r.cut = self.cut.clone().and_then(|mut c| {
+            c.left_out
+                .retain(|n| !r.stages.iter().any(|s| &s.name == n));
+            (!c.left_out.is_empty()).then_some(c)
+        });
+        Ok(r)
     }
 
     /// Validate stage names, parameters and the graph.

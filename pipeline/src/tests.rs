@@ -232,6 +232,14 @@ fn downstream_reads_upstream_and_goes_stale_with_it() {
         Some(cut.clone())
     );
     assert_eq!(engine.status(&recorded).unwrap().cut, Some(cut));
+    // Tagging is idempotent across the cut: the cut recipe and a file of just its stages
+    // record the same dataset, and another dataset under the name is still refused.
+    engine.tag("numbers", &recorded, false).unwrap();
+    let file = recipe("seed = 1\n[stages.numbers]\ncount = 6\nscale = 10\n", &reg).unwrap();
+    assert_eq!(file.cut, None);
+    engine.tag("numbers", &file, false).unwrap();
+    let other = recipe("seed = 2\n[stages.numbers]\ncount = 6\nscale = 10\n", &reg).unwrap();
+    assert!(engine.tag("numbers", &other, false).is_err());
     // Cut at its last stage, a recipe leaves nothing out, and a full run records no cut.
     let all = recipe(BOTH, &reg).unwrap().until("sums", &reg).unwrap();
     assert_eq!(all.cut, None);

@@ -256,10 +256,14 @@ pub fn tag(a: TagArgs, registry: Registry) -> Result<ExitCode> {
             for t in tags {
                 let shards: usize = t.stages.values().map(Vec::len).sum();
                 println!(
-                    "{}\t{} shards\t{}",
+                    "{}\t{} shards\t{}{}",
                     t.name,
                     shards,
-                    if t.complete { "complete" } else { "partial" }
+                    if t.complete { "complete" } else { "partial" },
+                    match &t.recipe.cut {
+                        Some(c) => format!(" (of a recipe cut by --until {})", c.until),
+                        None => String::new(),
+                    }
                 );
             }
         }

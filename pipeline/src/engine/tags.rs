@@ -80,11 +80,14 @@ impl Engine {
             self.store.put(&path, body)?;
         } else if !self.store.put_if_absent(&path, body)? {
             // A tag that already records this very dataset (the same recipe and shards; only
-            // its creation time may differ) is left as it is: tagging is idempotent.
+            // its creation time, and whether its recipe was a cut one, may differ) is left as
+            // it is: tagging is idempotent.
             let existing = self.store.get(&path)?;
             let same = |b: &[u8]| -> Option<serde_json::Value> {
                 let mut v: serde_json::Value = serde_json::from_slice(b).ok()?;
-                v.as_object_mut()?.remove("created_unix");
+                let o = v.as_object_mut()?;
+                o.remove("created_unix");
+                o.get_mut("recipe")?.as_object_mut()?.remove("cut");
                 Some(v)
             };
             let mine = serde_json::to_vec(&tag).expect("tags serialise");
