@@ -593,13 +593,14 @@ fn a_stale_stage_is_timed_and_named_as_stale(dir: &std::path::Path) {
         serde_json::json!({"until": "scenes", "left_out": later}),
         "{txt}"
     );
+    let hint = "(pass the recipe file for the whole recipe)";
     let line = format!(
-        "the recipe is the last run's, cut by --until scenes: {} are not in it",
+        "the recipe was cut by --until scenes: {} are not in it",
         later.join(", ")
     );
-    assert!(txt.contains(&line), "{txt}");
+    assert!(txt.contains(&format!("{line} {hint}")), "{txt}");
     let o = gf(dir, &["status", "--store", "a"]);
-    assert!(text(&o).contains(&line), "{}", text(&o));
+    assert!(text(&o).contains(&format!("{line} {hint}")), "{}", text(&o));
     // A `--set` on a stage the cut left out brings that stage back into the recipe.
     let o = gf(
         dir,
@@ -632,6 +633,17 @@ fn a_stale_stage_is_timed_and_named_as_stale(dir: &std::path::Path) {
         "{}",
         text(&o)
     );
+    // `diff` of the tag against the store itself: both sides are the cut recipe, said so.
+    let o = gf(dir, &["diff", "cut", "a", "--store", "a"]);
+    assert_eq!(code(&o), 0, "{}", text(&o));
+    assert!(!text(&o).contains(hint), "{}", text(&o));
+    for side in ["A", "B"] {
+        assert!(
+            text(&o).contains(&format!("{side}: {line}")),
+            "{}",
+            text(&o)
+        );
+    }
     assert!(plain.get("cut").is_none(), "{plain}");
 
     // A stage the run never had: named, and left out of the projection.

@@ -52,6 +52,13 @@ pub struct ObjectDelta {
 pub struct DiffReport {
     pub a: String,
     pub b: String,
+    /// A side's recipe was cut by `run --until` (a store's recorded recipe after such a run):
+    /// the stages it left out show as removed or added, though the other side's were never
+    /// compared with anything.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub a_cut: Option<graspforge_pipeline::Cut>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub b_cut: Option<graspforge_pipeline::Cut>,
     /// `stage.param: before → after` (and the seed).
     pub params: Vec<String>,
     pub stages: Vec<StageDiff>,
@@ -260,6 +267,8 @@ pub fn diff(a: &Side, b: &Side) -> Result<DiffReport, PipelineError> {
     Ok(DiffReport {
         a: a.snapshot.label.clone(),
         b: b.snapshot.label.clone(),
+        a_cut: a.snapshot.recipe.cut.clone(),
+        b_cut: b.snapshot.recipe.cut.clone(),
         params,
         stages: stage_diffs,
         trials_added: count("added"),
@@ -333,6 +342,11 @@ pub fn render_text(r: &DiffReport) -> String {
     use std::fmt::Write;
     let mut s = String::new();
     let _ = writeln!(s, "A: {}\nB: {}", r.a, r.b);
+    for (side, cut) in [("A", &r.a_cut), ("B", &r.b_cut)] {
+        if let Some(c) = cut {
+            let _ = writeln!(s, "{side}: {}", c.describe());
+        }
+    }
     let _ = writeln!(s, "\nparameters:");
     if r.params.is_empty() {
         let _ = writeln!(s, "  no difference");

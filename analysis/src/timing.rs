@@ -392,7 +392,11 @@ pub fn render_text(r: &TimingReport) -> String {
         ));
     }
     if let Some(c) = &r.cut {
-        s.push_str(&format!("\n{}", c.describe()));
+        s.push_str(&format!(
+            "\n{}{}",
+            c.describe(),
+            graspforge_pipeline::Cut::HINT
+        ));
     }
     if r.stages.iter().any(|t| t.stale > 0) || !r.unmeasured.is_empty() || r.cut.is_some() {
         s.push('\n');

@@ -238,11 +238,13 @@ pub struct Cut {
 }
 
 impl Cut {
+    /// What a report on a recipe of a store's last run adds to `describe`.
+    pub const HINT: &str = " (pass the recipe file for the whole recipe)";
+
     /// One line for a report on a cut recipe.
     pub fn describe(&self) -> String {
         format!(
-            "the recipe is the last run's, cut by --until {}: {} {} not in it (pass the \
-             recipe file for the whole recipe)",
+            "the recipe was cut by --until {}: {} {} not in it",
             self.until,
             self.left_out.join(", "),
             if self.left_out.len() == 1 {
