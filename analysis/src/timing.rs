@@ -392,11 +392,7 @@ pub fn render_text(r: &TimingReport) -> String {
         ));
     }
     if let Some(c) = &r.cut {
-        s.push_str(&format!(
-            "\n{}{}",
-            c.describe(),
-            graspforge_pipeline::Cut::HINT
-        ));
+        s.push_str(&format!("\n{}", c.describe_last_run()));
     }
     if r.stages.iter().any(|t| t.stale > 0) || !r.unmeasured.is_empty() || r.cut.is_some() {
         s.push('\n');

@@ -224,8 +224,9 @@ pub struct Recipe {
     pub store: Option<String>,
     pub description: Option<String>,
     pub stages: Vec<ResolvedStage>,
-    /// Set by `until` when it left stages out: a run's recipe records it, so `status` and
-    /// `timing-report` on the recorded recipe can say which stages it does not cover.
+    /// Set by `until` when it left stages out: a run's recipe records it, so the commands
+    /// that read the recorded recipe (`status`, `tag`, `diff`, `timing-report`) can say which
+    /// stages it does not cover.
     pub cut: Option<Cut>,
 }
 
@@ -238,8 +239,14 @@ pub struct Cut {
 }
 
 impl Cut {
-    /// What a report on a recipe of a store's last run adds to `describe`.
-    pub const HINT: &str = " (pass the recipe file for the whole recipe)";
+    /// `describe` for a report on the recipe a store's last run recorded, which a recipe
+    /// file would replace.
+    pub fn describe_last_run(&self) -> String {
+        format!(
+            "{} (pass the recipe file for the whole recipe)",
+            self.describe()
+        )
+    }
 
     /// One line for a report on a cut recipe.
     pub fn describe(&self) -> String {

@@ -173,7 +173,7 @@ pub fn print_status(st: &StatusReport) {
         st.store, st.log_entries, st.recipe
     );
     if let Some(c) = &st.cut {
-        println!("{}{}", c.describe(), graspforge_pipeline::Cut::HINT);
+        println!("{}", c.describe_last_run());
     }
     for d in &st.log_damage {
         println!(

@@ -292,7 +292,7 @@ pub fn tag(a: TagArgs, registry: Registry) -> Result<ExitCode> {
             }
         );
         if let Some(c) = &r.cut {
-            println!("{}{}", c.describe(), graspforge_pipeline::Cut::HINT);
+            println!("{}", c.describe_last_run());
         }
     }
     Ok(ExitCode::SUCCESS)
